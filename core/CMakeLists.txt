@@ -1,0 +1,6 @@
+file(GLOB PIGSTREAM_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(pigstream_core STATIC ${PIGSTREAM_CORE_SOURCES})
+add_library(pigstream::core ALIAS pigstream_core)
+target_include_directories(pigstream_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pigstream_core PUBLIC Eigen3::Eigen)
+pigstream_warnings(pigstream_core)

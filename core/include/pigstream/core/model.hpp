@@ -1,0 +1,61 @@
+// The Plug-in Gait upper-body model as pure functions (pig-upper-body.md). Stateless and
+// thread-safe; no allocation. The Pipeline is built on these; tests call them directly.
+#pragma once
+
+#include "pigstream/core/types.hpp"
+
+#include <optional>
+
+namespace pigstream::core {
+
+// The chord function: the point J in the plane (R, P, M) with |J - M| = |d| and
+// (J - M) perpendicular to (J - P). The sign of d picks the side of the line PM.
+// nullopt when the geometry is degenerate (|d| > |P - M|, or R on the line PM).
+std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d);
+
+// Offsets derived from the measurements (mm).
+struct FixedValues {
+  double marker_diameter = kDefaultMarkerDiameterMm;
+  double shoulder_offset[2] = {0, 0};  // [0] left, [1] right: ShoulderOffset + md/2
+  double elbow_offset[2] = {0, 0};     // (ElbowWidth + md) / 2
+  double wrist_offset[2] = {0, 0};     // (WristWidth + md) / 2
+  double hand_offset[2] = {0, 0};      // (HandThickness + md) / 2
+  bool side_ok[2] = {false, false};    // every measurement of that side present
+};
+FixedValues fixed_values(const Measurements& m);
+
+// Per-frame model parameters that come from the calibration.
+struct ModelParams {
+  std::optional<double> head_offset_rad;  // applied about the head's own Y axis when set
+  bool head_needs_offset = false;         // true: head outputs null when no offset is set
+  std::optional<Axis> progression;        // for Head and Thorax angles
+};
+
+// Computes every output it can from one frame into `out` (joints, segments, angles,
+// valid bits); frame/time/state/progression of `out` are set from `in` and `params`.
+void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed,
+                        const ModelParams& params, Kinematics& out);
+
+// Y rotation (radians) of the head in the YXZ decomposition used for the head offset;
+// nullopt when a head marker is missing.
+std::optional<double> head_offset_angle(const MarkerFrame& in);
+
+// Rotation from a progression axis to the lab (the lab frame turned about Z).
+Mat3 R_lab_progression(Axis a);
+
+}  // namespace pigstream::core
+
+namespace pigstream::core {
+
+// Input conventions of a marker stream, converted to the lab frame (mm, Z up).
+enum class UpAxis : std::uint8_t { Z, Y };
+enum class Units : std::uint8_t { Millimetres, Metres };
+struct InputConvention {
+  UpAxis up = UpAxis::Z;
+  Units units = Units::Millimetres;
+};
+// Y up (X same, Z towards the viewer) becomes Z up by a +90 deg turn about X:
+// (x, y, z) -> (x, -z, y); metres are scaled to millimetres.
+void to_lab_mm(const InputConvention& c, MarkerFrame& frame);
+
+}  // namespace pigstream::core

@@ -1,0 +1,84 @@
+// The per-subject stateful pipeline: one marker frame in, one kinematics frame out.
+// States: uncalibrated -> (start_calibration) calibrating -> (lock) tracking; reset()
+// returns to uncalibrated. Frame-number sequencing (late, lost, new sequences) lives
+// here too so that the server and the offline tools share one rule (interfaces.md).
+//
+// Thread safety: none; one owner (the server runs each subject on its own strand).
+// process() does not allocate: calibration storage is reserved by start_calibration().
+#pragma once
+
+#include "pigstream/core/status.hpp"
+#include "pigstream/core/types.hpp"
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <span>
+
+namespace pigstream::core {
+
+struct PipelineCounters {
+  std::uint64_t frames_in = 0;         // frames given to process()
+  std::uint64_t frames_processed = 0;  // frames that produced kinematics
+  std::uint64_t late = 0;              // dropped: frame number not above the last one
+  std::uint64_t lost = 0;              // frame numbers skipped by forward jumps
+  std::uint64_t sequences = 0;         // sequences started
+  std::array<std::uint64_t, kMarkerCount> occlusions{};  // per marker, processed frames
+};
+
+// What happened to one frame, beside the kinematics it produced.
+struct FrameOutcome {
+  bool processed = false;            // false: late, dropped (out is untouched)
+  bool new_sequence = false;         // this frame started a sequence
+  std::int64_t lost = 0;             // frames skipped before this one
+  bool progression_changed = false;  // progression differs from the previous frame's
+};
+
+class Pipeline {
+ public:
+  // Calibration frames kept at most (beyond it, further static frames are ignored).
+  static constexpr std::size_t kMaxCalibrationFrames = 120000;
+
+  explicit Pipeline(SubjectConfig config = {});
+  ~Pipeline();
+  Pipeline(Pipeline&&) noexcept;
+  Pipeline& operator=(Pipeline&&) noexcept;
+
+  // Measurements and policies. Takes effect from the next frame. A locked calibration
+  // stays locked (its own measurements are kept until reset or the next lock).
+  void configure(const SubjectConfig& config);
+  const SubjectConfig& config() const;
+
+  State state() const;
+  // Begins collecting static frames (drops any previous calibration); new sequence.
+  void start_calibration();
+  // Locks what was collected. Refuses, with the reason, too few frames, a required
+  // marker missing in most frames, or a subject that moved, unless `force`.
+  // On success the state is tracking and a new sequence starts.
+  Result<Calibration> lock(bool force = false);
+  // Back to uncalibrated, calibration dropped, new sequence.
+  void reset();
+  // Adopts a calibration exported earlier (state tracking). Fails on invalid values.
+  Status import_calibration(const Calibration& calibration);
+  const std::optional<Calibration>& calibration() const;
+  // The progression currently used for Head/Thorax angles (nullopt: none yet).
+  std::optional<Axis> progression() const;
+
+  // Runs one frame. `out` is overwritten when the frame is processed.
+  FrameOutcome process(const MarkerFrame& in, Kinematics& out);
+
+  const PipelineCounters& counters() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Offline progression, as Nexus decides it from a whole trial: C7's first and last valid
+// positions; if it moved more than 800 mm, the lab axis of larger displacement with its
+// sign; otherwise the thorax facing direction averaged over the middle 10% of frames,
+// snapped to the nearest of +X -X +Y -Y. nullopt if neither can be computed.
+std::optional<Axis> progression_from_trial(std::span<const MarkerFrame> frames);
+
+}  // namespace pigstream::core

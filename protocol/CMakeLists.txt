@@ -1,0 +1,6 @@
+file(GLOB PIGSTREAM_PROTOCOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(pigstream_protocol STATIC ${PIGSTREAM_PROTOCOL_SOURCES})
+add_library(pigstream::protocol ALIAS pigstream_protocol)
+target_include_directories(pigstream_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(pigstream_protocol PUBLIC pigstream::core PRIVATE nlohmann_json::nlohmann_json)
+pigstream_warnings(pigstream_protocol)

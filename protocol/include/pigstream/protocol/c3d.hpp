@@ -1,0 +1,64 @@
+// C3D reader (pure function over bytes): header, parameter section, 3D points.
+// Handles float and int16 storage, Intel/DEC/MIPS processor formats, "Subject:" label
+// prefixes and invalid (negative-residual) points; rejects truncated or corrupt input
+// with a clear message. The result owns its data; it is an immutable value.
+#pragma once
+
+#include "pigstream/core/status.hpp"
+#include "pigstream/core/types.hpp"
+
+#include <cstddef>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace pigstream::protocol {
+
+inline constexpr std::size_t kMaxC3dBytes = std::size_t{1} << 31;  // 2 GiB
+
+struct C3dParameter {
+  std::int8_t type = 0;  // -1 char, 1 byte, 2 int16, 4 float
+  std::vector<std::uint8_t> dims;
+  std::vector<double> numbers;       // numeric values, column-major as stored
+  std::vector<std::string> strings;  // char values split by the first dimension, trimmed
+};
+
+struct C3dFile {
+  double rate_hz = 0;
+  std::int64_t first_frame = 1;  // C3D frame number of frame index 0
+  std::size_t frame_count = 0;
+  std::vector<std::string> labels;      // as stored, trimmed ("Test:LSHO")
+  std::vector<std::string> names;       // labels with any "Subject:" prefix removed
+  std::vector<std::string> subjects;    // distinct prefixes, or SUBJECTS:NAMES
+  // xyz[(frame * point_count + point) * 3 + k], the stored float32 (or int16 x scale)
+  // widened to double; valid[] false for invalid points (negative residual, all zero).
+  std::vector<double> xyz;
+  std::vector<std::uint8_t> valid;
+  // parameters[GROUP][NAME], upper-case names.
+  std::map<std::string, std::map<std::string, C3dParameter>> parameters;
+
+  std::size_t point_count() const { return labels.size(); }
+  std::optional<std::size_t> point_index(std::string_view name) const;  // by stripped name
+  const C3dParameter* parameter(std::string_view group, std::string_view name) const;
+};
+
+core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes);
+
+// Label -> PiG marker mapping: identity on the stripped names, plus `extra`
+// (label -> PiG name) for other labelling.
+struct LabelMap {
+  std::map<std::string, std::string> extra;
+};
+
+// The frames of the file as model input (C3D frame numbers, time = index / rate).
+std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map = {});
+
+// Subject measurements from the PROCESSING group (e.g. LShoulderOffset, MarkerDiameter);
+// absent ones stay zero. HeadOffset, when present, into `head_offset_rad`.
+core::Measurements measurements_from_processing(const C3dFile& file,
+                                                std::optional<double>* head_offset_rad = nullptr);
+
+}  // namespace pigstream::protocol

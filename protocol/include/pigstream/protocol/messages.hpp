@@ -1,0 +1,103 @@
+// The JSON messages of docs/protocol.md (interfaces.md): decoding what comes in,
+// encoding what goes out. Pure functions over bytes; size limits enforced here.
+// Thread-safe (no shared state). Encoders append to a caller-owned string so that the
+// hot path reuses its buffer; numbers are written in the shortest round-trip form.
+#pragma once
+
+#include "pigstream/core/status.hpp"
+#include "pigstream/core/types.hpp"
+
+#include <bitset>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace pigstream::protocol {
+
+inline constexpr int kProtocolVersion = 1;
+inline constexpr std::size_t kMaxMessageBytes = 65536;  // one datagram or one line
+
+// Parse error kinds, for pigstream_parse_errors_total{kind}.
+enum class ErrorKind : std::uint8_t {
+  TooLarge,    // over kMaxMessageBytes
+  BadJson,     // not JSON / truncated
+  BadVersion,  // "v" not supported
+  BadType,     // missing or unknown "type", or a field of the wrong JSON type
+  BadSubject,  // subject name not [A-Za-z0-9_.-]{1,64}
+  BadFrame,    // frame number missing, not an integer, or out of range
+};
+std::string_view name(ErrorKind k);  // "too_large" "bad_json" ...
+
+struct DecodeError {
+  ErrorKind kind;
+  std::string message;  // one clear line
+};
+
+bool valid_subject_name(std::string_view s);
+
+// ---------------------------------------------------------------- in: marker frames
+
+struct MarkerMessage {
+  std::string subject;
+  core::MarkerFrame frame;
+  std::size_t unknown_labels = 0;  // labels that are not PiG markers (ignored)
+};
+
+// Decodes {"type":"markers",...}. Labels may carry a "Subject:" prefix. A marker that is
+// null, absent or not finite is occluded. Reuses `out`'s storage.
+std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out);
+
+// Encodes a marker frame message (used by replay and the synthetic subject).
+void encode_markers(std::string_view subject, const core::MarkerFrame& frame, std::string& out);
+
+// ---------------------------------------------------------------- out: kinematics
+
+// Which parts of a kinematics frame a subscriber wants.
+struct PartsFilter {
+  bool joints = true, segments = true, angles = true;
+  // When not empty, only these named outputs (joint, segment or angle names).
+  std::bitset<core::kJointCount> joint_only;
+  std::bitset<core::kSegmentCount> segment_only;
+  std::bitset<core::kAngleCount> angle_only;
+  bool named_only = false;
+};
+
+void encode_kinematics(std::string_view subject, const core::Kinematics& k,
+                       std::optional<std::int64_t> latency_us, const PartsFilter& parts,
+                       std::string& out);  // appends one JSON object, no newline
+
+// The calibration message; `progression` is the one currently used.
+void encode_calibration(std::string_view subject, const core::Calibration& c,
+                        std::optional<core::Axis> progression, std::string& out);
+// Calibration message for a subject without a lock (head offset null).
+void encode_no_calibration(std::string_view subject, const core::SubjectConfig& cfg,
+                           std::optional<core::Axis> progression, std::string& out);
+
+// Persisted calibration (the server's --state-dir files): full round trip of the value.
+std::string encode_calibration_state(std::string_view subject, const core::Calibration& c);
+core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
+                                                         std::string* subject = nullptr);
+
+// ---------------------------------------------------------------- subscribers
+
+struct SubscribeRequest {
+  std::vector<std::string> subjects;  // empty: all
+  bool kinematics = true;             // any of joints/segments/angles wanted
+  bool markers = false;               // raw marker frames as received
+  bool calibrations = true;
+  PartsFilter parts;
+  double max_rate_hz = 0;  // 0: no limit
+};
+std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeRequest& out);
+
+void encode_subscribed(const SubscribeRequest& req, std::string& out);
+void encode_error(std::string_view message, std::string& out);
+void encode_dropped(std::uint64_t count, std::uint64_t total, std::string& out);
+
+// Shortest decimal form that reads back as the same double.
+void append_double(double v, std::string& out);
+
+}  // namespace pigstream::protocol

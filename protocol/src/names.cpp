@@ -1,0 +1,27 @@
+#include "pigstream/protocol/messages.hpp"
+
+namespace pigstream::protocol {
+
+std::string_view name(ErrorKind k) {
+  switch (k) {
+    case ErrorKind::TooLarge: return "too_large";
+    case ErrorKind::BadJson: return "bad_json";
+    case ErrorKind::BadVersion: return "bad_version";
+    case ErrorKind::BadType: return "bad_type";
+    case ErrorKind::BadSubject: return "bad_subject";
+    case ErrorKind::BadFrame: return "bad_frame";
+  }
+  return "unknown";
+}
+
+bool valid_subject_name(std::string_view s) {
+  if (s.empty() || s.size() > 64) return false;
+  for (char c : s) {
+    const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '.' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+}  // namespace pigstream::protocol

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Installs what is missing, builds, and runs every test; the exit status is the verdict.
+#   ./scripts/test.sh [--no-sanitize] [--jobs N]
+# Runs the suite twice: a Release build (build/) and an ASan+UBSan build at -O1
+# (build-asan/), unless --no-sanitize or PIGSTREAM_NO_SANITIZE=1.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+sanitize=1
+jobs=$(nproc)
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --no-sanitize) sanitize=0 ;;
+    --jobs) jobs="$2"; shift ;;
+    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+    *) echo "test.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+  shift
+done
+[ "${PIGSTREAM_NO_SANITIZE:-0}" = 1 ] && sanitize=0
+
+./scripts/deps.sh test
+
+start=$(date +%s)
+run_suite() {
+  local dir=$1; shift
+  echo "== configure $dir ($*)"
+  cmake -S . -B "$dir" -G Ninja "$@" >/dev/null
+  echo "== build $dir"
+  cmake --build "$dir" -j "$jobs"
+  echo "== test $dir"
+  ctest --test-dir "$dir" --output-on-failure -j "$jobs" --timeout 600
+}
+
+run_suite build -DCMAKE_BUILD_TYPE=Release
+if [ "$sanitize" = 1 ]; then
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+    run_suite build-asan -DCMAKE_BUILD_TYPE=Debug -DPIGSTREAM_SANITIZE=address,undefined
+fi
+echo "== test.sh: all suites passed in $(( $(date +%s) - start )) s"
