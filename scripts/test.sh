@@ -24,10 +24,8 @@ done
 start=$(date +%s)
 run_suite() {
   local dir=$1; shift
-  echo "== configure $dir ($*)"
-  cmake -S . -B "$dir" -G Ninja "$@" >/dev/null
-  echo "== build $dir"
-  cmake --build "$dir" -j "$jobs"
+  echo "== build $dir ($*)"
+  PIGSTREAM_JOBS=$jobs ./scripts/build.sh "$dir" "$@"
   echo "== test $dir"
   ctest --test-dir "$dir" --output-on-failure -j "$jobs" --timeout 600
 }
