@@ -1,0 +1,279 @@
+// The biofeedback display: wires the WebSocket, the subject store, the 3D figure and the
+// plots. Incoming messages only update the store; one requestAnimationFrame loop draws the
+// newest frame of the selected subject and the plots, independent of the incoming rate.
+// URL options: ?subject=NAME (start on it), ?ws=URL (another server),
+// ?plots=Elbow.0,Shoulder.1 (panels), ?window=10 (seconds), ?markers=1 (also draw the raw
+// markers: subscribes to the "markers" part).
+
+import { Store } from './store.js';
+import { Connection, defaultUrl } from './connection.js';
+import { Camera, drawLab, drawFigure, drawGizmo, labCentroid, frontYaw } from './figure.js';
+import { PlotPanel, DEFAULT_PLOTS, COMPONENTS } from './plots.js';
+
+const params = new URLSearchParams(window.location.search);
+const $ = (id) => document.getElementById(id);
+const store = new Store();
+const camera = new Camera();
+
+const view = {
+  selected: params.get('subject'),
+  userChose: params.has('subject'),
+  cameraFor: null, // subject the camera was last aimed at
+  userMoved: false,
+  subjectsShown: 0,
+  displayFrames: 0,
+  fpsTimes: [],
+  lastStatusText: 0,
+  drawn: null,
+  drawnFrame: null,
+  connState: 'closed',
+};
+
+// -- connection ------------------------------------------------------------------------
+const wantMarkers = params.get('markers') === '1';
+const connection = new Connection(params.get('ws') || defaultUrl(), {
+  onMessage: (msg, now) => store.handle(msg, now),
+  onBadMessage: (text) => {
+    ++store.badMessages;
+    store.errors.push(`unreadable message: ${text}`);
+    if (store.errors.length > 20) store.errors.shift();
+  },
+  onState: (state) => {
+    view.connState = state;
+  },
+  subscribe: wantMarkers
+    ? { type: 'subscribe', parts: ['joints', 'segments', 'angles', 'markers'] }
+    : null,
+});
+
+// -- controls --------------------------------------------------------------------------
+const subjectSelect = $('subject');
+subjectSelect.addEventListener('change', () => {
+  view.selected = subjectSelect.value;
+  view.userChose = true;
+});
+
+function refreshSubjects() {
+  if (store.subjects.size === view.subjectsShown) return;
+  view.subjectsShown = store.subjects.size;
+  const names = [...store.subjects.keys()].sort();
+  subjectSelect.replaceChildren(...names.map((n) => {
+    const o = document.createElement('option');
+    o.value = n;
+    o.textContent = n;
+    return o;
+  }));
+  if (view.selected && !store.subjects.has(view.selected)) {
+    const o = document.createElement('option');
+    o.value = view.selected;
+    o.textContent = `${view.selected} (no data)`;
+    subjectSelect.appendChild(o);
+  }
+  if (view.selected) subjectSelect.value = view.selected;
+}
+
+const plotsEl = $('plots');
+const plotChoices = (params.get('plots') || DEFAULT_PLOTS.join(','))
+  .split(',')
+  .filter((c) => /^[A-Za-z]+\.[0-2]$/.test(c) && c.split('.')[0] in COMPONENTS);
+const panels = (plotChoices.length ? plotChoices : DEFAULT_PLOTS).map((c) => new PlotPanel(plotsEl, c));
+const windowSelect = $('window');
+if (params.has('window')) windowSelect.value = params.get('window');
+if (!windowSelect.value) windowSelect.value = '10';
+const showAxes = $('axes');
+
+// -- camera interaction (mouse and touch through pointer events) --------------------------
+const canvas = $('figure');
+const pointers = new Map();
+let pinchDistance = null;
+canvas.addEventListener('pointerdown', (e) => {
+  canvas.setPointerCapture(e.pointerId);
+  pointers.set(e.pointerId, [e.clientX, e.clientY]);
+  pinchDistance = null;
+});
+canvas.addEventListener('pointermove', (e) => {
+  const prev = pointers.get(e.pointerId);
+  if (!prev) return;
+  const cur = [e.clientX, e.clientY];
+  pointers.set(e.pointerId, cur);
+  if (pointers.size === 1) {
+    camera.orbit(cur[0] - prev[0], cur[1] - prev[1]);
+    view.userMoved = true;
+  } else if (pointers.size === 2) {
+    const [a, b] = [...pointers.values()];
+    const d = Math.hypot(a[0] - b[0], a[1] - b[1]);
+    if (pinchDistance) camera.zoom(pinchDistance / d);
+    pinchDistance = d;
+  }
+});
+const release = (e) => {
+  pointers.delete(e.pointerId);
+  pinchDistance = null;
+};
+canvas.addEventListener('pointerup', release);
+canvas.addEventListener('pointercancel', release);
+canvas.addEventListener('wheel', (e) => {
+  e.preventDefault();
+  camera.zoom(Math.exp(e.deltaY * 0.001));
+}, { passive: false });
+canvas.addEventListener('dblclick', () => {
+  view.cameraFor = null; // re-aim at the subject's front on the next frame
+  view.userMoved = false;
+  camera.distance = 2800;
+});
+
+// -- drawing ---------------------------------------------------------------------------
+function selectedSubject() {
+  if (!view.userChose && store.firstStreaming) view.selected = store.firstStreaming;
+  return view.selected ? store.subjects.get(view.selected) ?? null : null;
+}
+
+function resizeCanvas(c, dpr) {
+  const w = Math.max(1, Math.round(c.clientWidth * dpr));
+  const h = Math.max(1, Math.round(c.clientHeight * dpr));
+  if (c.width !== w || c.height !== h) {
+    c.width = w;
+    c.height = h;
+  }
+}
+
+function drawScene(subject, nowMs, dtS) {
+  const dpr = window.devicePixelRatio || 1;
+  resizeCanvas(canvas, dpr);
+  const ctx = canvas.getContext('2d');
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  const W = canvas.width / dpr;
+  const H = canvas.height / dpr;
+  ctx.fillStyle = '#14161f';
+  ctx.fillRect(0, 0, W, H);
+  camera.width = W;
+  camera.height = H;
+
+  const k = subject?.latest ?? null;
+  const centre = k ? labCentroid(k) : null;
+  if (k && view.cameraFor !== subject.name && centre) {
+    // First frame of this subject: look at it from its front, snap the target.
+    camera.target = centre;
+    const yaw = frontYaw(k);
+    if (yaw !== null && !view.userMoved) camera.yaw = yaw;
+    view.cameraFor = subject.name;
+  } else if (centre && $('follow').checked) {
+    const a = Math.min(1, dtS * 4);
+    camera.target = camera.target.map((v, i) => v + (centre[i] - v) * a);
+  }
+  camera.update();
+  drawLab(ctx, camera);
+  view.drawn = null;
+  if (k) {
+    view.drawn = drawFigure(ctx, camera, k, { showAxes: showAxes.checked, markers: subject.markers });
+    view.drawnFrame = k.frame;
+  }
+  drawGizmo(ctx, camera, 40, H - 40, 26);
+
+  ctx.fillStyle = '#c8ccd8';
+  ctx.font = '14px sans-serif';
+  if (!subject) {
+    ctx.fillText(view.connState === 'open' ? 'Waiting for a subject to stream…'
+      : `Connecting to ${connection.url}…`, 16, 26);
+  } else if (!k) {
+    ctx.fillText(`${subject.name}: no kinematics yet`, 16, 26);
+  } else if (nowMs - subject.lastArrivalMs > 1500) {
+    ctx.fillText(`${subject.name}: no frame for ${((nowMs - subject.lastArrivalMs) / 1000).toFixed(0)} s`, 16, 26);
+  } else if (view.drawn && view.drawn.count === 0) {
+    ctx.fillText(`${subject.name}: no joint computable in this frame`, 16, 26);
+  }
+}
+
+const fmtNum = (v, digits = 0) => (v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits));
+
+function updateStatusText(subject, nowMs) {
+  const k = subject?.latest;
+  const sum = subject ? subject.meter.summary(nowMs) : null;
+  const cal = subject?.calibration;
+  const fps = view.fpsTimes.length > 1
+    ? ((view.fpsTimes.length - 1) * 1000) / (view.fpsTimes[view.fpsTimes.length - 1] - view.fpsTimes[0]) : 0;
+  const set = (id, text) => {
+    const el = $(id);
+    if (el.textContent !== text) el.textContent = text;
+  };
+  set('conn', view.connState === 'open' ? 'connected'
+    : `${view.connState}${connection.reconnects ? ` (retry ${connection.reconnects})` : ''}`);
+  $('conn').className = `badge ${view.connState}`;
+  set('state', k?.state ?? '—');
+  set('progression', k?.progression ?? (cal?.progression ?? '—'));
+  set('frame', k?.frame === null || k?.frame === undefined ? '—' : String(k.frame));
+  set('rate', sum ? `${fmtNum(sum.rateHz, 1)} Hz` : '—');
+  set('fps', `${fmtNum(fps, 0)} fps`);
+  set('latency', sum && sum.latencyMeanUs !== null
+    ? `${fmtNum(k?.latencyUs)} µs (mean ${fmtNum(sum.latencyMeanUs)}, max ${fmtNum(sum.latencyMaxUs)})` : '—');
+  set('dropped', `${store.dropped.total}`);
+  set('headoffset', cal && Number.isFinite(cal.head_offset_rad)
+    ? `${cal.head_offset_rad.toFixed(4)} rad${cal.head_offset_applied ? ' (applied)' : ''}` : '—');
+  set('errors', store.errors.length ? store.errors[store.errors.length - 1] : '');
+}
+
+function publishStatus(subject, plotPoints) {
+  const k = subject?.latest ?? null;
+  const sum = subject ? subject.meter.summary(performance.now()) : null;
+  const status = {
+    connected: view.connState === 'open',
+    connection: view.connState,
+    url: connection.url,
+    connects: connection.connects,
+    reconnects: connection.reconnects,
+    messages: store.messages,
+    badMessages: store.badMessages,
+    frames: store.kinematics,
+    subjects: [...store.subjects.keys()],
+    subject: subject?.name ?? null,
+    subjectFrames: subject?.frames ?? 0,
+    lastFrame: k?.frame ?? null,
+    state: k?.state ?? null,
+    progression: k?.progression ?? null,
+    rateHz: sum ? sum.rateHz : 0,
+    latencyUs: k?.latencyUs ?? null,
+    dropped: { ...store.dropped },
+    errors: [...store.errors],
+    displayFrames: view.displayFrames,
+    figure: view.drawn ? {
+      frame: view.drawnFrame,
+      count: view.drawn.count,
+      bbox: view.drawn.bbox,
+      centroid: view.drawn.centroid,
+      screen: view.drawn.screen,
+      lab: view.drawn.lab,
+    } : null,
+    plot: {
+      samples: subject ? subject.ring.length : 0,
+      points: plotPoints,
+      panels: panels.map((p) => p.select.value),
+    },
+  };
+  window.pigstreamStatus = Object.freeze(status);
+}
+
+let lastMs = performance.now();
+function frame(nowMs) {
+  const dtS = Math.min(0.25, (nowMs - lastMs) / 1000);
+  lastMs = nowMs;
+  ++view.displayFrames;
+  view.fpsTimes.push(nowMs);
+  while (view.fpsTimes.length > 2 && nowMs - view.fpsTimes[0] > 1000) view.fpsTimes.shift();
+
+  refreshSubjects();
+  const subject = selectedSubject();
+  if (subject && subjectSelect.value !== subject.name) subjectSelect.value = subject.name;
+  drawScene(subject, nowMs, dtS);
+  const dpr = window.devicePixelRatio || 1;
+  const windowS = Number(windowSelect.value) || 10;
+  const plotPoints = panels.map((p) => p.draw(subject ? subject.ring : null, windowS, dpr));
+  if (nowMs - view.lastStatusText > 200) {
+    view.lastStatusText = nowMs;
+    updateStatusText(subject, nowMs);
+  }
+  publishStatus(subject, plotPoints);
+  requestAnimationFrame(frame);
+}
+
+connection.start();
+requestAnimationFrame(frame);

@@ -1,0 +1,207 @@
+// Scrolling angle plots: each panel draws one angle component for the left (red) and
+// right (green) side from a subject's ring buffer, over the last windowS seconds of the
+// stream's own time. NaN samples (null values) leave gaps; jumps across ±180° are not
+// joined.
+
+import { ANGLE_NAMES } from './store.js';
+import { COLORS } from './figure.js';
+
+// Joint name -> component labels in Nexus's conventions.
+export const COMPONENTS = {
+  Head: ['tilt (x)', 'obliquity (y)', 'rotation (z)'],
+  Thorax: ['tilt (x)', 'obliquity (y)', 'rotation (z)'],
+  Neck: ['flexion (x)', 'lateral flexion (y)', 'rotation (z)'],
+  Spine: ['flexion (x)', 'lateral flexion (y)', 'rotation (z)'],
+  Shoulder: ['flexion (x)', 'abduction (y)', 'rotation (z)'],
+  Elbow: ['flexion (x)', 'y', 'z'],
+  Wrist: ['flexion (x)', 'ulnar dev. (y)', 'rotation (z)'],
+};
+
+export const DEFAULT_PLOTS = ['Elbow.0', 'Shoulder.0', 'Shoulder.1', 'Head.2'];
+
+export function channelOf(side, joint, component) {
+  const a = ANGLE_NAMES.indexOf(`${side}${joint}Angles`);
+  return a < 0 ? -1 : a * 3 + component;
+}
+
+function niceStep(span) {
+  const raw = span / 4;
+  const p = 10 ** Math.floor(Math.log10(raw));
+  for (const m of [1, 2, 5, 10]) if (m * p >= raw) return m * p;
+  return 10 * p;
+}
+
+export class PlotPanel {
+  // container: element to fill; choice: "Joint.component" (e.g. "Elbow.0").
+  constructor(container, choice, onChange = () => {}) {
+    this.root = document.createElement('div');
+    this.root.className = 'plot';
+    const bar = document.createElement('div');
+    bar.className = 'plot-bar';
+    this.select = document.createElement('select');
+    this.select.setAttribute('aria-label', 'angle to plot');
+    for (const [joint, comps] of Object.entries(COMPONENTS)) {
+      const group = document.createElement('optgroup');
+      group.label = `${joint}Angles`;
+      comps.forEach((c, i) => {
+        const o = document.createElement('option');
+        o.value = `${joint}.${i}`;
+        o.textContent = `${joint} ${c}`;
+        group.appendChild(o);
+      });
+      this.select.appendChild(group);
+    }
+    this.select.value = choice;
+    this.select.addEventListener('change', () => onChange());
+    const readout = document.createElement('span');
+    readout.className = 'readout';
+    this.values = ['left', 'right'].map((cls) => {
+      const span = document.createElement('span');
+      span.className = cls;
+      readout.appendChild(span);
+      return span;
+    });
+    bar.append(this.select, readout);
+    this.canvas = document.createElement('canvas');
+    this.root.append(bar, this.canvas);
+    container.appendChild(this.root);
+    this.points = 0;
+  }
+
+  choice() {
+    const [joint, comp] = this.select.value.split('.');
+    return { joint, component: Number(comp) };
+  }
+
+  // Draws the panel from ring (or an empty panel when ring is null); returns the number
+  // of finite samples drawn.
+  draw(ring, windowS, dpr) {
+    const c = this.canvas;
+    const w = Math.max(1, Math.round(c.clientWidth * dpr));
+    const h = Math.max(1, Math.round(c.clientHeight * dpr));
+    if (c.width !== w || c.height !== h) {
+      c.width = w;
+      c.height = h;
+    }
+    const ctx = c.getContext('2d');
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    const W = w / dpr;
+    const H = h / dpr;
+    ctx.clearRect(0, 0, W, H);
+    const left = 44;
+    const right = W - 8;
+    const top = 6;
+    const bottom = H - 18;
+    const { joint, component } = this.choice();
+    const channels = [['L', COLORS.left], ['R', COLORS.right]].map(([side, color]) => ({
+      side, color, ch: channelOf(side, joint, component),
+    }));
+
+    let count = 0;
+    let lo = Infinity;
+    let hi = -Infinity;
+    let tEnd = NaN;
+    let first = 0;
+    if (ring && ring.length) {
+      tEnd = ring.lastTime();
+      // Oldest sample still inside the window (times increase within the ring).
+      let a = 0;
+      let b = ring.length - 1;
+      while (a < b) {
+        const m = (a + b) >> 1;
+        if (ring.t[ring.slot(m)] < tEnd - windowS) a = m + 1;
+        else b = m;
+      }
+      first = a;
+      for (let i = first; i < ring.length; ++i) {
+        const s = ring.slot(i);
+        for (const { ch } of channels) {
+          const v = ring.value(s, ch);
+          if (Number.isFinite(v)) {
+            lo = Math.min(lo, v);
+            hi = Math.max(hi, v);
+          }
+        }
+      }
+    }
+    if (!(hi >= lo)) {
+      lo = -10;
+      hi = 10;
+    }
+    if (hi - lo < 10) {
+      const mid = (hi + lo) / 2;
+      lo = mid - 5;
+      hi = mid + 5;
+    }
+    const step = niceStep(hi - lo);
+    lo = Math.floor(lo / step) * step;
+    hi = Math.ceil(hi / step) * step;
+    const yOf = (v) => bottom - ((v - lo) / (hi - lo)) * (bottom - top);
+    const xOf = (t) => right - ((tEnd - t) / windowS) * (right - left);
+
+    // Grid and labels.
+    ctx.font = '11px sans-serif';
+    ctx.fillStyle = '#9aa0b4';
+    ctx.strokeStyle = 'rgba(160,170,190,0.18)';
+    ctx.lineWidth = 1;
+    ctx.setLineDash([]);
+    ctx.textAlign = 'right';
+    for (let v = lo; v <= hi + step / 2; v += step) {
+      const y = yOf(v);
+      ctx.beginPath();
+      ctx.moveTo(left, y);
+      ctx.lineTo(right, y);
+      ctx.stroke();
+      ctx.fillText(`${Math.round(v * 100) / 100}°`, left - 4, y + 4);
+    }
+    ctx.textAlign = 'center';
+    const tStep = windowS > 20 ? 5 : windowS > 8 ? 2 : 1;
+    for (let s = 0; s <= windowS; s += tStep) {
+      const x = right - (s / windowS) * (right - left);
+      ctx.beginPath();
+      ctx.moveTo(x, top);
+      ctx.lineTo(x, bottom);
+      ctx.stroke();
+      ctx.fillText(s === 0 ? '0 s' : `-${s}`, x, H - 4);
+    }
+    ctx.textAlign = 'left';
+
+    const latest = [];
+    if (ring && ring.length) {
+      for (const { ch, color } of channels) {
+        ctx.strokeStyle = color;
+        ctx.lineWidth = 1.6;
+        ctx.beginPath();
+        let pen = false;
+        let prev = NaN;
+        let last = NaN;
+        for (let i = first; i < ring.length; ++i) {
+          const s = ring.slot(i);
+          const v = ring.value(s, ch);
+          if (!Number.isFinite(v)) {
+            pen = false;
+            last = NaN;
+            continue;
+          }
+          const x = xOf(ring.t[s]);
+          const y = yOf(v);
+          if (pen && Math.abs(v - prev) < 180) ctx.lineTo(x, y);
+          else ctx.moveTo(x, y);
+          pen = true;
+          prev = v;
+          last = v;
+          ++count;
+        }
+        ctx.stroke();
+        latest.push(last);
+      }
+    }
+    const fmt = (v) => (Number.isFinite(v) ? `${v.toFixed(1)}°` : '—');
+    ['L', 'R'].forEach((side, i) => {
+      const text = `${side} ${fmt(latest[i])}`;
+      if (this.values[i].textContent !== text) this.values[i].textContent = text;
+    });
+    this.points = count;
+    return count;
+  }
+}
