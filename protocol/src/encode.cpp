@@ -1,0 +1,272 @@
+// Encoders of the outgoing messages (docs/messages.md). They append to the caller's string
+// and allocate nothing else; numbers use the shortest round-trip form (std::to_chars).
+#include "json_text.hpp"
+#include "pigstream/protocol/messages.hpp"
+
+#include <charconv>
+#include <cmath>
+
+namespace pigstream::protocol {
+
+void append_double(double v, std::string& out) {
+  if (!std::isfinite(v)) {
+    out.append("null");
+    return;
+  }
+  char buf[32];
+  auto res = std::to_chars(buf, buf + sizeof buf, v);
+  out.append(buf, res.ptr);
+}
+
+namespace detail {
+
+void append_int(std::int64_t v, std::string& out) {
+  char buf[24];
+  auto res = std::to_chars(buf, buf + sizeof buf, v);
+  out.append(buf, res.ptr);
+}
+
+void append_uint(std::uint64_t v, std::string& out) {
+  char buf[24];
+  auto res = std::to_chars(buf, buf + sizeof buf, v);
+  out.append(buf, res.ptr);
+}
+
+void append_string(std::string_view s, std::string& out) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  out.push_back('"');
+  for (char ch : s) {
+    const auto c = static_cast<unsigned char>(ch);
+    switch (c) {
+      case '"': out.append("\\\""); break;
+      case '\\': out.append("\\\\"); break;
+      case '\n': out.append("\\n"); break;
+      case '\r': out.append("\\r"); break;
+      case '\t': out.append("\\t"); break;
+      default:
+        if (c < 0x20) {
+          out.append("\\u00");
+          out.push_back(kHex[c >> 4]);
+          out.push_back(kHex[c & 15]);
+        } else {
+          out.push_back(ch);
+        }
+    }
+  }
+  out.push_back('"');
+}
+
+void append_vec3(const core::Vec3& v, std::string& out) {
+  out.push_back('[');
+  append_double(v.x(), out);
+  out.push_back(',');
+  append_double(v.y(), out);
+  out.push_back(',');
+  append_double(v.z(), out);
+  out.push_back(']');
+}
+
+void append_head(std::string_view type, std::string_view subject, std::string& out) {
+  out.append("{\"v\":1,\"type\":\"");
+  out.append(type);
+  out.append("\",\"subject\":");
+  append_string(subject, out);
+}
+
+void append_optional_axis(std::optional<core::Axis> a, std::string& out) {
+  if (a) {
+    out.push_back('"');
+    out.append(core::name(*a));
+    out.push_back('"');
+  } else {
+    out.append("null");
+  }
+}
+
+void append_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out) {
+  switch (p.mode) {
+    case core::HeadOffsetPolicy::Mode::Off: out.append("\"off\""); break;
+    case core::HeadOffsetPolicy::Mode::Auto: out.append("\"auto\""); break;
+    case core::HeadOffsetPolicy::Mode::Given: append_double(p.given_rad, out); break;
+  }
+}
+
+void append_measurements(const core::Measurements& m, std::string& out) {
+  out.push_back('{');
+  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
+    if (i) out.push_back(',');
+    out.push_back('"');
+    out.append(core::name(static_cast<core::Measure>(i)));
+    out.append("\":");
+    append_double(m.mm[i], out);
+  }
+  out.push_back('}');
+}
+
+}  // namespace detail
+
+using namespace detail;
+
+namespace {
+
+// Whether a part of a kinematics frame is written at all.
+template <std::size_t N>
+bool part_wanted(bool enabled, bool named_only, const std::bitset<N>& only) {
+  return enabled && (!named_only || only.any());
+}
+
+template <class E, std::size_t N, class Fn>
+void append_part(std::string_view key, const std::bitset<N>& valid, bool named_only,
+                 const std::bitset<N>& only, std::string& out, Fn&& value) {
+  out.append(",\"");
+  out.append(key);
+  out.append("\":{");
+  bool first = true;
+  for (std::size_t i = 0; i < N; ++i) {
+    if (named_only && !only.test(i)) continue;
+    if (!first) out.push_back(',');
+    first = false;
+    out.push_back('"');
+    out.append(core::name(static_cast<E>(i)));
+    out.append("\":");
+    if (valid.test(i)) {
+      value(i);
+    } else {
+      out.append("null");
+    }
+  }
+  out.push_back('}');
+}
+
+void append_calibration_tail(const core::SubjectConfig& cfg, std::optional<core::Axis> progression,
+                             std::string& out) {
+  out.append(",\"progression\":");
+  append_optional_axis(progression, out);
+  out.append(",\"marker_diameter_mm\":");
+  append_double(cfg.measurements.marker_diameter(), out);
+  out.append(",\"measurements\":");
+  append_measurements(cfg.measurements, out);
+  out.append(",\"head_offset_policy\":");
+  append_head_offset_policy(cfg.head_offset, out);
+  out.append(",\"progression_policy\":\"");
+  out.append(core::name(cfg.progression));
+  out.push_back('"');
+}
+
+}  // namespace
+
+void encode_kinematics(std::string_view subject, const core::Kinematics& k,
+                       std::optional<std::int64_t> latency_us, const PartsFilter& parts,
+                       std::string& out) {
+  append_head("kinematics", subject, out);
+  out.append(",\"frame\":");
+  append_int(k.frame, out);
+  out.append(",\"time\":");
+  if (k.time) {
+    append_double(*k.time, out);
+  } else {
+    out.append("null");
+  }
+  out.append(",\"state\":\"");
+  out.append(core::name(k.state));
+  out.append("\",\"progression\":");
+  append_optional_axis(k.progression, out);
+  if (latency_us) {
+    out.append(",\"latency_us\":");
+    append_int(*latency_us, out);
+  }
+  if (part_wanted(parts.joints, parts.named_only, parts.joint_only)) {
+    append_part<core::Joint>("joints", k.joint_valid, parts.named_only, parts.joint_only, out,
+                             [&](std::size_t i) { append_vec3(k.joints[i], out); });
+  }
+  if (part_wanted(parts.segments, parts.named_only, parts.segment_only)) {
+    append_part<core::Segment>(
+        "segments", k.segment_valid, parts.named_only, parts.segment_only, out,
+        [&](std::size_t i) {
+          const core::SegmentPose& pose = k.segments[i];
+          out.append("{\"origin\":");
+          append_vec3(pose.origin, out);
+          out.append(",\"axes\":[");
+          append_vec3(pose.R_lab_segment.col(0), out);
+          out.push_back(',');
+          append_vec3(pose.R_lab_segment.col(1), out);
+          out.push_back(',');
+          append_vec3(pose.R_lab_segment.col(2), out);
+          out.append("]}");
+        });
+  }
+  if (part_wanted(parts.angles, parts.named_only, parts.angle_only)) {
+    append_part<core::Angle>("angles", k.angle_valid, parts.named_only, parts.angle_only, out,
+                             [&](std::size_t i) { append_vec3(k.angles_deg[i], out); });
+  }
+  out.push_back('}');
+}
+
+void encode_calibration(std::string_view subject, const core::Calibration& c,
+                        std::optional<core::Axis> progression, std::string& out) {
+  append_head("calibration", subject, out);
+  out.append(",\"locked\":true,\"head_offset_rad\":");
+  append_double(c.head_offset_rad, out);
+  out.append(",\"head_offset_applied\":");
+  out.append(c.head_offset_applied ? "true" : "false");
+  append_calibration_tail(c.config, progression, out);
+  out.append(",\"facing\":");
+  append_optional_axis(c.facing, out);
+  out.append(",\"frames_used\":");
+  append_int(c.frames_used, out);
+  out.push_back('}');
+}
+
+void encode_no_calibration(std::string_view subject, const core::SubjectConfig& cfg,
+                           std::optional<core::Axis> progression, std::string& out) {
+  append_head("calibration", subject, out);
+  // A given head offset is known (and applied) without a lock; off/auto need one.
+  if (cfg.head_offset.mode == core::HeadOffsetPolicy::Mode::Given) {
+    out.append(",\"locked\":false,\"head_offset_rad\":");
+    append_double(cfg.head_offset.given_rad, out);
+    out.append(",\"head_offset_applied\":true");
+  } else {
+    out.append(",\"locked\":false,\"head_offset_rad\":null,\"head_offset_applied\":false");
+  }
+  append_calibration_tail(cfg, progression, out);
+  out.push_back('}');
+}
+
+void encode_error(std::string_view message, std::string& out) {
+  out.append("{\"v\":1,\"type\":\"error\",\"error\":");
+  append_string(message, out);
+  out.push_back('}');
+}
+
+void encode_dropped(std::uint64_t count, std::uint64_t total, std::string& out) {
+  out.append("{\"v\":1,\"type\":\"dropped\",\"count\":");
+  append_uint(count, out);
+  out.append(",\"total\":");
+  append_uint(total, out);
+  out.push_back('}');
+}
+
+void encode_markers(std::string_view subject, const core::MarkerFrame& frame, std::string& out) {
+  append_head("markers", subject, out);
+  out.append(",\"frame\":");
+  append_int(frame.frame, out);
+  if (frame.time) {
+    out.append(",\"time\":");
+    append_double(*frame.time, out);
+  }
+  out.append(",\"markers\":{");
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+    if (i) out.push_back(',');
+    out.push_back('"');
+    out.append(core::name(static_cast<core::Marker>(i)));
+    out.append("\":");
+    if (frame.present.test(i) && frame.p_lab[i].allFinite()) {
+      append_vec3(frame.p_lab[i], out);
+    } else {
+      out.append("null");
+    }
+  }
+  out.append("}}");
+}
+
+}  // namespace pigstream::protocol
