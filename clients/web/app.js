@@ -235,6 +235,7 @@ function publishStatus(subject, plotPoints) {
     dropped: { ...store.dropped },
     errors: [...store.errors],
     displayFrames: view.displayFrames,
+    camera: { yaw: camera.yaw, pitch: camera.pitch, distance: camera.distance, target: camera.target },
     figure: view.drawn ? {
       frame: view.drawnFrame,
       count: view.drawn.count,
