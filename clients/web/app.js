@@ -9,6 +9,7 @@ import { Store } from './store.js';
 import { Connection, defaultUrl } from './connection.js';
 import { Camera, drawLab, drawFigure, drawGizmo, labCentroid, frontYaw } from './figure.js';
 import { PlotPanel, DEFAULT_PLOTS, COMPONENTS } from './plots.js';
+import { ApiPoller, httpBase } from './api.js';
 
 const params = new URLSearchParams(window.location.search);
 const $ = (id) => document.getElementById(id);
@@ -20,7 +21,7 @@ const view = {
   userChose: params.has('subject'),
   cameraFor: null, // subject the camera was last aimed at
   userMoved: false,
-  subjectsShown: 0,
+  subjectsShown: '',
   displayFrames: 0,
   fpsTimes: [],
   lastStatusText: 0,
@@ -46,6 +47,8 @@ const connection = new Connection(params.get('ws') || defaultUrl(), {
     : null,
 });
 
+const api = new ApiPoller(httpBase(connection.url));
+
 // -- controls --------------------------------------------------------------------------
 const subjectSelect = $('subject');
 subjectSelect.addEventListener('change', () => {
@@ -53,22 +56,23 @@ subjectSelect.addEventListener('change', () => {
   view.userChose = true;
 });
 
+function subjectNames() {
+  const names = new Set([...store.subjects.keys(), ...api.subjects.keys()]);
+  if (view.selected) names.add(view.selected);
+  return [...names].sort();
+}
+
 function refreshSubjects() {
-  if (store.subjects.size === view.subjectsShown) return;
-  view.subjectsShown = store.subjects.size;
-  const names = [...store.subjects.keys()].sort();
+  const names = subjectNames();
+  const key = names.map((n) => `${n}:${store.subjects.has(n)}`).join(',');
+  if (key === view.subjectsShown) return;
+  view.subjectsShown = key;
   subjectSelect.replaceChildren(...names.map((n) => {
     const o = document.createElement('option');
     o.value = n;
-    o.textContent = n;
+    o.textContent = store.subjects.has(n) ? n : `${n} (not streaming)`;
     return o;
   }));
-  if (view.selected && !store.subjects.has(view.selected)) {
-    const o = document.createElement('option');
-    o.value = view.selected;
-    o.textContent = `${view.selected} (no data)`;
-    subjectSelect.appendChild(o);
-  }
   if (view.selected) subjectSelect.value = view.selected;
 }
 
@@ -172,11 +176,12 @@ function drawScene(subject, nowMs, dtS) {
 
   ctx.fillStyle = '#c8ccd8';
   ctx.font = '14px sans-serif';
-  if (!subject) {
-    ctx.fillText(view.connState === 'open' ? 'Waiting for a subject to stream…'
-      : `Connecting to ${connection.url}…`, 16, 26);
+  if (view.connState !== 'open' && !k) {
+    ctx.fillText(`Connecting to ${connection.url}…`, 16, 26);
+  } else if (!subject && !view.selected) {
+    ctx.fillText('Waiting for a subject to stream…', 16, 26);
   } else if (!k) {
-    ctx.fillText(`${subject.name}: no kinematics yet`, 16, 26);
+    ctx.fillText(`${view.selected}: no kinematics yet`, 16, 26);
   } else if (nowMs - subject.lastArrivalMs > 1500) {
     ctx.fillText(`${subject.name}: no frame for ${((nowMs - subject.lastArrivalMs) / 1000).toFixed(0)} s`, 16, 26);
   } else if (view.drawn && view.drawn.count === 0) {
@@ -207,6 +212,8 @@ function updateStatusText(subject, nowMs) {
   set('latency', sum && sum.latencyMeanUs !== null
     ? `${fmtNum(k?.latencyUs)} µs (mean ${fmtNum(sum.latencyMeanUs)}, max ${fmtNum(sum.latencyMaxUs)})` : '—');
   set('dropped', `${store.dropped.total}`);
+  const c = view.selected ? api.counters.get(view.selected) : null;
+  set('serverdrops', c ? `late ${c.late ?? '—'} · lost ${c.lost ?? '—'} · invalid ${c.invalid ?? '—'}` : '—');
   set('headoffset', cal && Number.isFinite(cal.head_offset_rad)
     ? `${cal.head_offset_rad.toFixed(4)} rad${cal.head_offset_applied ? ' (applied)' : ''}` : '—');
   set('errors', store.errors.length ? store.errors[store.errors.length - 1] : '');
@@ -233,6 +240,9 @@ function publishStatus(subject, plotPoints) {
     rateHz: sum ? sum.rateHz : 0,
     latencyUs: k?.latencyUs ?? null,
     dropped: { ...store.dropped },
+    server: view.selected ? api.counters.get(view.selected) ?? null : null,
+    apiPolls: api.polls,
+    apiFailures: api.failures,
     errors: [...store.errors],
     displayFrames: view.displayFrames,
     camera: { yaw: camera.yaw, pitch: camera.pitch, distance: camera.distance, target: camera.target },
@@ -277,4 +287,5 @@ function frame(nowMs) {
 }
 
 connection.start();
+api.start(() => view.selected);
 requestAnimationFrame(frame);
