@@ -21,6 +21,11 @@ struct FixedValues {
   double wrist_offset[2] = {0, 0};     // (WristWidth + md) / 2
   double hand_offset[2] = {0, 0};      // (HandThickness + md) / 2
   bool side_ok[2] = {false, false};    // every measurement of that side present
+  // Per offset: its measurement is present (an output needing an absent one is null).
+  bool shoulder_ok[2] = {false, false};
+  bool elbow_ok[2] = {false, false};
+  bool wrist_ok[2] = {false, false};
+  bool hand_ok[2] = {false, false};
 };
 FixedValues fixed_values(const Measurements& m);
 
@@ -29,6 +34,7 @@ struct ModelParams {
   std::optional<double> head_offset_rad;  // applied about the head's own Y axis when set
   bool head_needs_offset = false;         // true: head outputs null when no offset is set
   std::optional<Axis> progression;        // for Head and Thorax angles
+  State state = State::Uncalibrated;      // copied into the output
 };
 
 // Computes every output it can from one frame into `out` (joints, segments, angles,
@@ -39,6 +45,14 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed,
 // Y rotation (radians) of the head in the YXZ decomposition used for the head offset;
 // nullopt when a head marker is missing.
 std::optional<double> head_offset_angle(const MarkerFrame& in);
+
+// Facing direction of the thorax, back to front: mid(CLAV, STRN) - T10 (not normalised);
+// nullopt when one of them is missing or not finite.
+std::optional<Vec3> thorax_facing(const MarkerFrame& in);
+
+// The lab axis (+X -X +Y -Y) nearest to the horizontal part of `v`; nullopt when the
+// horizontal part is zero or not finite. Ties go to X.
+std::optional<Axis> snap_to_axis(const Vec3& v);
 
 // Rotation from a progression axis to the lab (the lab frame turned about Z).
 Mat3 R_lab_progression(Axis a);

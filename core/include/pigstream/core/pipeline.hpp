@@ -39,6 +39,11 @@ class Pipeline {
  public:
   // Calibration frames kept at most (beyond it, further static frames are ignored).
   static constexpr std::size_t kMaxCalibrationFrames = 120000;
+  // Lock refuses fewer static frames than this (unless forced).
+  static constexpr std::size_t kMinCalibrationFrames = 10;
+  // Lock refuses when a required marker's RMS distance from its mean position over the
+  // static frames exceeds this (mm): the subject moved (unless forced). docs/model.md.
+  static constexpr double kMaxCalibrationMotionMm = 20.0;
 
   explicit Pipeline(SubjectConfig config = {});
   ~Pipeline();
@@ -64,6 +69,10 @@ class Pipeline {
   const std::optional<Calibration>& calibration() const;
   // The progression currently used for Head/Thorax angles (nullopt: none yet).
   std::optional<Axis> progression() const;
+  // Offline use: the progression decided from a whole trial (progression_from_trial).
+  // While set, policy auto uses it for every frame instead of the live rule; other
+  // policies ignore it. Kept until changed or reset().
+  void set_offline_progression(std::optional<Axis> axis);
 
   // Runs one frame. `out` is overwritten when the frame is processed.
   FrameOutcome process(const MarkerFrame& in, Kinematics& out);
@@ -74,6 +83,14 @@ class Pipeline {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// C7 travel (horizontal, mm) beyond which the subject is progressing along the axis of
+// travel (offline over the whole trial; live from the first valid C7 of a sequence).
+inline constexpr double kProgressionTravelMm = 800.0;
+
+// The axis of travel from C7's first to its last position when it moved more than
+// kProgressionTravelMm horizontally; nullopt otherwise.
+std::optional<Axis> travel_axis(const Vec3& p_lab_C7_first, const Vec3& p_lab_C7_last);
 
 // Offline progression, as Nexus decides it from a whole trial: C7's first and last valid
 // positions; if it moved more than 800 mm, the lab axis of larger displacement with its

@@ -1,0 +1,259 @@
+// pigstream-process: the pipeline offline (interfaces.md). Calibrates on a static C3D,
+// then writes one kinematics line per frame of a trial C3D, after a first calibration
+// line. Offline, the progression policy "auto" is decided from the whole trial.
+#include "pigstream/core/pipeline.hpp"
+#include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/messages.hpp"
+#include "pigstream/protocol/vsk.hpp"
+
+#include <boost/program_options.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <bitset>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace po = boost::program_options;
+using namespace pigstream;
+
+namespace {
+
+constexpr const char* kProgram = "pigstream-process";
+
+int fail(const std::string& message, int code) {
+  spdlog::error("{}", message);
+  return code;
+}
+
+core::Result<std::vector<std::uint8_t>> read_bytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return core::Status::Error("cannot open " + path.string());
+  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) return core::Status::Error("cannot read " + path.string());
+  return bytes;
+}
+
+core::Result<protocol::C3dFile> read_c3d(const std::filesystem::path& path) {
+  auto bytes = read_bytes(path);
+  if (!bytes) return bytes.status();
+  auto file = protocol::parse_c3d(*bytes);
+  if (!file) return core::Status::Error(path.string() + ": " + file.status().message());
+  return file;
+}
+
+std::optional<double> parse_number(std::string_view s) {
+  double v = 0;
+  auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (ec != std::errc() || ptr != s.data() + s.size() || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
+// "--measure NAME=VALUE": a measurement name (either spelling) or, on the command line
+// only, a name without its side ("ShoulderOffset") for both sides.
+core::Status apply_measure(std::string_view arg, core::Measurements& m,
+                           std::bitset<core::kMeasureCount>& given) {
+  const auto eq = arg.find('=');
+  if (eq == std::string_view::npos) {
+    return core::Status::Error("--measure " + std::string(arg) + ": expected NAME=VALUE");
+  }
+  const std::string_view key = arg.substr(0, eq);
+  const auto value = parse_number(arg.substr(eq + 1));
+  if (!value || *value < 0) {
+    return core::Status::Error("--measure " + std::string(arg) + ": not a non-negative number");
+  }
+  std::vector<core::Measure> which;
+  if (auto one = core::measure_from_name(key)) {
+    which.push_back(*one);
+  } else {
+    const auto left = core::measure_from_name("L" + std::string(key));
+    const auto right = core::measure_from_name("R" + std::string(key));
+    if (!left || !right) {
+      return core::Status::Error("--measure: unknown measurement '" + std::string(key) + "'");
+    }
+    which = {*left, *right};
+  }
+  for (core::Measure w : which) {
+    m.set(w, *value);
+    given.set(static_cast<std::size_t>(w));
+  }
+  return core::Status::Ok();
+}
+
+struct Options {
+  std::string static_path, trial_path, vsk_path, out_path;
+  std::optional<double> marker_diameter;
+  std::vector<std::string> measures;
+  core::HeadOffsetPolicy head_offset;
+  core::ProgressionPolicy progression = core::ProgressionPolicy::Auto;
+  bool force_lock = false;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto logger = spdlog::stderr_color_mt(kProgram);
+  logger->set_pattern("[%H:%M:%S.%e] [%n] [%l] %v");
+  spdlog::set_default_logger(logger);
+
+  Options opt;
+  std::string head_offset_text = "off", progression_text = "auto";
+  double marker_diameter = 0;
+  po::options_description desc(
+      "pigstream-process --static STATIC.c3d --trial TRIAL.c3d [options]\n"
+      "Runs the Plug-in Gait upper-body pipeline offline: calibrates on the static trial,\n"
+      "then writes JSON Lines: a calibration line, then one kinematics line per trial frame.\n"
+      "Measurements come from the first of: --measure, --vsk, the static's PROCESSING group,\n"
+      "the trial's PROCESSING group.\nOptions");
+  desc.add_options()("help,h", "this help")
+      ("static", po::value(&opt.static_path)->value_name("STATIC.c3d"), "static (calibration) trial")
+      ("trial", po::value(&opt.trial_path)->value_name("TRIAL.c3d"), "trial to process")
+      ("vsk", po::value(&opt.vsk_path)->value_name("SUBJECT.vsk"), "subject measurements (Vicon VSK)")
+      ("marker-diameter", po::value(&marker_diameter)->value_name("MM"), "marker diameter (default 14)")
+      ("measure", po::value(&opt.measures)->value_name("NAME=VALUE"),
+       "a measurement in mm, e.g. LShoulderOffset=50 or ShoulderOffset=50 (both sides); repeatable")
+      ("head-offset", po::value(&head_offset_text)->value_name("off|auto|RADIANS"),
+       "head offset policy (default off: computed and reported, not applied)")
+      ("progression", po::value(&progression_text)->value_name("POLICY"),
+       "auto (default: from the whole trial, as Nexus), facing, travel, +X, -X, +Y, -Y")
+      ("force-lock", po::bool_switch(&opt.force_lock), "lock the calibration even if it looks untrustworthy")
+      ("out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)");
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return fail(std::string("bad arguments: ") + e.what() + " (see --help)", 2);
+  }
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return 0;
+  }
+  if (opt.static_path.empty() || opt.trial_path.empty()) {
+    return fail("--static and --trial are required (see --help)", 2);
+  }
+  const auto head_policy = core::head_offset_policy_from_text(head_offset_text);
+  if (!head_policy) return fail("--head-offset: expected off, auto or a number of radians", 2);
+  opt.head_offset = *head_policy;
+  const auto prog_policy = core::progression_policy_from_name(progression_text);
+  if (!prog_policy) return fail("--progression: expected auto, facing, travel, +X, -X, +Y or -Y", 2);
+  opt.progression = *prog_policy;
+  if (vm.count("marker-diameter")) {
+    if (!(marker_diameter > 0) || !std::isfinite(marker_diameter)) {
+      return fail("--marker-diameter: expected a positive number of mm", 2);
+    }
+    opt.marker_diameter = marker_diameter;
+  }
+
+  // Measurements, by precedence.
+  core::Measurements measures;
+  std::bitset<core::kMeasureCount> given;
+  for (const auto& m : opt.measures) {
+    if (auto st = apply_measure(m, measures, given); !st) return fail(st.message(), 2);
+  }
+  if (opt.marker_diameter) {
+    measures.set(core::Measure::MarkerDiameter, *opt.marker_diameter);
+    given.set(static_cast<std::size_t>(core::Measure::MarkerDiameter));
+  }
+  auto static_file = read_c3d(opt.static_path);
+  if (!static_file) return fail(static_file.status().message(), 1);
+  auto trial_file = read_c3d(opt.trial_path);
+  if (!trial_file) return fail(trial_file.status().message(), 1);
+  std::vector<std::pair<std::string, core::Measurements>> sources;
+  if (!opt.vsk_path.empty()) {
+    auto bytes = read_bytes(opt.vsk_path);
+    if (!bytes) return fail(bytes.status().message(), 1);
+    auto vsk = protocol::parse_vsk(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+    if (!vsk) return fail(opt.vsk_path + ": " + vsk.status().message(), 1);
+    sources.emplace_back("--vsk", vsk->measurements);
+  }
+  sources.emplace_back("the static trial's PROCESSING", protocol::measurements_from_processing(*static_file));
+  sources.emplace_back("the trial's PROCESSING", protocol::measurements_from_processing(*trial_file));
+  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
+    const auto m = static_cast<core::Measure>(i);
+    if (given.test(i)) continue;
+    for (const auto& [where, source] : sources) {
+      if (source.has(m)) {
+        measures.set(m, source.get(m));
+        spdlog::debug("{} = {} from {}", core::name(m), source.get(m), where);
+        break;
+      }
+    }
+  }
+  if (auto missing = measures.first_missing()) {
+    return fail("required measurement " + std::string(core::name(*missing)) +
+                    " not found (give --measure, --vsk, or a C3D with a PROCESSING group)",
+                1);
+  }
+
+  const auto static_frames = protocol::marker_frames(*static_file);
+  const auto trial_frames = protocol::marker_frames(*trial_file);
+  if (static_frames.empty()) return fail(opt.static_path + ": no frames", 1);
+  if (trial_frames.empty()) return fail(opt.trial_path + ": no frames", 1);
+  std::string subject;
+  if (!trial_file->subjects.empty()) subject = trial_file->subjects.front();
+  if (subject.empty() || !protocol::valid_subject_name(subject)) {
+    subject = std::filesystem::path(opt.trial_path).stem().string();
+  }
+  if (!protocol::valid_subject_name(subject)) subject = "subject";
+
+  core::SubjectConfig config;
+  config.measurements = measures;
+  config.head_offset = opt.head_offset;
+  config.progression = opt.progression;
+  core::Pipeline pipeline(config);
+  core::Kinematics k;
+  pipeline.start_calibration();
+  for (const auto& f : static_frames) pipeline.process(f, k);
+  auto calibration = pipeline.lock(opt.force_lock);
+  if (!calibration) {
+    return fail(opt.static_path + ": " + calibration.status().message() + " (--force-lock to lock anyway)", 1);
+  }
+  if (opt.progression == core::ProgressionPolicy::Auto) {
+    const auto axis = core::progression_from_trial(trial_frames);
+    if (axis) {
+      pipeline.set_offline_progression(*axis);
+    } else {
+      spdlog::warn("{}: no progression from the trial (no C7 travel, no T10/CLAV/STRN); using the "
+                   "static's facing",
+                   opt.trial_path);
+    }
+  }
+  spdlog::info("{}: calibrated on {} frames, head offset {:.6f} rad ({}), progression {}", subject,
+               calibration->frames_used, pipeline.calibration()->head_offset_rad,
+               pipeline.calibration()->head_offset_applied ? "applied" : "not applied",
+               pipeline.progression() ? core::name(*pipeline.progression()) : "none");
+
+  std::ofstream file_out;
+  if (!opt.out_path.empty()) {
+    file_out.open(opt.out_path, std::ios::binary | std::ios::trunc);
+    if (!file_out) return fail("cannot write " + opt.out_path, 1);
+  }
+  std::ostream& out = opt.out_path.empty() ? std::cout : file_out;
+  std::string line;
+  protocol::encode_calibration(subject, *pipeline.calibration(), pipeline.progression(), line);
+  line.push_back('\n');
+  out << line;
+  std::size_t written = 0;
+  for (const auto& f : trial_frames) {
+    if (!pipeline.process(f, k).processed) continue;
+    line.clear();
+    protocol::encode_kinematics(subject, k, std::nullopt, protocol::PartsFilter{}, line);
+    line.push_back('\n');
+    out << line;
+    ++written;
+  }
+  out.flush();
+  if (!out) return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path), 1);
+  const auto& c = pipeline.counters();
+  spdlog::info("{}: {} kinematics frames written ({} late, {} lost)", subject, written, c.late, c.lost);
+  return 0;
+}

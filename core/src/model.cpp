@@ -1,0 +1,393 @@
+// The Plug-in Gait upper-body model (pig-upper-body.md, docs/model.md): joint centres,
+// segments and angles of one frame. Every output is computed only from the markers it
+// needs, so an occluded marker nulls exactly its dependents.
+#include "pigstream/core/model.hpp"
+
+#include "pigstream/core/rotation.hpp"
+
+#include <cmath>
+
+namespace pigstream::core {
+namespace {
+
+constexpr int kL = 0;
+constexpr int kR = 1;
+constexpr int X = 0, Y = 1, Z = 2;
+
+// Below this length (mm) a direction is degenerate.
+constexpr double kMinLength = 1e-9;
+
+inline bool finite(const Vec3& v) { return std::isfinite(v.x() + v.y() + v.z()); }
+
+inline bool normalized(const Vec3& v, Vec3& unit) {
+  const double n = v.norm();
+  if (!(n > kMinLength) || !std::isfinite(n)) return false;
+  unit = v / n;
+  return true;
+}
+
+// A right-handed frame whose axis `ia` is along `primary`, axis `ib` along the part of
+// `secondary` orthogonal to it, and the third by the right-hand rule. Columns of R_lab
+// are the axes. False when degenerate (zero or parallel directions).
+inline bool frame_from(int ia, const Vec3& primary, int ib, const Vec3& secondary, Mat3& R_lab) {
+  Vec3 ea, eb;
+  if (!normalized(primary, ea)) return false;
+  const Vec3 perp = secondary - secondary.dot(ea) * ea;
+  if (!(perp.norm() > kMinLength * std::max(1.0, secondary.norm()))) return false;
+  if (!normalized(perp, eb)) return false;
+  const int ic = 3 - ia - ib;
+  const bool cyclic = ib == (ia + 1) % 3;
+  R_lab.col(ia) = ea;
+  R_lab.col(ib) = eb;
+  R_lab.col(ic) = cyclic ? ea.cross(eb) : eb.cross(ea);
+  return true;
+}
+
+inline double offset_mm(const Measurements& m, Measure which, double md) {
+  return (m.get(which) + md) / 2.0;
+}
+
+// Which markers are usable this frame: present and finite.
+struct Usable {
+  std::bitset<kMarkerCount> bits;
+  bool operator()(Marker m) const { return bits.test(static_cast<std::size_t>(m)); }
+  template <class... M>
+  bool all(M... m) const {
+    return ((*this)(m) && ...);
+  }
+};
+
+inline Usable usable_markers(const MarkerFrame& in) {
+  Usable u;
+  for (std::size_t i = 0; i < kMarkerCount; ++i) {
+    u.bits[i] = in.present.test(i) && finite(in.p_lab[i]);
+  }
+  return u;
+}
+
+inline Vec3 mid(const Vec3& a, const Vec3& b) { return (a + b) * 0.5; }
+
+// Head frame without offset: origin Front, X = Front - Back, Y ~ Left - Right.
+inline bool head_frame(const MarkerFrame& in, SegmentPose& head) {
+  const Vec3& lf = in.at(Marker::LFHD);
+  const Vec3& rf = in.at(Marker::RFHD);
+  const Vec3& lb = in.at(Marker::LBHD);
+  const Vec3& rb = in.at(Marker::RBHD);
+  const Vec3 front = mid(lf, rf);
+  const Vec3 back = mid(lb, rb);
+  head.origin = front;
+  return frame_from(X, front - back, Y, mid(lf, lb) - mid(rf, rb), head.R_lab_segment);
+}
+
+struct Arm {
+  Marker sho, elb, wra, wrb, fin;
+  Joint sjc, ejc, wjc;
+  Segment clavicle, humerus, radius, hand;
+  double elbow_sign;  // chord side for the EJC
+  double wrist_sign;  // side of the WJC offset
+  double wand_sign;   // clavicle Y = wand_sign * wand direction
+  double hand_sign;   // hand Y = hand_sign * (WRI - WRA)
+};
+constexpr Arm kArms[2] = {
+    {Marker::LSHO, Marker::LELB, Marker::LWRA, Marker::LWRB, Marker::LFIN, Joint::LSJC,
+     Joint::LEJC, Joint::LWJC, Segment::LClavicle, Segment::LHumerus, Segment::LRadius,
+     Segment::LHand, +1.0, +1.0, +1.0, +1.0},
+    {Marker::RSHO, Marker::RELB, Marker::RWRA, Marker::RWRB, Marker::RFIN, Joint::RSJC,
+     Joint::REJC, Joint::RWJC, Segment::RClavicle, Segment::RHumerus, Segment::RRadius,
+     Segment::RHand, -1.0, -1.0, -1.0, -1.0},
+};
+
+inline std::size_t idx(Joint j) { return static_cast<std::size_t>(j); }
+inline std::size_t idx(Segment s) { return static_cast<std::size_t>(s); }
+inline std::size_t idx(Angle a) { return static_cast<std::size_t>(a); }
+
+inline void set_joint(Kinematics& out, Joint j, const Vec3& p) {
+  if (!finite(p)) return;
+  out.joints[idx(j)] = p;
+  out.joint_valid.set(idx(j));
+}
+
+inline bool finite_pose(const SegmentPose& s) {
+  return finite(s.origin) && std::isfinite(s.R_lab_segment.sum());
+}
+
+inline void set_segment(Kinematics& out, Segment s, const SegmentPose& pose) {
+  if (!finite_pose(pose)) return;
+  out.segments[idx(s)] = pose;
+  out.segment_valid.set(idx(s));
+}
+
+inline void set_angle(Kinematics& out, Angle a, double x, double y, double z) {
+  const Vec3 deg(wrap_deg(x * kDegPerRad), wrap_deg(y * kDegPerRad), wrap_deg(z * kDegPerRad));
+  if (!finite(deg)) return;
+  out.angles_deg[idx(a)] = deg;
+  out.angle_valid.set(idx(a));
+}
+
+// Left/right pair of Nexus angle outputs from one Cardan decomposition (radians), per
+// the conventions table of pig-upper-body.md. `left`/`right` map (alpha, beta, gamma).
+inline void set_pair_yxz_global(Kinematics& out, Angle left, Angle right, const Vec3& c,
+                                double alpha_sign) {
+  // Thorax (alpha_sign +1) and Head (alpha_sign -1): L (sa, b, -g), R (sa, -b, g).
+  set_angle(out, left, alpha_sign * c.x(), c.y(), -c.z());
+  set_angle(out, right, alpha_sign * c.x(), -c.y(), c.z());
+}
+
+inline void set_pair_zxy(Kinematics& out, Angle left, Angle right, const Vec3& c) {
+  // Neck and Spine: L (g, -b, a), R (g, b, -a).
+  set_angle(out, left, c.z(), -c.y(), c.x());
+  set_angle(out, right, c.z(), c.y(), -c.x());
+}
+
+}  // namespace
+
+std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
+  const Vec3 v = P - M;
+  const double length = v.norm();
+  if (!(length > kMinLength) || !std::isfinite(length) || !std::isfinite(d)) return std::nullopt;
+  if (std::abs(d) > length) return std::nullopt;
+  const Vec3 u = v / length;
+  Vec3 n;
+  if (!normalized((R - M).cross(v), n)) return std::nullopt;
+  const Vec3 w = n.cross(u);
+  const double cos_theta = d / length;
+  const double sin_theta = std::sqrt(std::max(0.0, 1.0 - cos_theta * cos_theta));
+  const Vec3 J = M + d * (cos_theta * u + sin_theta * w);
+  if (!finite(J)) return std::nullopt;
+  return J;
+}
+
+FixedValues fixed_values(const Measurements& m) {
+  FixedValues f;
+  const double md = m.marker_diameter();
+  f.marker_diameter = md;
+  constexpr Measure so[2] = {Measure::LShoulderOffset, Measure::RShoulderOffset};
+  constexpr Measure ew[2] = {Measure::LElbowWidth, Measure::RElbowWidth};
+  constexpr Measure ww[2] = {Measure::LWristWidth, Measure::RWristWidth};
+  constexpr Measure ht[2] = {Measure::LHandThickness, Measure::RHandThickness};
+  for (int s = 0; s < 2; ++s) {
+    f.shoulder_ok[s] = m.has(so[s]);
+    f.elbow_ok[s] = m.has(ew[s]);
+    f.wrist_ok[s] = m.has(ww[s]);
+    f.hand_ok[s] = m.has(ht[s]);
+    f.shoulder_offset[s] = f.shoulder_ok[s] ? m.get(so[s]) + md / 2.0 : 0.0;
+    f.elbow_offset[s] = f.elbow_ok[s] ? offset_mm(m, ew[s], md) : 0.0;
+    f.wrist_offset[s] = f.wrist_ok[s] ? offset_mm(m, ww[s], md) : 0.0;
+    f.hand_offset[s] = f.hand_ok[s] ? offset_mm(m, ht[s], md) : 0.0;
+    f.side_ok[s] = f.shoulder_ok[s] && f.elbow_ok[s] && f.wrist_ok[s] && f.hand_ok[s];
+  }
+  return f;
+}
+
+Mat3 R_lab_progression(Axis a) {
+  Mat3 R;
+  switch (a) {
+    case Axis::PosX: R << 1, 0, 0, 0, 1, 0, 0, 0, 1; break;
+    case Axis::NegX: R << -1, 0, 0, 0, -1, 0, 0, 0, 1; break;
+    case Axis::PosY: R << 0, -1, 0, 1, 0, 0, 0, 0, 1; break;
+    case Axis::NegY: R << 0, 1, 0, -1, 0, 0, 0, 0, 1; break;
+  }
+  return R;
+}
+
+std::optional<double> head_offset_angle(const MarkerFrame& in) {
+  const Usable u = usable_markers(in);
+  if (!u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD)) return std::nullopt;
+  SegmentPose head;
+  if (!head_frame(in, head)) return std::nullopt;
+  // R_head_lab = R_lab_head^T = Ry(a) Rx(b) Rz(c): a = atan2(R_head_lab(0,2), R_head_lab(2,2)).
+  const Mat3& R = head.R_lab_segment;
+  const double a = std::atan2(R(2, 0), R(2, 2));
+  if (!std::isfinite(a)) return std::nullopt;
+  return a;
+}
+
+std::optional<Vec3> thorax_facing(const MarkerFrame& in) {
+  const Usable u = usable_markers(in);
+  if (!u.all(Marker::T10, Marker::CLAV, Marker::STRN)) return std::nullopt;
+  return Vec3(mid(in.at(Marker::CLAV), in.at(Marker::STRN)) - in.at(Marker::T10));
+}
+
+std::optional<Axis> snap_to_axis(const Vec3& v) {
+  const double x = v.x(), y = v.y();
+  if (!std::isfinite(x) || !std::isfinite(y) || (x == 0.0 && y == 0.0)) return std::nullopt;
+  if (std::abs(x) >= std::abs(y)) return x > 0 ? Axis::PosX : Axis::NegX;
+  return y > 0 ? Axis::PosY : Axis::NegY;
+}
+
+void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const ModelParams& params,
+                        Kinematics& out) {
+  out.frame = in.frame;
+  out.time = in.time;
+  out.state = params.state;
+  out.progression = params.progression;
+  out.joint_valid.reset();
+  out.segment_valid.reset();
+  out.angle_valid.reset();
+
+  const Usable u = usable_markers(in);
+
+  // ---- head
+  SegmentPose head;
+  bool head_ok = false;
+  const bool head_offset_known = params.head_offset_rad.has_value() || !params.head_needs_offset;
+  if (head_offset_known && u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD) &&
+      head_frame(in, head)) {
+    if (params.head_offset_rad) {
+      head.R_lab_segment = head.R_lab_segment * rotation_y(*params.head_offset_rad);
+    }
+    head_ok = finite_pose(head);
+    if (head_ok) set_segment(out, Segment::Head, head);
+  }
+
+  // ---- thorax
+  SegmentPose thorax;
+  bool thorax_ok = false;
+  if (u.all(Marker::C7, Marker::T10, Marker::CLAV, Marker::STRN)) {
+    const Vec3& c7 = in.at(Marker::C7);
+    const Vec3& t10 = in.at(Marker::T10);
+    const Vec3& clav = in.at(Marker::CLAV);
+    const Vec3& strn = in.at(Marker::STRN);
+    if (frame_from(Z, mid(clav, c7) - mid(strn, t10), X, mid(clav, strn) - mid(c7, t10),
+                   thorax.R_lab_segment)) {
+      thorax.origin = clav - (fixed.marker_diameter / 2.0) * thorax.R_lab_segment.col(X);
+      thorax_ok = finite_pose(thorax);
+      if (thorax_ok) set_segment(out, Segment::Thorax, thorax);
+    }
+  }
+
+  // ---- pelvis (optional, Spine angles only)
+  SegmentPose pelvis;
+  bool pelvis_ok = false;
+  if (u.all(Marker::LASI, Marker::RASI) &&
+      (u(Marker::SACR) || u.all(Marker::LPSI, Marker::RPSI))) {
+    const Vec3 sacrum = u(Marker::SACR) ? in.at(Marker::SACR)
+                                        : mid(in.at(Marker::LPSI), in.at(Marker::RPSI));
+    pelvis.origin = mid(in.at(Marker::LASI), in.at(Marker::RASI));
+    if (frame_from(Y, in.at(Marker::LASI) - in.at(Marker::RASI), X, pelvis.origin - sacrum,
+                   pelvis.R_lab_segment)) {
+      pelvis_ok = finite_pose(pelvis);
+      if (pelvis_ok) set_segment(out, Segment::Pelvis, pelvis);
+    }
+  }
+
+  // ---- arms
+  SegmentPose humerus[2], radius[2], hand[2];
+  bool humerus_ok[2] = {false, false}, radius_ok[2] = {false, false}, hand_ok[2] = {false, false};
+  for (int s = kL; s <= kR; ++s) {
+    const Arm& arm = kArms[s];
+    if (!thorax_ok || !fixed.shoulder_ok[s] || !u(arm.sho)) continue;
+    const Vec3& O = thorax.origin;
+    const Vec3 X_thorax = thorax.R_lab_segment.col(X);
+    const Vec3& sho = in.at(arm.sho);
+    Vec3 wand_dir;
+    const Vec3 wand_raw = s == kL ? Vec3(X_thorax.cross(sho - O)) : Vec3((sho - O).cross(X_thorax));
+    if (!normalized(wand_raw, wand_dir)) continue;
+    const auto sjc = chord(sho, O, O + wand_dir, fixed.shoulder_offset[s]);
+    if (!sjc) continue;
+    set_joint(out, arm.sjc, *sjc);
+
+    SegmentPose clavicle;
+    clavicle.origin = *sjc;
+    if (frame_from(Z, O - *sjc, Y, arm.wand_sign * wand_dir, clavicle.R_lab_segment)) {
+      set_segment(out, arm.clavicle, clavicle);
+    }
+
+    // Elbow and wrist joint centres.
+    if (!fixed.elbow_ok[s] || !fixed.wrist_ok[s] || !u.all(arm.elb, arm.wra, arm.wrb)) continue;
+    const Vec3& elb = in.at(arm.elb);
+    const Vec3& wra = in.at(arm.wra);
+    const Vec3& wrb = in.at(arm.wrb);
+    const Vec3 wri = mid(wra, wrb);
+    Vec3 construction_dir;
+    if (!normalized((*sjc - elb).cross(wri - elb), construction_dir)) continue;
+    const auto ejc = chord(elb, *sjc, elb + construction_dir, arm.elbow_sign * fixed.elbow_offset[s]);
+    if (!ejc) continue;
+    Vec3 wrist_dir;
+    if (!normalized((wra - wrb).cross(*ejc - wri), wrist_dir)) continue;
+    const Vec3 wjc = wri + arm.wrist_sign * fixed.wrist_offset[s] * wrist_dir;
+    set_joint(out, arm.ejc, *ejc);
+    set_joint(out, arm.wjc, wjc);
+
+    humerus[s].origin = *ejc;
+    if (!frame_from(Z, *sjc - *ejc, X, *ejc - wjc, humerus[s].R_lab_segment)) continue;
+    humerus_ok[s] = finite_pose(humerus[s]);
+    if (!humerus_ok[s]) continue;
+    set_segment(out, arm.humerus, humerus[s]);
+
+    radius[s].origin = wjc;
+    if (!frame_from(Z, *ejc - wjc, Y, humerus[s].R_lab_segment.col(Y), radius[s].R_lab_segment)) {
+      continue;
+    }
+    radius_ok[s] = finite_pose(radius[s]);
+    if (!radius_ok[s]) continue;
+    set_segment(out, arm.radius, radius[s]);
+
+    // Hand.
+    if (!fixed.hand_ok[s] || !u(arm.fin)) continue;
+    const auto ho = chord(in.at(arm.fin), wjc, wri, fixed.hand_offset[s]);
+    if (!ho) continue;
+    hand[s].origin = *ho;
+    if (!frame_from(Z, wjc - *ho, Y, arm.hand_sign * (wri - wra), hand[s].R_lab_segment)) continue;
+    hand_ok[s] = finite_pose(hand[s]);
+    if (hand_ok[s]) set_segment(out, arm.hand, hand[s]);
+  }
+
+  // ---- angles (Nexus conventions, pig-upper-body.md)
+  if (params.progression) {
+    const Mat3 R_lab_prog = R_lab_progression(*params.progression);
+    if (thorax_ok) {
+      const Vec3 c = cardan_yxz(R_lab_prog.transpose() * thorax.R_lab_segment);
+      set_pair_yxz_global(out, Angle::LThorax, Angle::RThorax, c, +1.0);
+    }
+    if (head_ok) {
+      const Vec3 c = cardan_yxz(R_lab_prog.transpose() * head.R_lab_segment);
+      set_pair_yxz_global(out, Angle::LHead, Angle::RHead, c, -1.0);
+    }
+  }
+  if (head_ok && thorax_ok) {
+    set_pair_zxy(out, Angle::LNeck, Angle::RNeck,
+                 cardan_zxy(thorax.R_lab_segment.transpose() * head.R_lab_segment));
+  }
+  if (pelvis_ok && thorax_ok) {
+    set_pair_zxy(out, Angle::LSpine, Angle::RSpine,
+                 cardan_zxy(pelvis.R_lab_segment.transpose() * thorax.R_lab_segment));
+  }
+  constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
+  constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
+  constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
+  for (int s = kL; s <= kR; ++s) {
+    if (thorax_ok && humerus_ok[s]) {
+      const Vec3 c = cardan_xyz(thorax.R_lab_segment.transpose() * humerus[s].R_lab_segment);
+      if (s == kL) {
+        set_angle(out, kShoulder[s], -c.y(), c.x(), kPi - c.z());
+      } else {
+        set_angle(out, kShoulder[s], -c.y(), -c.x(), c.z() + kPi);
+      }
+    }
+    if (humerus_ok[s] && radius_ok[s]) {
+      // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
+      // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
+      const Mat3 R = humerus[s].R_lab_segment.transpose() * radius[s].R_lab_segment;
+      set_angle(out, kElbow[s], std::atan2(R(0, 2), R(2, 2)), 0.0, 0.0);
+    }
+    if (radius_ok[s] && hand_ok[s]) {
+      const Vec3 c = cardan_yxz(radius[s].R_lab_segment.transpose() * hand[s].R_lab_segment);
+      if (s == kL) {
+        set_angle(out, kWrist[s], c.x(), -c.y(), -c.z());
+      } else {
+        set_angle(out, kWrist[s], c.x(), c.y(), c.z());
+      }
+    }
+  }
+}
+
+void to_lab_mm(const InputConvention& c, MarkerFrame& frame) {
+  const double scale = c.units == Units::Metres ? 1000.0 : 1.0;
+  for (auto& p : frame.p_lab) {
+    if (c.up == UpAxis::Y) p = Vec3(p.x(), -p.z(), p.y());
+    p *= scale;
+  }
+}
+
+}  // namespace pigstream::core

@@ -1,0 +1,395 @@
+// The per-subject pipeline: states, calibration, progression policies and frame
+// sequencing (interfaces.md, docs/model.md) around compute_kinematics().
+#include "pigstream/core/pipeline.hpp"
+
+#include "pigstream/core/model.hpp"
+#include "pigstream/core/rotation.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace pigstream::core {
+namespace {
+
+// Markers a calibration must see in most frames (RBAK and the pelvis are optional).
+constexpr Marker kRequiredMarkers[] = {
+    Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD, Marker::C7,   Marker::T10,
+    Marker::CLAV, Marker::STRN, Marker::LSHO, Marker::RSHO, Marker::LELB, Marker::RELB,
+    Marker::LWRA, Marker::LWRB, Marker::RWRA, Marker::RWRB, Marker::LFIN, Marker::RFIN};
+
+constexpr std::int64_t kMaxJumpBack = 1000;
+
+bool usable(const MarkerFrame& f, Marker m) {
+  if (!f.has(m)) return false;
+  const Vec3& p = f.at(m);
+  return std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z());
+}
+
+// Mean of the thorax facing over the middle 10% of `n` frames (at least one), snapped
+// to an axis; when none of those frames has a facing, over every frame that has one.
+template <class FacingAt>
+std::optional<Axis> middle_facing(std::size_t n, FacingAt facing_at) {
+  if (n == 0) return std::nullopt;
+  const std::size_t count = std::max<std::size_t>(1, (n + 5) / 10);
+  const std::size_t first = (n - count) / 2;
+  Vec3 sum = Vec3::Zero();
+  std::size_t used = 0;
+  for (std::size_t i = first; i < first + count; ++i) {
+    if (auto f = facing_at(i)) {
+      sum += *f;
+      ++used;
+    }
+  }
+  if (used == 0) {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (auto f = facing_at(i)) sum += *f;
+    }
+  }
+  return snap_to_axis(sum);
+}
+
+// Running mean and scatter of one marker's positions (Welford).
+struct Scatter {
+  std::uint64_t n = 0;
+  Vec3 mean = Vec3::Zero();
+  Vec3 m2 = Vec3::Zero();
+  void add(const Vec3& p) {
+    ++n;
+    const Vec3 d = p - mean;
+    mean += d / static_cast<double>(n);
+    m2 += d.cwiseProduct(p - mean);
+  }
+  // RMS distance from the mean position.
+  double rms() const { return n ? std::sqrt(m2.sum() / static_cast<double>(n)) : 0.0; }
+};
+
+// What a calibration keeps per static frame: the horizontal thorax facing.
+struct FacingSample {
+  float x = 0, y = 0;
+  bool valid = false;
+};
+
+std::string fmt_mm(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.1f", v);
+  return buf;
+}
+
+}  // namespace
+
+std::optional<Axis> travel_axis(const Vec3& first, const Vec3& last) {
+  const double dx = last.x() - first.x(), dy = last.y() - first.y();
+  if (!(std::hypot(dx, dy) > kProgressionTravelMm)) return std::nullopt;
+  return snap_to_axis(Vec3(dx, dy, 0));
+}
+
+std::optional<Axis> progression_from_trial(std::span<const MarkerFrame> frames) {
+  const MarkerFrame* first = nullptr;
+  const MarkerFrame* last = nullptr;
+  for (const auto& f : frames) {
+    if (usable(f, Marker::C7)) {
+      if (!first) first = &f;
+      last = &f;
+    }
+  }
+  if (first && last) {
+    if (auto a = travel_axis(first->at(Marker::C7), last->at(Marker::C7))) return a;
+  }
+  return middle_facing(frames.size(), [&](std::size_t i) { return thorax_facing(frames[i]); });
+}
+
+struct Pipeline::Impl {
+  SubjectConfig config;
+  FixedValues fixed;
+  State state = State::Uncalibrated;
+  std::optional<Calibration> calibration;
+  double computed_head_offset = 0.0;  // as computed at lock (policies off and auto)
+
+  // Calibration being collected.
+  std::vector<FacingSample> cal_facing;
+  std::size_t cal_frames = 0;
+  std::array<std::uint64_t, kMarkerCount> cal_present{};
+  std::array<Scatter, kMarkerCount> cal_scatter{};
+  double head_sum = 0.0;
+  std::uint64_t head_count = 0;
+  std::optional<Vec3> cal_c7_first, cal_c7_last;
+
+  // Sequencing and live progression.
+  bool sequence_pending = true;
+  std::int64_t last_frame = 0;
+  std::optional<Vec3> seq_c7_first;
+  std::optional<Axis> seq_travel;
+  std::optional<Axis> last_progression;
+  std::optional<Axis> offline_progression;
+
+  PipelineCounters counters;
+
+  void new_sequence() { sequence_pending = true; }
+
+  void clear_collection() {
+    cal_frames = 0;
+    cal_facing.clear();
+    cal_present.fill(0);
+    cal_scatter.fill(Scatter{});
+    head_sum = 0.0;
+    head_count = 0;
+    cal_c7_first.reset();
+    cal_c7_last.reset();
+  }
+
+  void refresh_fixed() {
+    fixed = fixed_values(calibration ? calibration->config.measurements : config.measurements);
+  }
+
+  std::optional<Axis> progression_now() const {
+    switch (config.progression) {
+      case ProgressionPolicy::PosX: return Axis::PosX;
+      case ProgressionPolicy::NegX: return Axis::NegX;
+      case ProgressionPolicy::PosY: return Axis::PosY;
+      case ProgressionPolicy::NegY: return Axis::NegY;
+      case ProgressionPolicy::Facing:
+        return calibration ? calibration->facing : std::nullopt;
+      case ProgressionPolicy::Travel: return seq_travel;
+      case ProgressionPolicy::Auto:
+        if (offline_progression) return offline_progression;
+        if (seq_travel) return seq_travel;
+        return calibration ? calibration->facing : std::nullopt;
+    }
+    return std::nullopt;
+  }
+
+  ModelParams params() const {
+    ModelParams p;
+    p.state = state;
+    p.progression = progression_now();
+    switch (config.head_offset.mode) {
+      case HeadOffsetPolicy::Mode::Off: break;
+      case HeadOffsetPolicy::Mode::Given: p.head_offset_rad = config.head_offset.given_rad; break;
+      case HeadOffsetPolicy::Mode::Auto:
+        p.head_needs_offset = true;
+        if (calibration) p.head_offset_rad = calibration->head_offset_rad;
+        break;
+    }
+    return p;
+  }
+
+  void collect(const MarkerFrame& in) {
+    if (cal_frames >= kMaxCalibrationFrames) return;
+    ++cal_frames;
+    for (std::size_t i = 0; i < kMarkerCount; ++i) {
+      const Marker m = static_cast<Marker>(i);
+      if (usable(in, m)) {
+        ++cal_present[i];
+        cal_scatter[i].add(in.at(m));
+      }
+    }
+    if (auto a = head_offset_angle(in)) {
+      head_sum += *a;
+      ++head_count;
+    }
+    if (usable(in, Marker::C7)) {
+      if (!cal_c7_first) cal_c7_first = in.at(Marker::C7);
+      cal_c7_last = in.at(Marker::C7);
+    }
+    FacingSample s;
+    if (auto f = thorax_facing(in)) {
+      s.x = static_cast<float>(f->x());
+      s.y = static_cast<float>(f->y());
+      s.valid = true;
+    }
+    cal_facing.push_back(s);  // capacity reserved by start_calibration()
+  }
+
+  // Sequencing of one frame; false when it is late and dropped.
+  bool sequence(const MarkerFrame& in, FrameOutcome& o) {
+    if (!sequence_pending) {
+      if (in.frame <= last_frame) {
+        const auto back = static_cast<std::uint64_t>(last_frame) - static_cast<std::uint64_t>(in.frame);
+        if (back <= static_cast<std::uint64_t>(kMaxJumpBack)) {
+          ++counters.late;
+          return false;
+        }
+        sequence_pending = true;
+      } else {
+        const auto gap = static_cast<std::uint64_t>(in.frame) - static_cast<std::uint64_t>(last_frame) - 1;
+        const auto lost = static_cast<std::int64_t>(
+            std::min<std::uint64_t>(gap, std::numeric_limits<std::int64_t>::max()));
+        o.lost = lost;
+        counters.lost += static_cast<std::uint64_t>(lost);
+      }
+    }
+    if (sequence_pending) {
+      sequence_pending = false;
+      o.new_sequence = true;
+      ++counters.sequences;
+      seq_c7_first.reset();
+      seq_travel.reset();
+    }
+    last_frame = in.frame;
+    return true;
+  }
+
+  void track_travel(const MarkerFrame& in) {
+    if (seq_travel || !usable(in, Marker::C7)) return;
+    if (!seq_c7_first) {
+      seq_c7_first = in.at(Marker::C7);
+      return;
+    }
+    seq_travel = travel_axis(*seq_c7_first, in.at(Marker::C7));
+  }
+
+  Result<Calibration> lock(bool force) {
+    if (state != State::Calibrating) {
+      return Status::Error("lock: no calibration in progress (start one first)");
+    }
+    if (cal_frames == 0) return Status::Error("lock: no static frames were collected");
+    if (!force) {
+      if (cal_frames < kMinCalibrationFrames) {
+        return Status::Error("lock: only " + std::to_string(cal_frames) + " static frames (at least " +
+                             std::to_string(kMinCalibrationFrames) + " needed)");
+      }
+      for (Marker m : kRequiredMarkers) {
+        const auto present = cal_present[static_cast<std::size_t>(m)];
+        if (present * 2 <= cal_frames) {
+          return Status::Error("lock: marker " + std::string(name(m)) + " is missing in " +
+                               std::to_string(cal_frames - present) + " of " +
+                               std::to_string(cal_frames) + " static frames");
+        }
+      }
+      for (Marker m : kRequiredMarkers) {
+        const double rms = cal_scatter[static_cast<std::size_t>(m)].rms();
+        if (rms > kMaxCalibrationMotionMm) {
+          return Status::Error("lock: the subject moved during calibration (marker " +
+                               std::string(name(m)) + " RMS motion " + fmt_mm(rms) + " mm > " +
+                               fmt_mm(kMaxCalibrationMotionMm) + " mm)");
+        }
+      }
+    }
+    if (config.head_offset.mode == HeadOffsetPolicy::Mode::Auto && head_count == 0) {
+      return Status::Error(
+          "lock: head offset policy auto needs static frames with LFHD RFHD LBHD RBHD");
+    }
+    Calibration c;
+    c.config = config;
+    computed_head_offset = head_count ? head_sum / static_cast<double>(head_count) : 0.0;
+    c.frames_used = static_cast<std::int64_t>(cal_frames);
+    if (cal_c7_first && cal_c7_last) c.facing = travel_axis(*cal_c7_first, *cal_c7_last);
+    if (!c.facing) {
+      c.facing = middle_facing(cal_facing.size(), [&](std::size_t i) -> std::optional<Vec3> {
+        const FacingSample& s = cal_facing[i];
+        if (!s.valid) return std::nullopt;
+        return Vec3(s.x, s.y, 0.0);
+      });
+    }
+    calibration = c;
+    apply_policies();
+    state = State::Tracking;
+    refresh_fixed();
+    clear_collection();
+    new_sequence();
+    return *calibration;
+  }
+
+  // The calibration's head offset and policies follow the configured policies.
+  void apply_policies() {
+    if (!calibration) return;
+    calibration->config.head_offset = config.head_offset;
+    calibration->config.progression = config.progression;
+    const auto mode = config.head_offset.mode;
+    calibration->head_offset_rad =
+        mode == HeadOffsetPolicy::Mode::Given ? config.head_offset.given_rad : computed_head_offset;
+    calibration->head_offset_applied = mode != HeadOffsetPolicy::Mode::Off;
+  }
+};
+
+Pipeline::Pipeline(SubjectConfig config) : impl_(std::make_unique<Impl>()) {
+  impl_->config = config;
+  impl_->refresh_fixed();
+}
+Pipeline::~Pipeline() = default;
+Pipeline::Pipeline(Pipeline&&) noexcept = default;
+Pipeline& Pipeline::operator=(Pipeline&&) noexcept = default;
+
+void Pipeline::configure(const SubjectConfig& config) {
+  impl_->config = config;
+  impl_->apply_policies();
+  impl_->refresh_fixed();
+}
+
+const SubjectConfig& Pipeline::config() const { return impl_->config; }
+State Pipeline::state() const { return impl_->state; }
+
+void Pipeline::start_calibration() {
+  impl_->calibration.reset();
+  impl_->clear_collection();
+  impl_->cal_facing.reserve(kMaxCalibrationFrames);
+  impl_->state = State::Calibrating;
+  impl_->refresh_fixed();
+  impl_->new_sequence();
+}
+
+Result<Calibration> Pipeline::lock(bool force) { return impl_->lock(force); }
+
+void Pipeline::reset() {
+  impl_->calibration.reset();
+  impl_->offline_progression.reset();
+  impl_->clear_collection();
+  impl_->state = State::Uncalibrated;
+  impl_->refresh_fixed();
+  impl_->new_sequence();
+}
+
+Status Pipeline::import_calibration(const Calibration& c) {
+  if (!std::isfinite(c.head_offset_rad) || std::abs(c.head_offset_rad) > kPi) {
+    return Status::Error("calibration: head offset is not a finite angle in [-pi, pi]");
+  }
+  for (std::size_t i = 0; i < kMeasureCount; ++i) {
+    const double v = c.config.measurements.mm[i];
+    if (!std::isfinite(v) || v < 0) {
+      return Status::Error("calibration: measurement " + std::string(name(static_cast<Measure>(i))) +
+                           " is negative or not finite");
+    }
+  }
+  if (c.frames_used < 0) return Status::Error("calibration: negative frame count");
+  impl_->config = c.config;
+  impl_->calibration = c;
+  impl_->computed_head_offset = c.head_offset_rad;
+  impl_->clear_collection();
+  impl_->state = State::Tracking;
+  impl_->refresh_fixed();
+  impl_->new_sequence();
+  return Status::Ok();
+}
+
+const std::optional<Calibration>& Pipeline::calibration() const { return impl_->calibration; }
+
+std::optional<Axis> Pipeline::progression() const { return impl_->progression_now(); }
+
+void Pipeline::set_offline_progression(std::optional<Axis> axis) {
+  impl_->offline_progression = axis;
+}
+
+FrameOutcome Pipeline::process(const MarkerFrame& in, Kinematics& out) {
+  Impl& s = *impl_;
+  FrameOutcome o;
+  ++s.counters.frames_in;
+  if (!s.sequence(in, o)) return o;
+  s.track_travel(in);
+  if (s.state == State::Calibrating) s.collect(in);
+  compute_kinematics(in, s.fixed, s.params(), out);
+  ++s.counters.frames_processed;
+  for (std::size_t i = 0; i < kMarkerCount; ++i) s.counters.occlusions[i] += !in.present.test(i);
+  o.processed = true;
+  o.progression_changed = out.progression != s.last_progression;
+  s.last_progression = out.progression;
+  return o;
+}
+
+const PipelineCounters& Pipeline::counters() const { return impl_->counters; }
+
+}  // namespace pigstream::core

@@ -1,0 +1,2 @@
+pigstream_test(rotation_test SOURCES rotation_test.cpp LIBS pigstream::core)
+pigstream_test(model_test SOURCES model_test.cpp LIBS pigstream::core)

@@ -1,0 +1,84 @@
+// Property tests of the Cardan decompositions used by the angles (cardan_xyz, cardan_yxz,
+// cardan_zxy): angles -> matrix -> angles and matrix -> angles -> matrix round trips.
+#include "pigstream/core/rotation.hpp"
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include <random>
+
+namespace pigstream::core {
+namespace {
+
+struct Sequence {
+  const char* name;
+  Vec3 (*angles)(const Mat3&);
+  Mat3 (*matrix)(const Vec3&);
+};
+const Sequence kSequences[] = {
+    {"cardan_xyz", cardan_xyz, rotation_cardan_xyz},
+    {"cardan_yxz", cardan_yxz, rotation_cardan_yxz},
+    {"cardan_zxy", cardan_zxy, rotation_cardan_zxy},
+};
+
+TEST(Rotation, AnglesRoundTripThroughMatrixForEverySequence) {
+  std::mt19937_64 rng(42);
+  std::uniform_real_distribution<double> outer(-kPi + 1e-6, kPi - 1e-6);
+  std::uniform_real_distribution<double> middle(-kPi / 2 + 1e-3, kPi / 2 - 1e-3);
+  for (const auto& s : kSequences) {
+    for (int i = 0; i < 20000; ++i) {
+      const Vec3 a(outer(rng), middle(rng), outer(rng));
+      const Vec3 back = s.angles(s.matrix(a));
+      ASSERT_NEAR(back.x(), a.x(), 1e-9) << s.name << " alpha " << a.transpose();
+      ASSERT_NEAR(back.y(), a.y(), 1e-9) << s.name << " beta " << a.transpose();
+      ASSERT_NEAR(back.z(), a.z(), 1e-9) << s.name << " gamma " << a.transpose();
+    }
+  }
+}
+
+TEST(Rotation, MatrixRoundTripsThroughAnglesIncludingGimbalLock) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> g;
+  for (const auto& s : kSequences) {
+    for (int i = 0; i < 20000; ++i) {
+      Eigen::Quaterniond q(g(rng), g(rng), g(rng), g(rng));
+      q.normalize();
+      const Mat3 R = q.toRotationMatrix();
+      ASSERT_LT((s.matrix(s.angles(R)) - R).cwiseAbs().maxCoeff(), 1e-9) << s.name;
+    }
+    // beta exactly +-90 deg: alpha and gamma are not unique, the matrix still is.
+    for (double beta : {kPi / 2, -kPi / 2}) {
+      const Mat3 R = s.matrix(Vec3(0.3, beta, -1.1));
+      ASSERT_LT((s.matrix(s.angles(R)) - R).cwiseAbs().maxCoeff(), 1e-9) << s.name;
+    }
+  }
+}
+
+TEST(Rotation, BetaStaysOnTheArcsineBranch) {
+  // Rx(170 deg) Ry(10 deg) Rz(-170 deg) equals Rx(-10) Ry(170) Rz(10); the decomposition
+  // must give the branch with beta in [-90, 90].
+  const Vec3 a(170 / kDegPerRad, 10 / kDegPerRad, -170 / kDegPerRad);
+  const Vec3 back = cardan_xyz(rotation_cardan_xyz(a));
+  EXPECT_NEAR(back.y(), a.y(), 1e-12);
+  EXPECT_NEAR(back.x(), a.x(), 1e-12);
+}
+
+TEST(Rotation, ElementaryRotationsTurnAxesCounterClockwise) {
+  const double q = kPi / 2;
+  EXPECT_LT((rotation_x(q) * Vec3::UnitY() - Vec3::UnitZ()).norm(), 1e-15);
+  EXPECT_LT((rotation_y(q) * Vec3::UnitZ() - Vec3::UnitX()).norm(), 1e-15);
+  EXPECT_LT((rotation_z(q) * Vec3::UnitX() - Vec3::UnitY()).norm(), 1e-15);
+}
+
+TEST(Rotation, WrapDegMapsIntoHalfOpenInterval) {
+  EXPECT_EQ(wrap_deg(180.0), 180.0);
+  EXPECT_EQ(wrap_deg(-180.0), 180.0);
+  EXPECT_DOUBLE_EQ(wrap_deg(190.0), -170.0);
+  EXPECT_DOUBLE_EQ(wrap_deg(-190.0), 170.0);
+  EXPECT_DOUBLE_EQ(wrap_deg(540.0), 180.0);
+  EXPECT_DOUBLE_EQ(wrap_deg(-725.0), -5.0);
+  EXPECT_EQ(wrap_deg(12.5), 12.5);
+}
+
+}  // namespace
+}  // namespace pigstream::core
