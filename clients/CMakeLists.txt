@@ -26,7 +26,8 @@ add_custom_command(OUTPUT ${_web_cpp}
   COMMAND ${CMAKE_COMMAND} -DOUT=${_web_cpp} -DBASE=${CMAKE_CURRENT_SOURCE_DIR}/web
           "-DFILES=${PIGSTREAM_WEB_FILES}" -P ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
   DEPENDS ${PIGSTREAM_WEB_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_files.cmake
-  COMMENT "Embedding the web display")
+  COMMENT "Embedding the web display"
+  VERBATIM)
 add_library(pigstream_web STATIC ${_web_cpp})
 add_library(pigstream::web ALIAS pigstream_web)
 target_include_directories(pigstream_web PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/web)
