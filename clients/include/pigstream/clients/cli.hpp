@@ -1,0 +1,56 @@
+// Shared plumbing of the client programs: stderr logging, the one-line error exit, the
+// SIGINT/SIGTERM stop flag, the server's --ports-file, and a progress line on stderr.
+#pragma once
+
+#include "pigstream/core/status.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+
+namespace pigstream::clients {
+
+// spdlog's default logger to stderr, "[time] [program] [level] message"; level from
+// PIGSTREAM_LOG_LEVEL (default info).
+void setup_logging(std::string_view program);
+
+// Prints "PROGRAM: error: MESSAGE" as one line on stderr; returns `code` for main.
+int fail(std::string_view program, std::string_view message, int code = 2);
+
+// Installs SIGINT/SIGTERM handlers that set the returned flag (and ignores SIGPIPE).
+// Process-wide; call once.
+const std::atomic<bool>& install_stop_handler();
+
+// The ports a server wrote with --ports-file.
+struct ServerPorts {
+  std::uint16_t ingest_udp = 9870, ingest_tcp = 9871, subscribe_tcp = 9872, http = 9873;
+};
+core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path);
+
+bool stderr_is_tty();
+
+// A progress line on stderr: redrawn in place (at most 10 times a second) on a terminal,
+// silent otherwise (callers log a one-line summary at the end). Not thread-safe.
+class ProgressLine {
+ public:
+  explicit ProgressLine(bool enabled) : enabled_(enabled) {}
+  // done/total frames (total 0: unknown), the rate, elapsed and remaining seconds.
+  void update(std::uint64_t done, std::uint64_t total, double rate_hz, double elapsed_s,
+              std::optional<double> remaining_s, std::string_view extra = {});
+  void update_text(std::string_view text);  // a free-form status in place
+  // Ends the line (a newline after the last redraw).
+  void finish();
+
+ private:
+  bool enabled_;
+  bool drawn_ = false;
+  std::chrono::steady_clock::time_point last_{};
+};
+
+std::string format_duration(double seconds);  // "mm:ss" or "h:mm:ss"
+
+}  // namespace pigstream::clients

@@ -1,0 +1,56 @@
+// A take to replay: marker frames in source order with their source times, loaded from a
+// C3D file (through protocol/), a JSON Lines recording of marker frames, or the synthetic
+// subject. Label mapping: "Subject:" prefixes are stripped, then a --map file renames
+// other labellings (label -> PiG name). Loaders are pure functions returning values.
+#pragma once
+
+#include "pigstream/clients/synthetic.hpp"
+#include "pigstream/core/status.hpp"
+#include "pigstream/core/types.hpp"
+#include "pigstream/protocol/c3d.hpp"
+
+#include <bitset>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace pigstream::clients {
+
+struct Take {
+  std::string source;                // path, or "synthetic"
+  std::string subject;               // the subject named in the file (empty if none)
+  double rate_hz = 0;                // 0 when unknown (JSON Lines without times)
+  std::vector<core::MarkerFrame> frames;  // time set on every frame (seconds)
+  core::Measurements measurements;   // from the C3D's PROCESSING group (absent = 0)
+  std::optional<double> head_offset_rad;  // PROCESSING HeadOffset, if any
+};
+
+// Reads a --map file: one "LABEL PIGNAME" or "LABEL=PIGNAME" per line, '#' comments.
+// Errors name the line. PiG names are checked (core::marker_from_name).
+core::Result<protocol::LabelMap> load_label_map(const std::filesystem::path& path);
+
+// The PiG marker a file label stands for: prefix up to ':' stripped, then `map.extra`
+// applied (on the full label first, then on the stripped one), then the PiG name.
+std::optional<core::Marker> map_label(std::string_view label, const protocol::LabelMap& map);
+
+// C3D (by content: the magic byte 0x50 at offset 1) or JSON Lines (lines of type
+// "markers"; other types are skipped). `default_rate_hz` gives JSON Lines without a
+// "time" field their times (frame / rate). Unreadable or empty input is an error.
+core::Result<Take> load_take(const std::filesystem::path& path, const protocol::LabelMap& map,
+                             double default_rate_hz = 100.0);
+
+// Keeps frames with from <= frame <= to (either bound optional). Error if none remain.
+core::Status clip_take(Take& take, std::optional<std::int64_t> from, std::optional<std::int64_t> to);
+
+// The synthetic subject's static and trial takes.
+Take synthetic_static_take(const SyntheticSubject& s);
+Take synthetic_trial_take(const SyntheticSubject& s);
+
+// Command-line measurements: "LShoulderOffset=50", "LeftShoulderOffset=50" (VSK
+// spelling) or "ShoulderOffset=50" (both sides). Sets them in `m` and marks `given`.
+core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
+                               std::bitset<core::kMeasureCount>& given);
+
+}  // namespace pigstream::clients

@@ -1,0 +1,5 @@
+// The one way this folder includes Boost.Asio: Boost 1.74's Asio under C++20 needs
+// <utility> first.
+#pragma once
+#include <utility>
+#include <boost/asio.hpp>

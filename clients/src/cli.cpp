@@ -1,0 +1,134 @@
+#include "pigstream/clients/cli.hpp"
+
+#include <nlohmann/json.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iterator>
+
+namespace pigstream::clients {
+namespace {
+std::atomic<bool> g_stop{false};
+extern "C" void on_stop_signal(int) { g_stop.store(true); }
+}  // namespace
+
+void setup_logging(std::string_view program) {
+  auto logger = spdlog::stderr_color_mt(std::string(program));
+  logger->set_pattern("[%H:%M:%S.%e] [%n] [%l] %v");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::info);
+  if (const char* lvl = std::getenv("PIGSTREAM_LOG_LEVEL"); lvl && *lvl) {
+    spdlog::set_level(spdlog::level::from_str(lvl));
+  }
+}
+
+int fail(std::string_view program, std::string_view message, int code) {
+  std::fprintf(stderr, "%.*s: error: %.*s\n", static_cast<int>(program.size()), program.data(),
+               static_cast<int>(message.size()), message.data());
+  return code;
+}
+
+const std::atomic<bool>& install_stop_handler() {
+  struct sigaction sa {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  std::signal(SIGPIPE, SIG_IGN);
+  return g_stop;
+}
+
+core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) return core::Status::Error("cannot open ports file '" + path.string() + "'");
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto j = nlohmann::json::parse(text, nullptr, false);
+  if (!j.is_object()) return core::Status::Error("ports file '" + path.string() + "' is not a JSON object");
+  ServerPorts p;
+  const auto get = [&](const char* key, std::uint16_t& out) -> core::Status {
+    const auto it = j.find(key);
+    if (it == j.end()) return {};
+    if (!it->is_number_unsigned() || it->get<unsigned>() > 65535) {
+      return core::Status::Error("ports file '" + path.string() + "': bad \"" + key + "\"");
+    }
+    out = static_cast<std::uint16_t>(it->get<unsigned>());
+    return {};
+  };
+  for (auto [key, field] : {std::pair{"ingest_udp", &p.ingest_udp}, std::pair{"ingest_tcp", &p.ingest_tcp},
+                            std::pair{"subscribe_tcp", &p.subscribe_tcp}, std::pair{"http", &p.http}}) {
+    if (auto st = get(key, *field); !st.ok()) return st;
+  }
+  return p;
+}
+
+bool stderr_is_tty() { return ::isatty(STDERR_FILENO) == 1; }
+
+std::string format_duration(double seconds) {
+  if (!(seconds >= 0)) seconds = 0;
+  const auto total = static_cast<long long>(seconds + 0.5);
+  char buf[32];
+  if (total >= 3600) {
+    std::snprintf(buf, sizeof buf, "%lld:%02lld:%02lld", total / 3600, (total / 60) % 60, total % 60);
+  } else {
+    std::snprintf(buf, sizeof buf, "%02lld:%02lld", total / 60, total % 60);
+  }
+  return buf;
+}
+
+void ProgressLine::update(std::uint64_t done, std::uint64_t total, double rate_hz, double elapsed_s,
+                          std::optional<double> remaining_s, std::string_view extra) {
+  if (!enabled_) return;
+  std::string line;
+  if (total > 0) {
+    constexpr int kWidth = 30;
+    const double f = std::min(1.0, static_cast<double>(done) / static_cast<double>(total));
+    const int filled = static_cast<int>(f * kWidth);
+    line.reserve(96);
+    line.push_back('[');
+    line.append(static_cast<std::size_t>(filled), '#');
+    line.append(static_cast<std::size_t>(kWidth - filled), '.');
+    line.append("] ");
+    line.append(std::to_string(done));
+    line.push_back('/');
+    line.append(std::to_string(total));
+  } else {
+    line = std::to_string(done);
+  }
+  char buf[96];
+  std::snprintf(buf, sizeof buf, " frames  %.1f/s  %s", rate_hz, format_duration(elapsed_s).c_str());
+  line += buf;
+  if (remaining_s) {
+    line.append(" / -");
+    line.append(format_duration(*remaining_s));
+  }
+  if (!extra.empty()) {
+    line += "  ";
+    line += extra;
+  }
+  update_text(line);
+}
+
+void ProgressLine::update_text(std::string_view text) {
+  if (!enabled_) return;
+  const auto now = std::chrono::steady_clock::now();
+  if (drawn_ && now - last_ < std::chrono::milliseconds(100)) return;
+  last_ = now;
+  drawn_ = true;
+  std::fprintf(stderr, "\r\033[K%.*s", static_cast<int>(text.size()), text.data());
+  std::fflush(stderr);
+}
+
+void ProgressLine::finish() {
+  if (enabled_ && drawn_) {
+    std::fputc('\n', stderr);
+    drawn_ = false;
+  }
+}
+
+}  // namespace pigstream::clients

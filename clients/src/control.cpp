@@ -1,0 +1,60 @@
+// The control calls of the server's HTTP API used by the clients.
+#include "pigstream/clients/http_client.hpp"
+
+#include <nlohmann/json.hpp>
+
+namespace pigstream::clients {
+namespace {
+
+std::string subject_path(std::string_view subject, std::string_view rest) {
+  return "/api/subjects/" + std::string(subject) + std::string(rest);
+}
+
+core::Result<std::string> call(const HttpClient& c, std::string_view method, const std::string& target,
+                               std::string_view body) {
+  auto res = c.request(method, target, body);
+  if (!res) return res.status();
+  if (res->status < 200 || res->status >= 300) {
+    std::string reason = res->body;
+    const auto j = nlohmann::json::parse(res->body, nullptr, false);
+    if (j.is_object() && j.contains("error") && j["error"].is_string()) reason = j["error"].get<std::string>();
+    return core::Status::Error(std::string(method) + " " + target + ": HTTP " + std::to_string(res->status) +
+                               (reason.empty() ? std::string() : ": " + reason));
+  }
+  return std::move(res->body);
+}
+
+}  // namespace
+
+std::string measurements_body(const core::Measurements& m, std::string_view head_offset_policy,
+                              std::string_view progression_policy) {
+  nlohmann::json j = nlohmann::json::object();
+  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
+    const auto k = static_cast<core::Measure>(i);
+    if (m.has(k)) j[std::string(core::name(k))] = m.get(k);
+  }
+  // A head offset given as a number goes as a number.
+  const auto policy = core::head_offset_policy_from_text(head_offset_policy);
+  if (policy && policy->mode == core::HeadOffsetPolicy::Mode::Given) {
+    j["HeadOffsetPolicy"] = policy->given_rad;
+  } else {
+    j["HeadOffsetPolicy"] = std::string(head_offset_policy);
+  }
+  j["ProgressionPolicy"] = std::string(progression_policy);
+  return j.dump();
+}
+
+core::Result<std::string> put_measurements(const HttpClient& c, std::string_view subject, std::string_view body) {
+  return call(c, "PUT", subject_path(subject, "/measurements"), body);
+}
+core::Result<std::string> start_calibration(const HttpClient& c, std::string_view subject) {
+  return call(c, "POST", subject_path(subject, "/calibration/start"), "{}");
+}
+core::Result<std::string> lock_calibration(const HttpClient& c, std::string_view subject, bool force) {
+  return call(c, "POST", subject_path(subject, "/calibration/lock"), force ? R"({"force":true})" : "{}");
+}
+core::Result<std::string> get_subject(const HttpClient& c, std::string_view subject) {
+  return call(c, "GET", subject_path(subject, ""), {});
+}
+
+}  // namespace pigstream::clients

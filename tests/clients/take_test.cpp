@@ -1,0 +1,166 @@
+// Takes to replay: JSON Lines marker recordings, label maps, clipping, --measure.
+#include "pigstream/clients/cli.hpp"
+#include "pigstream/clients/subscriber.hpp"
+#include "pigstream/clients/take.hpp"
+#include "pigstream/protocol/messages.hpp"
+#include "refdata.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace fs = std::filesystem;
+using namespace pigstream;
+using pigstream::clients::load_label_map;
+using pigstream::clients::load_take;
+
+namespace {
+fs::path write_temp(const std::string& name, const std::string& text) {
+  const fs::path p = fs::temp_directory_path() / ("pigstream_take_test_" + std::to_string(::getpid()) + "_" + name);
+  std::ofstream(p) << text;
+  return p;
+}
+}  // namespace
+
+TEST(LabelMap, ReadsBothSpellingsAndComments) {
+  const auto p = write_temp("map.txt", "# comment\nHeadFrontLeft LFHD\nSternum=STRN  # trailing\n\n");
+  auto map = load_label_map(p);
+  ASSERT_TRUE(map.ok()) << map.status().message();
+  EXPECT_EQ(map->extra.at("HeadFrontLeft"), "LFHD");
+  EXPECT_EQ(map->extra.at("Sternum"), "STRN");
+  EXPECT_EQ(clients::map_label("Bob:Sternum", *map), core::Marker::STRN);
+  EXPECT_EQ(clients::map_label("Bob:C7", *map), core::Marker::C7);
+  EXPECT_FALSE(clients::map_label("Bob:Nose", *map).has_value());
+}
+
+TEST(LabelMap, RejectsAnUnknownPigNameWithItsLine) {
+  const auto p = write_temp("badmap.txt", "A LFHD\nB NOSE\n");
+  auto map = load_label_map(p);
+  ASSERT_FALSE(map.ok());
+  EXPECT_NE(map.status().message().find(":2:"), std::string::npos) << map.status().message();
+  EXPECT_NE(map.status().message().find("NOSE"), std::string::npos);
+}
+
+TEST(JsonlTake, ReadsMarkerLinesAndSkipsOtherTypes) {
+  core::MarkerFrame f;
+  f.frame = 7;
+  f.time = 0.06;
+  f.set(core::Marker::C7, core::Vec3(0.1, 1e-7, 1234.5678901234567));
+  std::string line;
+  protocol::encode_markers("S01", f, line);
+  const auto p = write_temp("rec.jsonl",
+                            "{\"type\":\"calibration\",\"subject\":\"S01\"}\n" + line +
+                                "\n{\"type\":\"kinematics\",\"frame\":7}\n");
+  auto take = load_take(p, {});
+  ASSERT_TRUE(take.ok()) << take.status().message();
+  ASSERT_EQ(take->frames.size(), 1u);
+  EXPECT_EQ(take->subject, "S01");
+  EXPECT_EQ(take->frames[0].frame, 7);
+  EXPECT_TRUE(take->frames[0].has(core::Marker::C7));
+  EXPECT_FALSE(take->frames[0].has(core::Marker::T10));
+  // Shortest round-trip numbers read back as the same doubles.
+  EXPECT_EQ(take->frames[0].at(core::Marker::C7), f.at(core::Marker::C7));
+  std::string again;
+  protocol::encode_markers("S01", take->frames[0], again);
+  EXPECT_EQ(again, line);
+}
+
+TEST(JsonlTake, AppliesTheMapAndStripsSubjectPrefixes) {
+  const auto map_path = write_temp("m2.txt", "Neck C7\n");
+  auto map = load_label_map(map_path);
+  ASSERT_TRUE(map.ok());
+  const auto p = write_temp("rec2.jsonl",
+                            R"({"type":"markers","subject":"X","frame":1,"markers":{"X:Neck":[1,2,3],"X:T10":[4,5,6]}})"
+                            "\n");
+  auto take = load_take(p, *map, 50.0);
+  ASSERT_TRUE(take.ok()) << take.status().message();
+  ASSERT_EQ(take->frames.size(), 1u);
+  EXPECT_EQ(take->frames[0].at(core::Marker::C7), core::Vec3(1, 2, 3));
+  EXPECT_EQ(take->frames[0].at(core::Marker::T10), core::Vec3(4, 5, 6));
+  EXPECT_EQ(take->rate_hz, 50.0);  // no times: frame / the given rate
+  EXPECT_EQ(take->frames[0].time, 0.0);
+}
+
+TEST(JsonlTake, GarbageIsAnErrorNamingTheLine) {
+  const auto p = write_temp("bad.jsonl", "{\"type\":\"markers\",\"frame\":1,\"markers\":{}}\nnot json\n");
+  auto take = load_take(p, {});
+  ASSERT_FALSE(take.ok());
+  EXPECT_NE(take.status().message().find(":2:"), std::string::npos) << take.status().message();
+}
+
+TEST(JsonlTake, MissingFileIsAnError) {
+  auto take = load_take("/nonexistent/file.c3d", {});
+  ASSERT_FALSE(take.ok());
+  EXPECT_NE(take.status().message().find("cannot open"), std::string::npos);
+}
+
+TEST(C3dTake, ReadsSubjectRateAndProcessingMeasurements) {
+  PIGSTREAM_REQUIRE_REFDATA(path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  auto take = load_take(path, {});
+  ASSERT_TRUE(take.ok()) << take.status().message();
+  EXPECT_GT(take->frames.size(), 10u);
+  EXPECT_GT(take->rate_hz, 0.0);
+  ASSERT_TRUE(take->frames[1].time.has_value());
+  EXPECT_NEAR(*take->frames[1].time - *take->frames[0].time, 1.0 / take->rate_hz, 1e-12);
+  EXPECT_FALSE(take->frames[0].present.none());
+}
+
+TEST(ClipTake, KeepsTheInclusiveFrameRange) {
+  clients::Take take;
+  for (int i = 1; i <= 10; ++i) {
+    core::MarkerFrame f;
+    f.frame = i;
+    take.frames.push_back(f);
+  }
+  ASSERT_TRUE(clients::clip_take(take, 3, 5).ok());
+  ASSERT_EQ(take.frames.size(), 3u);
+  EXPECT_EQ(take.frames.front().frame, 3);
+  EXPECT_EQ(take.frames.back().frame, 5);
+  EXPECT_FALSE(clients::clip_take(take, 8, std::nullopt).ok());
+}
+
+TEST(MeasureArg, AcceptsBothSpellingsAndTheBothSidesShorthand) {
+  core::Measurements m;
+  std::bitset<core::kMeasureCount> given;
+  ASSERT_TRUE(clients::apply_measure_arg("LShoulderOffset=50", m, given).ok());
+  ASSERT_TRUE(clients::apply_measure_arg("RightElbowWidth=70.5", m, given).ok());
+  ASSERT_TRUE(clients::apply_measure_arg("WristWidth=40", m, given).ok());
+  EXPECT_EQ(m.get(core::Measure::LShoulderOffset), 50);
+  EXPECT_EQ(m.get(core::Measure::RElbowWidth), 70.5);
+  EXPECT_EQ(m.get(core::Measure::LWristWidth), 40);
+  EXPECT_EQ(m.get(core::Measure::RWristWidth), 40);
+  EXPECT_EQ(given.count(), 4u);
+}
+
+TEST(MeasureArg, RejectsUnknownNamesAndBadNumbers) {
+  core::Measurements m;
+  std::bitset<core::kMeasureCount> given;
+  EXPECT_FALSE(clients::apply_measure_arg("Height=1800", m, given).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=abc", m, given).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=-3", m, given).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset", m, given).ok());
+  EXPECT_EQ(given.count(), 0u);
+}
+
+TEST(WsUrl, ParsesHostPortAndPath) {
+  auto e = clients::parse_ws_url("ws://127.0.0.1:9873/ws");
+  ASSERT_TRUE(e.ok());
+  EXPECT_TRUE(e->websocket);
+  EXPECT_EQ(e->host, "127.0.0.1");
+  EXPECT_EQ(e->port, 9873);
+  EXPECT_EQ(e->path, "/ws");
+  EXPECT_FALSE(clients::parse_ws_url("http://x/ws").ok());
+  EXPECT_FALSE(clients::parse_ws_url("ws://x:99999/ws").ok());
+}
+
+TEST(PortsFile, ReadsTheServersPorts) {
+  const auto p = write_temp("ports.json", R"({"ingest_udp":1,"ingest_tcp":2,"subscribe_tcp":3,"http":4})");
+  auto ports = clients::read_ports_file(p);
+  ASSERT_TRUE(ports.ok()) << ports.status().message();
+  EXPECT_EQ(ports->ingest_udp, 1);
+  EXPECT_EQ(ports->ingest_tcp, 2);
+  EXPECT_EQ(ports->subscribe_tcp, 3);
+  EXPECT_EQ(ports->http, 4);
+  EXPECT_FALSE(clients::read_ports_file(write_temp("bad.json", "[1]")).ok());
+}
