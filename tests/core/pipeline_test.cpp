@@ -1,0 +1,384 @@
+// The per-subject pipeline: states, calibration lock checks, head offset and progression
+// policies (live switching), frame sequencing, import/export, no allocation per frame.
+#include "pigstream/core/model.hpp"
+#include "pigstream/core/pipeline.hpp"
+#include "pigstream/core/rotation.hpp"
+#include "pose.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+
+// Counts heap allocations so that tests can assert that process() makes none.
+static std::atomic<std::size_t> g_allocations{0};
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+namespace pigstream::core {
+namespace {
+
+SubjectConfig config(ProgressionPolicy progression = ProgressionPolicy::Auto,
+                     HeadOffsetPolicy head = {}) {
+  SubjectConfig c;
+  c.measurements = testpose::measurements();
+  c.progression = progression;
+  c.head_offset = head;
+  return c;
+}
+
+// Feeds `n` static frames numbered from `first`.
+void feed_static(Pipeline& p, std::int64_t first, int n, const MarkerFrame& pose = testpose::frame()) {
+  Kinematics k;
+  for (int i = 0; i < n; ++i) {
+    MarkerFrame f = pose;
+    f.frame = first + i;
+    ASSERT_TRUE(p.process(f, k).processed);
+  }
+}
+
+Calibration calibrate(Pipeline& p, int frames = 50, const MarkerFrame& pose = testpose::frame()) {
+  p.start_calibration();
+  feed_static(p, 1, frames, pose);
+  auto c = p.lock();
+  EXPECT_TRUE(c.ok()) << c.status().message();
+  return c.ok() ? *c : Calibration{};
+}
+
+TEST(Pipeline, UncalibratedFramesHaveJointsButNoProgressionAngles) {
+  Pipeline p(config());
+  EXPECT_EQ(p.state(), State::Uncalibrated);
+  Kinematics k;
+  const FrameOutcome o = p.process(testpose::frame(), k);
+  EXPECT_TRUE(o.processed);
+  EXPECT_TRUE(o.new_sequence);
+  EXPECT_EQ(k.state, State::Uncalibrated);
+  EXPECT_EQ(k.joint_valid.count(), kJointCount);
+  EXPECT_TRUE(k.has(Segment::Head));  // policy off needs no offset
+  EXPECT_FALSE(k.progression);
+  EXPECT_FALSE(k.has(Angle::LThorax));
+  EXPECT_FALSE(k.has(Angle::RHead));
+  EXPECT_TRUE(k.has(Angle::LNeck));
+}
+
+TEST(Pipeline, FixedProgressionAxisIsUsedFromTheFirstFrame) {
+  Pipeline p(config(ProgressionPolicy::NegY));
+  Kinematics k;
+  EXPECT_TRUE(p.process(testpose::frame(), k).progression_changed);
+  EXPECT_EQ(k.progression, Axis::NegY);
+  EXPECT_TRUE(k.has(Angle::LThorax));
+}
+
+TEST(Pipeline, HeadOffsetAutoWaitsForTheLockAndAppliesTheMean) {
+  Pipeline p(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
+  Kinematics k;
+  p.process(testpose::frame(), k);
+  EXPECT_FALSE(k.has(Segment::Head));
+  EXPECT_FALSE(k.has(Angle::LNeck));
+  const Calibration c = calibrate(p);
+  EXPECT_NEAR(c.head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
+  EXPECT_TRUE(c.head_offset_applied);
+  feed_static(p, 100, 1);
+  p.process(testpose::frame(101), k);
+  ASSERT_TRUE(k.has(Segment::Head));
+  EXPECT_NEAR(k.at(Segment::Head).R_lab_segment(2, 0), 0.0, 1e-12);  // head levelled
+  EXPECT_NEAR(k.at(Angle::LNeck).x(), 0.0, 1e-9);
+}
+
+TEST(Pipeline, HeadOffsetOffIsReportedButNotApplied) {
+  Pipeline p(config());
+  const Calibration c = calibrate(p);
+  EXPECT_NEAR(c.head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
+  EXPECT_FALSE(c.head_offset_applied);
+  Kinematics k;
+  p.process(testpose::frame(500), k);
+  EXPECT_NEAR(k.at(Angle::LNeck).x(), std::atan2(20.0, 150.0) * kDegPerRad, 1e-9);
+}
+
+TEST(Pipeline, GivenHeadOffsetAppliesWithoutCalibration) {
+  Pipeline p(config(ProgressionPolicy::PosX, {HeadOffsetPolicy::Mode::Given, -std::atan2(20.0, 150.0)}));
+  Kinematics k;
+  p.process(testpose::frame(), k);
+  ASSERT_TRUE(k.has(Angle::LHead));
+  EXPECT_NEAR(k.at(Angle::LHead).x(), 0.0, 1e-9);
+  const Calibration c = calibrate(p);
+  EXPECT_EQ(c.head_offset_rad, -std::atan2(20.0, 150.0));
+  EXPECT_TRUE(c.head_offset_applied);
+}
+
+TEST(Pipeline, LockFacingComesFromTheThoraxOfTheStatic) {
+  Pipeline p(config());
+  EXPECT_EQ(calibrate(p).facing, Axis::PosX);
+  EXPECT_EQ(p.progression(), Axis::PosX);
+  const MarkerFrame turned = testpose::moved(testpose::frame(), rotation_z(kPi / 2 - 0.7), Vec3(500, 0, 0));
+  EXPECT_EQ(calibrate(p, 50, turned).facing, Axis::PosY);  // 50 deg from +X: nearer +Y
+}
+
+TEST(Pipeline, LockRefusesTooFewFramesUnlessForced) {
+  Pipeline p(config());
+  p.start_calibration();
+  feed_static(p, 1, 3);
+  auto r = p.lock();
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("only 3 static frames"), std::string::npos) << r.status().message();
+  EXPECT_EQ(p.state(), State::Calibrating);
+  EXPECT_TRUE(p.lock(true).ok());
+  EXPECT_EQ(p.state(), State::Tracking);
+}
+
+TEST(Pipeline, LockRefusesAMarkerMissingInMostFramesAndNamesIt) {
+  Pipeline p(config());
+  p.start_calibration();
+  Kinematics k;
+  for (int i = 0; i < 40; ++i) {
+    MarkerFrame f = testpose::frame(i + 1);
+    if (i % 4 != 0) f.clear(Marker::RELB);
+    p.process(f, k);
+  }
+  auto r = p.lock();
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("RELB is missing in 30 of 40"), std::string::npos)
+      << r.status().message();
+}
+
+TEST(Pipeline, LockRefusesAMovingSubjectAndNamesTheMarker) {
+  Pipeline p(config());
+  p.start_calibration();
+  Kinematics k;
+  for (int i = 0; i < 40; ++i) {
+    MarkerFrame f = testpose::frame(i + 1);
+    f.set(Marker::LFIN, f.at(Marker::LFIN) + Vec3(0, 0, (i % 2) ? 30.0 : -30.0));  // RMS 30 mm
+    p.process(f, k);
+  }
+  auto r = p.lock();
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("moved"), std::string::npos) << r.status().message();
+  EXPECT_NE(r.status().message().find("LFIN"), std::string::npos) << r.status().message();
+  EXPECT_TRUE(p.lock(true).ok());
+}
+
+TEST(Pipeline, SmallSwayIsAccepted) {
+  Pipeline p(config());
+  p.start_calibration();
+  Kinematics k;
+  for (int i = 0; i < 40; ++i) {
+    const Vec3 sway(5 * std::sin(i * 0.3), 4 * std::cos(i * 0.2), 0);
+    p.process(testpose::moved(testpose::frame(i + 1), Mat3::Identity(), sway), k);
+  }
+  EXPECT_TRUE(p.lock().ok());
+}
+
+TEST(Pipeline, LockWithoutCalibrationOrFramesIsAnError) {
+  Pipeline p(config());
+  EXPECT_FALSE(p.lock(true).ok());
+  p.start_calibration();
+  EXPECT_FALSE(p.lock(true).ok());
+}
+
+TEST(Pipeline, LateFramesAreDroppedAndCountedAndLeaveTheOutputUntouched) {
+  Pipeline p(config());
+  Kinematics k;
+  p.process(testpose::frame(100), k);
+  Kinematics before = k;
+  FrameOutcome o = p.process(testpose::frame(100), k);
+  EXPECT_FALSE(o.processed);
+  o = p.process(testpose::frame(50), k);
+  EXPECT_FALSE(o.processed);
+  EXPECT_EQ(k.frame, before.frame);
+  EXPECT_EQ(p.counters().late, 2u);
+  EXPECT_EQ(p.counters().frames_in, 3u);
+  EXPECT_EQ(p.counters().frames_processed, 1u);
+}
+
+TEST(Pipeline, ForwardJumpsCountLostFrames) {
+  Pipeline p(config());
+  Kinematics k;
+  p.process(testpose::frame(10), k);
+  EXPECT_EQ(p.process(testpose::frame(11), k).lost, 0);
+  EXPECT_EQ(p.process(testpose::frame(15), k).lost, 3);
+  EXPECT_EQ(p.counters().lost, 3u);
+}
+
+TEST(Pipeline, LargeJumpBackAndControlCallsStartNewSequences) {
+  Pipeline p(config());
+  Kinematics k;
+  p.process(testpose::frame(5000), k);
+  EXPECT_EQ(p.counters().sequences, 1u);
+  EXPECT_TRUE(p.process(testpose::frame(3999), k).new_sequence);  // back 1001
+  EXPECT_FALSE(p.process(testpose::frame(3000), k).processed);      // late in the new one
+  p.start_calibration();
+  EXPECT_TRUE(p.process(testpose::frame(1), k).new_sequence);
+  feed_static(p, 2, 20);
+  ASSERT_TRUE(p.lock().ok());
+  EXPECT_TRUE(p.process(testpose::frame(1), k).new_sequence);
+  p.reset();
+  EXPECT_EQ(p.state(), State::Uncalibrated);
+  EXPECT_FALSE(p.calibration());
+  const FrameOutcome o = p.process(testpose::frame(1), k);
+  EXPECT_TRUE(o.new_sequence && o.processed);
+  EXPECT_EQ(p.counters().sequences, 5u);
+  EXPECT_EQ(p.counters().lost, 0u);
+}
+
+// Walks the synthetic subject (facing +X) backwards along -X by `step` mm per frame.
+MarkerFrame walked(std::int64_t frame, double x) {
+  MarkerFrame f = testpose::moved(testpose::frame(frame), Mat3::Identity(), Vec3(x, 0, 0));
+  return f;
+}
+
+TEST(Pipeline, AutoProgressionSwitchesToTheAxisOfTravelAfter800mm) {
+  Pipeline p(config());
+  calibrate(p);
+  Kinematics k;
+  int changes = 0;
+  std::int64_t switched_at = 0;
+  for (int i = 0; i < 120; ++i) {
+    const FrameOutcome o = p.process(walked(1000 + i, -10.0 * i), k);
+    if (i > 0 && o.progression_changed) {
+      ++changes;
+      switched_at = i;
+    }
+    EXPECT_EQ(k.progression, i <= 80 ? Axis::PosX : Axis::NegX) << "frame " << i;
+  }
+  EXPECT_EQ(changes, 1);
+  EXPECT_EQ(switched_at, 81);  // 810 mm > 800 mm
+  EXPECT_NEAR(std::abs(k.at(Angle::LThorax).z()), 180, 1e-9);  // facing +X, progressing -X
+  // A new sequence starts again from the calibration's facing.
+  p.start_calibration();
+  feed_static(p, 1, 20);
+  ASSERT_TRUE(p.lock().ok());
+  p.process(walked(1, 0), k);
+  EXPECT_EQ(k.progression, Axis::PosX);
+}
+
+TEST(Pipeline, TravelPolicyHasNoProgressionUntilTravelled) {
+  Pipeline p(config(ProgressionPolicy::Travel));
+  calibrate(p);
+  Kinematics k;
+  p.process(walked(1, 0), k);
+  EXPECT_FALSE(k.progression);
+  EXPECT_FALSE(k.has(Angle::LThorax));
+  p.process(walked(2, 900), k);
+  EXPECT_EQ(k.progression, Axis::PosX);
+  EXPECT_TRUE(k.has(Angle::LThorax));
+}
+
+TEST(Pipeline, FacingPolicyNeverSwitches) {
+  Pipeline p(config(ProgressionPolicy::Facing));
+  Kinematics k;
+  p.process(walked(1, 0), k);
+  EXPECT_FALSE(k.progression);
+  calibrate(p);
+  for (int i = 0; i < 150; ++i) p.process(walked(100 + i, -10.0 * i), k);
+  EXPECT_EQ(k.progression, Axis::PosX);
+}
+
+TEST(Pipeline, OfflineProgressionOverridesTheLiveRuleForAuto) {
+  Pipeline p(config());
+  calibrate(p);
+  p.set_offline_progression(Axis::NegX);
+  Kinematics k;
+  p.process(walked(100, 0), k);
+  EXPECT_EQ(k.progression, Axis::NegX);
+}
+
+TEST(Pipeline, ImportedCalibrationReproducesTheExportedOneBitForBit) {
+  Pipeline a(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
+  const Calibration c = calibrate(a);
+  Pipeline b;  // no measurements of its own
+  ASSERT_TRUE(b.import_calibration(c).ok());
+  EXPECT_EQ(b.state(), State::Tracking);
+  Kinematics ka, kb;
+  const MarkerFrame f = testpose::frame(777);
+  a.process(f, ka);
+  b.process(f, kb);
+  EXPECT_EQ(ka.angle_valid, kb.angle_valid);
+  EXPECT_EQ(std::memcmp(ka.angles_deg.data(), kb.angles_deg.data(), sizeof(ka.angles_deg)), 0);
+  EXPECT_EQ(std::memcmp(ka.joints.data(), kb.joints.data(), sizeof(ka.joints)), 0);
+  Calibration bad = c;
+  bad.head_offset_rad = std::nan("");
+  EXPECT_FALSE(b.import_calibration(bad).ok());
+  bad = c;
+  bad.config.measurements.set(Measure::LElbowWidth, -3);
+  EXPECT_FALSE(b.import_calibration(bad).ok());
+}
+
+TEST(Pipeline, ConfigureAfterLockKeepsTheCalibrationsMeasurements) {
+  Pipeline p(config());
+  calibrate(p);
+  Kinematics k0, k1;
+  p.process(testpose::frame(100), k0);
+  SubjectConfig other = config();
+  other.measurements.set(Measure::LShoulderOffset, 10);
+  other.head_offset = {HeadOffsetPolicy::Mode::Given, 0.25};
+  p.configure(other);
+  p.process(testpose::frame(101), k1);
+  EXPECT_EQ(k1.at(Joint::LSJC), k0.at(Joint::LSJC));
+  EXPECT_EQ(p.calibration()->head_offset_rad, 0.25);
+  EXPECT_TRUE(p.calibration()->head_offset_applied);
+}
+
+TEST(Pipeline, CountsOcclusionsPerMarker) {
+  Pipeline p(config());
+  Kinematics k;
+  MarkerFrame f = testpose::frame(1);
+  f.clear(Marker::LFIN);
+  p.process(f, k);
+  f.frame = 2;
+  p.process(f, k);
+  EXPECT_EQ(p.counters().occlusions[static_cast<std::size_t>(Marker::LFIN)], 2u);
+  EXPECT_EQ(p.counters().occlusions[static_cast<std::size_t>(Marker::C7)], 0u);
+  EXPECT_FALSE(k.has(Segment::LHand));
+}
+
+TEST(Pipeline, ProcessDoesNotAllocateInAnyState) {
+  Pipeline p(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
+  Kinematics k;
+  MarkerFrame f = testpose::frame(1);
+  p.process(f, k);
+  std::size_t before = g_allocations.load();
+  for (int i = 2; i < 500; ++i) {
+    f.frame = i;
+    p.process(f, k);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0u) << "uncalibrated";
+  p.start_calibration();
+  before = g_allocations.load();
+  for (int i = 1; i < 2000; ++i) {
+    f.frame = i;
+    p.process(f, k);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0u) << "calibrating";
+  ASSERT_TRUE(p.lock().ok());
+  before = g_allocations.load();
+  for (int i = 1; i < 2000; ++i) {
+    p.process(walked(i, -10.0 * i), k);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0u) << "tracking";
+}
+
+TEST(ProgressionFromTrial, TravelBeatsFacingAndStaticUsesTheMiddleFrames) {
+  std::vector<MarkerFrame> frames;
+  for (int i = 0; i < 100; ++i) frames.push_back(walked(i, -10.0 * i));
+  EXPECT_EQ(progression_from_trial(frames), Axis::NegX);  // 990 mm towards -X
+  frames.clear();
+  for (int i = 0; i < 100; ++i) {
+    // Turned to face -Y in the middle 10% only; the rest facing +X.
+    const bool middle = i >= 45 && i < 55;
+    frames.push_back(testpose::moved(testpose::frame(i), rotation_z(middle ? -kPi / 2 : 0), Vec3::Zero()));
+  }
+  EXPECT_EQ(progression_from_trial(frames), Axis::NegY);
+  EXPECT_FALSE(progression_from_trial({}));
+  EXPECT_EQ(travel_axis(Vec3(0, 0, 0), Vec3(300, -801, 2000)), Axis::NegY);
+  EXPECT_FALSE(travel_axis(Vec3(0, 0, 0), Vec3(0, 0, 2000)));  // vertical only
+}
+
+}  // namespace
+}  // namespace pigstream::core
