@@ -3,3 +3,4 @@
 
 pigstream_test(take_test SOURCES take_test.cpp LIBS pigstream::clients)
 pigstream_test(pacing_test SOURCES pacing_test.cpp LIBS pigstream::clients)
+pigstream_test(synthetic_test SOURCES synthetic_test.cpp LIBS pigstream::clients)
