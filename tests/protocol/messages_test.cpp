@@ -282,3 +282,459 @@ TEST(EncodeDropped, WritesCountAndTotal) {
 
 }  // namespace
 }  // namespace pigstream::protocol
+
+namespace pigstream::protocol {
+namespace {
+
+// ---------------------------------------------------------------- decode_markers
+
+MarkerMessage decode_ok(std::string_view text) {
+  MarkerMessage m;
+  auto e = decode_markers(text, m);
+  EXPECT_FALSE(e.has_value()) << (e ? e->message : "") << " in " << text;
+  return m;
+}
+
+ErrorKind decode_kind(std::string_view text, std::string* message = nullptr) {
+  MarkerMessage m;
+  auto e = decode_markers(text, m);
+  EXPECT_TRUE(e.has_value()) << text;
+  if (!e) return ErrorKind::BadJson;
+  EXPECT_FALSE(e->message.empty());
+  if (message) *message = e->message;
+  return e->kind;
+}
+
+TEST(DecodeMarkers, ReadsTheInterfacesExample) {
+  const auto m = decode_ok(
+      R"({"type":"markers","subject":"S01","frame":695,"time":5.7917,
+          "markers":{"LFHD":[1.5,-2,3e2],"C7":null,"RFIN":[0.1,0.2,0.3]}})");
+  EXPECT_EQ(m.subject, "S01");
+  EXPECT_EQ(m.frame.frame, 695);
+  ASSERT_TRUE(m.frame.time.has_value());
+  EXPECT_EQ(*m.frame.time, 5.7917);
+  EXPECT_TRUE(m.frame.has(core::Marker::LFHD));
+  EXPECT_EQ(m.frame.at(core::Marker::LFHD), core::Vec3(1.5, -2, 300));
+  EXPECT_EQ(m.frame.at(core::Marker::RFIN), core::Vec3(0.1, 0.2, 0.3));
+  EXPECT_FALSE(m.frame.has(core::Marker::C7));
+  EXPECT_FALSE(m.frame.has(core::Marker::RBAK));  // absent
+  EXPECT_EQ(m.frame.present.count(), 2u);
+  EXPECT_EQ(m.unknown_labels, 0u);
+}
+
+TEST(DecodeMarkers, VersionOneAndFieldOrderAndUnknownFieldsAreAccepted) {
+  const auto m = decode_ok(
+      R"( {"markers":{"C7":[1,2,3]},"extra":{"a":[1,{"b":null}],"c":"\u00e9"},"frame":1,
+           "subject":"a.b-c_9","v":1,"type":"markers"} )"
+      "\r\n");
+  EXPECT_EQ(m.subject, "a.b-c_9");
+  EXPECT_TRUE(m.frame.has(core::Marker::C7));
+  EXPECT_FALSE(m.frame.time.has_value());
+}
+
+TEST(DecodeMarkers, SubjectPrefixesAreStrippedAndUnknownLabelsCounted) {
+  const auto m = decode_ok(
+      R"({"type":"markers","subject":"S01","frame":2,
+          "markers":{"S01:LFHD":[1,2,3],"Other:RBHD":[4,5,6],"LUPA":[7,8,9],"*12":null,"lfhd":[1,1,1]}})");
+  EXPECT_TRUE(m.frame.has(core::Marker::LFHD));
+  EXPECT_TRUE(m.frame.has(core::Marker::RBHD));
+  EXPECT_EQ(m.frame.at(core::Marker::LFHD), core::Vec3(1, 2, 3));
+  EXPECT_EQ(m.unknown_labels, 3u);
+}
+
+TEST(DecodeMarkers, NonFiniteMarkersAreOccluded) {
+  const auto m = decode_ok(
+      R"({"type":"markers","subject":"S01","frame":3,
+          "markers":{"LFHD":[1e999,2,3],"RFHD":[1,-1e999,3],"LBHD":[NaN,1,2],
+                     "RBHD":[Infinity,1,2],"C7":[-Infinity,0,0],"T10":[1e-999,2,3]}})");
+  for (auto mk : {core::Marker::LFHD, core::Marker::RFHD, core::Marker::LBHD, core::Marker::RBHD,
+                  core::Marker::C7}) {
+    EXPECT_FALSE(m.frame.has(mk)) << core::name(mk);
+  }
+  ASSERT_TRUE(m.frame.has(core::Marker::T10));  // underflow reads as 0
+  EXPECT_EQ(m.frame.at(core::Marker::T10), core::Vec3(0, 2, 3));
+}
+
+TEST(DecodeMarkers, ReusesTheMessageAndClearsThePreviousFrame) {
+  MarkerMessage m;
+  ASSERT_FALSE(decode_markers(
+      R"({"type":"markers","subject":"S01","frame":1,"time":1,"markers":{"LFHD":[1,2,3],"X":1}})", m));
+  EXPECT_EQ(m.unknown_labels, 1u);
+  ASSERT_FALSE(decode_markers(R"({"type":"markers","subject":"S2","frame":2,"markers":{"C7":[1,2,3]}})", m));
+  EXPECT_EQ(m.subject, "S2");
+  EXPECT_FALSE(m.frame.has(core::Marker::LFHD));
+  EXPECT_TRUE(m.frame.has(core::Marker::C7));
+  EXPECT_FALSE(m.frame.time.has_value());
+  EXPECT_EQ(m.unknown_labels, 0u);
+}
+
+TEST(DecodeMarkers, FrameMayBeAnIntegralNumberButNotAFraction) {
+  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S","frame":7.0,"markers":{}})").frame.frame, 7);
+  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S","frame":1e3,"markers":{}})").frame.frame, 1000);
+  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":7.5,"markers":{}})"),
+            ErrorKind::BadFrame);
+  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":"7","markers":{}})"),
+            ErrorKind::BadFrame);
+  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":99999999999999999999,"markers":{}})"),
+            ErrorKind::BadFrame);
+  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":9007199254740992,"markers":{}})"),
+            ErrorKind::BadFrame);
+  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","markers":{}})"), ErrorKind::BadFrame);
+}
+
+TEST(DecodeMarkers, RejectsOversizeMessages) {
+  std::string big = R"({"type":"markers","subject":"S","frame":1,"markers":{},"pad":")";
+  big.append(kMaxMessageBytes, 'x');
+  big.append("\"}");
+  EXPECT_EQ(decode_kind(big), ErrorKind::TooLarge);
+}
+
+TEST(DecodeMarkers, RejectsBadAndTruncatedJson) {
+  const std::string good =
+      R"({"type":"markers","subject":"S01","frame":695,"markers":{"LFHD":[1,2,3],"C7":null}})";
+  for (std::size_t cut = 0; cut < good.size(); ++cut) {
+    std::string message;
+    EXPECT_EQ(decode_kind(good.substr(0, cut), &message), ErrorKind::BadJson) << cut;
+    if (cut > 0) {
+      EXPECT_NE(message.find("truncated"), std::string::npos) << message;
+    }
+  }
+  for (const char* bad : {"garbage", "[1,2,3]", "{\"type\":\"markers\",}", "{'type':'markers'}",
+                          R"({"type":"markers","subject":"S","frame":1,"markers":{}} trailing)",
+                          R"({"type":"markers","subject":"S","frame":01,"markers":{}})",
+                          R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[1,2,3,]}})",
+                          R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[nan,2,3]}})",
+                          "{\"type\":\"mark\x01ers\"}"}) {
+    EXPECT_EQ(decode_kind(bad), ErrorKind::BadJson) << bad;
+  }
+}
+
+TEST(DecodeMarkers, UnknownVersionNamesTheSupportedOne) {
+  std::string message;
+  EXPECT_EQ(decode_kind(R"({"v":2,"type":"markers","subject":"S","frame":1,"markers":{}})", &message),
+            ErrorKind::BadVersion);
+  EXPECT_NE(message.find("supported: 1"), std::string::npos) << message;
+  EXPECT_EQ(decode_kind(R"({"v":"1","type":"markers","subject":"S","frame":1,"markers":{}})"),
+            ErrorKind::BadVersion);
+  // A version error wins over the other field errors of that message.
+  EXPECT_EQ(decode_kind(R"({"type":"kinematics2","v":3,"frame":"x"})"), ErrorKind::BadVersion);
+}
+
+TEST(DecodeMarkers, RejectsWrongTypes) {
+  for (const char* bad : {
+           R"({"subject":"S","frame":1,"markers":{}})",
+           R"({"type":"subscribe","subject":"S","frame":1,"markers":{}})",
+           R"({"type":7,"subject":"S","frame":1,"markers":{}})",
+           R"({"type":"markers","subject":"S","frame":1})",
+           R"({"type":"markers","subject":"S","frame":1,"markers":[]})",
+           R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[1,2]}})",
+           R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[1,2,3,4]}})",
+           R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":["1",2,3]}})",
+           R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":{"x":1}}})",
+           R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":5}})",
+           R"({"type":"markers","subject":"S","frame":1,"time":"now","markers":{}})",
+       }) {
+    EXPECT_EQ(decode_kind(bad), ErrorKind::BadType) << bad;
+  }
+}
+
+TEST(DecodeMarkers, RejectsBadSubjectNames) {
+  for (const char* bad : {
+           R"({"type":"markers","frame":1,"markers":{}})",
+           R"({"type":"markers","subject":"","frame":1,"markers":{}})",
+           R"({"type":"markers","subject":"a b","frame":1,"markers":{}})",
+           R"({"type":"markers","subject":"S/01","frame":1,"markers":{}})",
+           R"({"type":"markers","subject":"S\n","frame":1,"markers":{}})",
+           R"({"type":"markers","subject":5,"frame":1,"markers":{}})",
+           R"({"type":"markers","subject":"xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx","frame":1,"markers":{}})",
+       }) {
+    EXPECT_EQ(decode_kind(bad), ErrorKind::BadSubject) << bad;
+  }
+  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S\u0030","frame":1,"markers":{}})").subject, "S0");
+}
+
+TEST(DecodeMarkers, RandomBytesAndMutationsNeverThrowOrCrash) {
+  std::mt19937 rng(99);
+  const std::string good =
+      R"({"v":1,"type":"markers","subject":"S01","frame":695,"time":5.79,"markers":{"LFHD":[1.5,-2,3e2],"C7":null,"S:RFIN":[0.1,0.2,0.3],"X":[1,[2,{}]]}})";
+  MarkerMessage m;
+  int ok = 0;
+  for (int i = 0; i < 20000; ++i) {
+    std::string s = good;
+    const int edits = 1 + static_cast<int>(rng() % 4);
+    for (int k = 0; k < edits; ++k) {
+      const std::size_t at = rng() % s.size();
+      switch (rng() % 3) {
+        case 0: s[at] = static_cast<char>(rng()); break;
+        case 1: s.erase(at, 1 + rng() % 8); break;
+        default: {
+          const char c = "{}[]\",:0-e.n\\"[rng() % 13];
+          s = s.substr(0, at) + std::string(1, c) + s.substr(at);
+          break;
+        }
+      }
+      if (s.empty()) s.push_back('{');
+    }
+    auto e = decode_markers(s, m);
+    if (!e) {
+      ++ok;
+      // Whatever was accepted must also be valid JSON to a strict parser (NaN aside).
+      if (s.find("NaN") == std::string::npos && s.find("Infinity") == std::string::npos) {
+        EXPECT_FALSE(json::parse(s, nullptr, false).is_discarded()) << s;
+      }
+    } else {
+      EXPECT_FALSE(e->message.empty());
+    }
+  }
+  EXPECT_GT(ok, 0);
+}
+
+// ---------------------------------------------------------------- encode_markers round trip
+
+TEST(EncodeMarkers, RoundTripsRandomFramesExactly) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-5000.0, 5000.0);
+  MarkerMessage back;
+  std::string text;
+  for (int i = 0; i < 500; ++i) {
+    core::MarkerFrame f;
+    f.frame = static_cast<std::int64_t>(rng() % 1000000);
+    if (rng() % 2) f.time = u(rng);
+    for (std::size_t k = 0; k < core::kMarkerCount; ++k) {
+      if (rng() % 4 == 0) continue;
+      double c[3];
+      for (double& v : c) {
+        v = u(rng);
+        if (rng() % 3 == 0) v = static_cast<double>(static_cast<float>(v));  // C3D float32
+      }
+      f.set(static_cast<core::Marker>(k), core::Vec3(c[0], c[1], c[2]));
+    }
+    text.clear();
+    encode_markers("Sub_1", f, text);
+    ASSERT_FALSE(decode_markers(text, back)) << text;
+    EXPECT_EQ(back.subject, "Sub_1");
+    EXPECT_EQ(back.frame.frame, f.frame);
+    EXPECT_EQ(back.frame.time, f.time);
+    EXPECT_EQ(back.frame.present, f.present);
+    for (std::size_t k = 0; k < core::kMarkerCount; ++k) {
+      if (f.present.test(k)) {
+        EXPECT_EQ(back.frame.p_lab[k], f.p_lab[k]);
+      }
+    }
+    EXPECT_FALSE(json::parse(text, nullptr, false).is_discarded());
+  }
+}
+
+TEST(EncodeMarkers, NonFiniteMarkerIsWrittenAsNull) {
+  core::MarkerFrame f;
+  f.set(core::Marker::C7, core::Vec3(1, std::nan(""), 3));
+  std::string text;
+  encode_markers("S", f, text);
+  EXPECT_TRUE(json::parse(text)["markers"]["C7"].is_null());
+}
+
+// ---------------------------------------------------------------- subscribe
+
+TEST(DecodeSubscribe, DefaultsToEverythingButMarkers) {
+  SubscribeRequest r;
+  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe"})", r));
+  EXPECT_TRUE(r.subjects.empty());
+  EXPECT_TRUE(r.kinematics);
+  EXPECT_TRUE(r.calibrations);
+  EXPECT_FALSE(r.markers);
+  EXPECT_TRUE(r.parts.joints && r.parts.segments && r.parts.angles);
+  EXPECT_FALSE(r.parts.named_only);
+  EXPECT_EQ(r.max_rate_hz, 0.0);
+}
+
+TEST(DecodeSubscribe, ReadsTheInterfacesExample) {
+  SubscribeRequest r;
+  ASSERT_FALSE(decode_subscribe(
+      R"({"type":"subscribe","subjects":["S01"],"parts":["joints","angles","markers"],
+          "outputs":["LElbowAngles"],"max_rate_hz":60})",
+      r));
+  EXPECT_EQ(r.subjects, std::vector<std::string>{"S01"});
+  EXPECT_TRUE(r.parts.joints);
+  EXPECT_FALSE(r.parts.segments);
+  EXPECT_TRUE(r.parts.angles);
+  EXPECT_TRUE(r.markers);
+  EXPECT_TRUE(r.kinematics);
+  EXPECT_TRUE(r.parts.named_only);
+  EXPECT_TRUE(r.parts.angle_only.test(static_cast<std::size_t>(core::Angle::LElbow)));
+  EXPECT_EQ(r.parts.angle_only.count(), 1u);
+  EXPECT_EQ(r.max_rate_hz, 60.0);
+
+  std::string out;
+  encode_subscribed(r, out);
+  const json j = json::parse(out);
+  EXPECT_EQ(j["type"], "subscribed");
+  EXPECT_EQ(j["subjects"], json::parse(R"(["S01"])"));
+  EXPECT_EQ(j["parts"], json::parse(R"(["joints","angles","markers"])"));
+  EXPECT_EQ(j["outputs"], json::parse(R"(["LElbowAngles"])"));
+  EXPECT_EQ(j["max_rate_hz"], 60);
+  EXPECT_EQ(j["calibrations"], true);
+}
+
+TEST(DecodeSubscribe, MarkersOnlyMeansNoKinematics) {
+  SubscribeRequest r;
+  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe","parts":["markers"],"calibrations":false})", r));
+  EXPECT_FALSE(r.kinematics);
+  EXPECT_TRUE(r.markers);
+  EXPECT_FALSE(r.calibrations);
+}
+
+TEST(DecodeSubscribe, RejectsBadRequestsClearly) {
+  struct Case {
+    const char* text;
+    ErrorKind kind;
+  };
+  for (const Case& c : {
+           Case{"not json", ErrorKind::BadJson},
+           Case{"[1]", ErrorKind::BadJson},
+           Case{R"({"parts":["joints"]})", ErrorKind::BadType},
+           Case{R"({"type":"markers"})", ErrorKind::BadType},
+           Case{R"({"v":9,"type":"subscribe"})", ErrorKind::BadVersion},
+           Case{R"({"type":"subscribe","subjects":"S01"})", ErrorKind::BadType},
+           Case{R"({"type":"subscribe","subjects":["bad name"]})", ErrorKind::BadSubject},
+           Case{R"({"type":"subscribe","parts":["legs"]})", ErrorKind::BadType},
+           Case{R"({"type":"subscribe","outputs":["LKneeAngles"]})", ErrorKind::BadType},
+           Case{R"({"type":"subscribe","max_rate_hz":-1})", ErrorKind::BadType},
+           Case{R"({"type":"subscribe","max_rate_hz":"60"})", ErrorKind::BadType},
+       }) {
+    SubscribeRequest r;
+    auto e = decode_subscribe(c.text, r);
+    ASSERT_TRUE(e.has_value()) << c.text;
+    EXPECT_EQ(e->kind, c.kind) << c.text << ": " << e->message;
+    EXPECT_FALSE(e->message.empty());
+  }
+}
+
+// ---------------------------------------------------------------- calibration state
+
+TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 200.0);
+  for (int i = 0; i < 300; ++i) {
+    core::Calibration c;
+    for (auto& v : c.config.measurements.mm) v = (rng() % 5 == 0) ? 0.0 : u(rng);
+    c.config.head_offset.mode = static_cast<core::HeadOffsetPolicy::Mode>(rng() % 3);
+    if (c.config.head_offset.mode == core::HeadOffsetPolicy::Mode::Given) {
+      c.config.head_offset.given_rad = u(rng) / 100.0 - 1.0;
+    }
+    c.config.progression = static_cast<core::ProgressionPolicy>(rng() % 7);
+    c.head_offset_rad = u(rng) / 300.0 - 0.3;
+    c.head_offset_applied = rng() % 2;
+    if (rng() % 4) c.facing = static_cast<core::Axis>(rng() % 4);
+    c.frames_used = static_cast<std::int64_t>(rng() % 120000);
+
+    const std::string text = encode_calibration_state("S-01", c);
+    std::string subject;
+    auto back = decode_calibration_state(text, &subject);
+    ASSERT_TRUE(back.ok()) << back.status().message() << " in " << text;
+    EXPECT_EQ(subject, "S-01");
+    EXPECT_EQ(back->config.measurements.mm, c.config.measurements.mm);
+    EXPECT_EQ(back->config.head_offset.mode, c.config.head_offset.mode);
+    EXPECT_EQ(back->config.head_offset.given_rad, c.config.head_offset.given_rad);
+    EXPECT_EQ(back->config.progression, c.config.progression);
+    EXPECT_EQ(back->head_offset_rad, c.head_offset_rad);
+    EXPECT_EQ(back->head_offset_applied, c.head_offset_applied);
+    EXPECT_EQ(back->facing, c.facing);
+    EXPECT_EQ(back->frames_used, c.frames_used);
+  }
+}
+
+TEST(CalibrationState, RejectsDamagedFiles) {
+  core::Calibration c;
+  c.facing = core::Axis::PosX;
+  const std::string good = encode_calibration_state("S01", c);
+  ASSERT_TRUE(decode_calibration_state(good).ok());
+  for (std::size_t cut : {std::size_t{0}, good.size() / 2, good.size() - 1}) {
+    auto r = decode_calibration_state(good.substr(0, cut));
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.status().message().find("calibration state"), std::string::npos);
+  }
+  auto replace = [&](const std::string& from, const std::string& to) {
+    std::string s = good;
+    s.replace(s.find(from), from.size(), to);
+    return decode_calibration_state(s);
+  };
+  EXPECT_FALSE(replace("\"facing\":\"+X\"", "\"facing\":\"up\"").ok());
+  EXPECT_FALSE(replace("\"frames_used\":0", "\"frames_used\":0.5").ok());
+  EXPECT_FALSE(replace("\"subject\":\"S01\"", "\"subject\":\"S 01\"").ok());
+  EXPECT_FALSE(replace("\"LShoulderOffset\"", "\"LKneeWidth\"").ok());
+  EXPECT_FALSE(replace("\"progression_policy\":\"auto\"", "\"progression_policy\":\"north\"").ok());
+  EXPECT_FALSE(replace("\"type\":\"calibration_state\"", "\"type\":\"calibration\"").ok());
+  EXPECT_FALSE(replace("\"v\":1", "\"v\":2").ok());
+}
+
+// ---------------------------------------------------------------- subject update
+
+TEST(SubjectUpdate, AcceptsBothSpellingsPoliciesAndConventions) {
+  auto u = decode_subject_update(
+      R"({"LShoulderOffset":50,"RightShoulderOffset":51.5,"LElbowWidth":0,"MarkerDiameter":16,
+          "HeadOffsetPolicy":"auto","ProgressionPolicy":"-Y","up_axis":"Y","units":"m"})");
+  ASSERT_TRUE(u.ok()) << u.status().message();
+  core::SubjectConfig cfg;
+  cfg.measurements.set(core::Measure::LElbowWidth, 80);
+  cfg.measurements.set(core::Measure::RWristWidth, 60);
+  u->apply(cfg);
+  EXPECT_EQ(cfg.measurements.get(core::Measure::LShoulderOffset), 50);
+  EXPECT_EQ(cfg.measurements.get(core::Measure::RShoulderOffset), 51.5);
+  EXPECT_EQ(cfg.measurements.get(core::Measure::LElbowWidth), 0);   // cleared
+  EXPECT_EQ(cfg.measurements.get(core::Measure::RWristWidth), 60);  // untouched
+  EXPECT_EQ(cfg.measurements.marker_diameter(), 16);
+  EXPECT_EQ(cfg.head_offset.mode, core::HeadOffsetPolicy::Mode::Auto);
+  EXPECT_EQ(cfg.progression, core::ProgressionPolicy::NegY);
+  core::InputConvention conv;
+  u->apply(conv);
+  EXPECT_EQ(conv.up, core::UpAxis::Y);
+  EXPECT_EQ(conv.units, core::Units::Metres);
+}
+
+TEST(SubjectUpdate, HeadOffsetPolicyMayBeANumberOrNumericText) {
+  for (const char* body : {R"({"HeadOffsetPolicy":0.2906})", R"({"HeadOffsetPolicy":"0.2906"})"}) {
+    auto u = decode_subject_update(body);
+    ASSERT_TRUE(u.ok()) << u.status().message();
+    ASSERT_TRUE(u->head_offset.has_value());
+    EXPECT_EQ(u->head_offset->mode, core::HeadOffsetPolicy::Mode::Given);
+    EXPECT_EQ(u->head_offset->given_rad, 0.2906);
+  }
+}
+
+TEST(SubjectUpdate, EmptyBodyChangesNothing) {
+  auto u = decode_subject_update("{}");
+  ASSERT_TRUE(u.ok());
+  core::SubjectConfig cfg;
+  cfg.measurements.set(core::Measure::LHandThickness, 30);
+  u->apply(cfg);
+  EXPECT_EQ(cfg.measurements.get(core::Measure::LHandThickness), 30);
+  EXPECT_EQ(cfg.progression, core::ProgressionPolicy::Auto);
+}
+
+TEST(SubjectUpdate, RejectsBadBodiesWithTheKeyNamed) {
+  struct Case {
+    const char* body;
+    const char* fragment;
+  };
+  for (const Case& c : {
+           Case{"nope", "not valid JSON"},
+           Case{"[50]", "not a JSON object"},
+           Case{R"({"LKneeWidth":120})", "unknown key \"LKneeWidth\""},
+           Case{R"({"LShoulderOffset":"50"})", "\"LShoulderOffset\" must be a number"},
+           Case{R"({"LShoulderOffset":-1})", "\"LShoulderOffset\" must be finite and >= 0"},
+           Case{R"({"RightElbowWidth":true})", "\"RightElbowWidth\" must be a number"},
+           Case{R"({"HeadOffsetPolicy":"sometimes"})", "\"HeadOffsetPolicy\" must be"},
+           Case{R"({"ProgressionPolicy":"north"})", "\"ProgressionPolicy\" must be one of"},
+           Case{R"({"up_axis":"X"})", "\"up_axis\" must be"},
+           Case{R"({"units":"cm"})", "\"units\" must be"},
+           Case{R"({"v":2,"LShoulderOffset":50})", "supported: 1"},
+       }) {
+    auto u = decode_subject_update(c.body);
+    ASSERT_FALSE(u.ok()) << c.body;
+    EXPECT_NE(u.status().message().find(c.fragment), std::string::npos)
+        << c.body << ": " << u.status().message();
+  }
+}
+
+}  // namespace
+}  // namespace pigstream::protocol

@@ -4,9 +4,11 @@
 // hot path reuses its buffer; numbers are written in the shortest round-trip form.
 #pragma once
 
+#include "pigstream/core/model.hpp"
 #include "pigstream/core/status.hpp"
 #include "pigstream/core/types.hpp"
 
+#include <array>
 #include <bitset>
 #include <cstddef>
 #include <cstdint>
@@ -97,7 +99,28 @@ void encode_subscribed(const SubscribeRequest& req, std::string& out);
 void encode_error(std::string_view message, std::string& out);
 void encode_dropped(std::uint64_t count, std::uint64_t total, std::string& out);
 
-// Shortest decimal form that reads back as the same double.
+// ---------------------------------------------------------------- control API
+
+// Body of PUT /api/subjects/{name}/measurements: a partial update. Keys: the measurement
+// names in either spelling ("LShoulderOffset" or "LeftShoulderOffset"; mm, >= 0, 0 or null
+// = absent), "HeadOffsetPolicy" ("off" | "auto" | radians), "ProgressionPolicy" ("auto" |
+// "facing" | "travel" | "+X" ...), "up_axis" ("Z" | "Y"), "units" ("mm" | "m"), "v" (1).
+// Fields absent from the body leave the subject's value unchanged.
+struct SubjectUpdate {
+  std::array<std::optional<double>, core::kMeasureCount> measurements;
+  std::optional<core::HeadOffsetPolicy> head_offset;
+  std::optional<core::ProgressionPolicy> progression;
+  std::optional<core::UpAxis> up_axis;
+  std::optional<core::Units> units;
+
+  void apply(core::SubjectConfig& cfg) const;       // measurements and policies
+  void apply(core::InputConvention& conv) const;    // up_axis and units
+};
+// Errors (one line, for a 400 answer): not a JSON object, unknown key, wrong type,
+// negative or non-finite measurement, unknown policy, over kMaxMessageBytes.
+core::Result<SubjectUpdate> decode_subject_update(std::string_view body);
+
+// Shortest decimal form that reads back as the same double; null when not finite.
 void append_double(double v, std::string& out);
 
 }  // namespace pigstream::protocol

@@ -1,0 +1,269 @@
+// decode_markers: the server's hot path. A hand-written single pass over the datagram with
+// the allocation-free JsonScanner; no DOM, no allocation once `out.subject` has capacity.
+#include "json_scan.hpp"
+#include "pigstream/protocol/messages.hpp"
+
+#include <cmath>
+#include <limits>
+
+namespace pigstream::protocol {
+namespace {
+
+using detail::JsonNumber;
+using detail::JsonScanner;
+
+constexpr std::int64_t kMaxFrame = (std::int64_t{1} << 53) - 1;
+
+DecodeError err(ErrorKind k, std::string message) { return DecodeError{k, std::move(message)}; }
+
+bool starts_number(char c) { return c == '-' || (c >= '0' && c <= '9'); }
+
+// Marker label after an optional "Subject:" prefix.
+std::optional<core::Marker> marker_of(std::string_view label) {
+  const auto colon = label.rfind(':');
+  if (colon != std::string_view::npos) label.remove_prefix(colon + 1);
+  if (label.size() < 2 || label.size() > 4) return std::nullopt;
+  return core::marker_from_name(label);
+}
+
+// Calls member(key, escaped) for each member of the object at the scanner; member returns
+// false on a syntax error. False on any syntax error.
+template <class Fn>
+bool for_each_member(JsonScanner& sc, Fn&& member) {
+  if (!sc.consume('{')) return false;
+  if (sc.peek() == '}') return sc.consume('}');
+  while (true) {
+    std::string_view key;
+    bool escaped = false;
+    if (!sc.string(key, escaped) || !sc.consume(':') || !member(key, escaped)) return false;
+    if (sc.peek() != ',') return sc.consume('}');
+    sc.consume(',');
+  }
+}
+
+class MarkerDecoder {
+ public:
+  MarkerDecoder(std::string_view bytes, MarkerMessage& out) : sc_(bytes), out_(out) {}
+
+  std::optional<DecodeError> run() {
+    if (sc_.peek() != '{') {
+      if (sc_.at_end()) return err(ErrorKind::BadJson, "empty message");
+      return err(ErrorKind::BadJson,
+                 "not a JSON object (bad JSON at byte " + std::to_string(sc_.pos()) + ")");
+    }
+    const bool ok = for_each_member(sc_, [&](std::string_view key, bool) { return field(key); });
+    if (!ok) return err(ErrorKind::BadJson, sc_.error_text());
+    if (!sc_.at_end()) {
+      return err(ErrorKind::BadJson,
+                 "unexpected text after the JSON object at byte " + std::to_string(sc_.pos()));
+    }
+    // A version error first: a message of another version may differ in every field.
+    if (bad_version_) return bad_version_;
+    if (field_error_) return field_error_;
+    if (!have_type_) return err(ErrorKind::BadType, "missing \"type\" (expected \"markers\")");
+    if (!have_subject_) return err(ErrorKind::BadSubject, "missing \"subject\"");
+    if (!have_frame_) return err(ErrorKind::BadFrame, "missing \"frame\"");
+    if (!have_markers_) return err(ErrorKind::BadType, "missing \"markers\" object");
+    return std::nullopt;
+  }
+
+ private:
+  // Field errors are reported once the whole text is known to be JSON.
+  void field_error(ErrorKind k, std::string_view m) {
+    if (!field_error_) field_error_ = err(k, std::string(m));
+  }
+  // Skips a value of the wrong JSON type and records the error.
+  bool wrong_type(ErrorKind k, std::string_view m) {
+    field_error(k, m);
+    return sc_.skip_value();
+  }
+
+  bool field(std::string_view key) {
+    const char c = sc_.peek();
+    if (key == "markers") return markers(c);
+    if (key == "frame") return frame(c);
+    if (key == "subject") return subject(c);
+    if (key == "type") return type(c);
+    if (key == "time") return time(c);
+    if (key == "v") return version(c);
+    return sc_.skip_value();  // unknown fields are ignored
+  }
+
+  bool type(char c) {
+    have_type_ = true;
+    if (c != '"') return wrong_type(ErrorKind::BadType, "\"type\" must be a string");
+    std::string_view type;
+    bool escaped = false;
+    if (!sc_.string(type, escaped)) return false;
+    if (type != "markers") {
+      field_error(ErrorKind::BadType, "unknown message type \"" + std::string(type.substr(0, 32)) +
+                                          "\" (expected \"markers\")");
+    }
+    return true;
+  }
+
+  bool version(char c) {
+    bool ok = false;
+    if (starts_number(c)) {
+      JsonNumber n;
+      if (!sc_.number(n)) return false;
+      ok = n.value == kProtocolVersion;
+    } else if (!sc_.skip_value()) {
+      return false;
+    }
+    if (!ok && !bad_version_) {
+      bad_version_ = err(ErrorKind::BadVersion, "unsupported protocol version (supported: 1)");
+    }
+    return true;
+  }
+
+  bool subject(char c) {
+    have_subject_ = true;
+    if (c != '"') return wrong_type(ErrorKind::BadSubject, "\"subject\" must be a string");
+    std::string_view subject;
+    bool escaped = false;
+    if (!sc_.string(subject, escaped)) return false;
+    if (escaped) {
+      out_.subject = detail::unescape_json(subject);
+    } else {
+      out_.subject.assign(subject);
+    }
+    if (!valid_subject_name(out_.subject)) {
+      field_error(ErrorKind::BadSubject, "subject name must match [A-Za-z0-9_.-]{1,64}");
+    }
+    return true;
+  }
+
+  bool frame(char c) {
+    have_frame_ = true;
+    if (!starts_number(c)) return wrong_type(ErrorKind::BadFrame, "\"frame\" must be an integer");
+    JsonNumber n;
+    if (!sc_.number(n)) return false;
+    std::optional<std::int64_t> f;
+    if (n.int_ok) {
+      f = n.as_int;
+    } else if (std::isfinite(n.value) && std::trunc(n.value) == n.value &&
+               std::fabs(n.value) <= static_cast<double>(kMaxFrame)) {
+      f = static_cast<std::int64_t>(n.value);
+    }
+    if (!f || *f > kMaxFrame || *f < -kMaxFrame) {
+      field_error(ErrorKind::BadFrame, "\"frame\" must be an integer within +-(2^53-1)");
+    } else {
+      out_.frame.frame = *f;
+    }
+    return true;
+  }
+
+  bool time(char c) {
+    if (c == 'n') return sc_.literal("null");
+    if (!starts_number(c)) {
+      return wrong_type(ErrorKind::BadType, "\"time\" must be a number (seconds) or null");
+    }
+    JsonNumber n;
+    if (!sc_.number(n)) return false;
+    if (std::isfinite(n.value)) out_.frame.time = n.value;  // not finite: no time
+    return true;
+  }
+
+  bool markers(char c) {
+    have_markers_ = true;
+    if (c != '{') {
+      return wrong_type(ErrorKind::BadType, "\"markers\" must be an object of label: [x,y,z] or null");
+    }
+    return for_each_member(sc_, [&](std::string_view label, bool escaped) {
+      const auto m = escaped ? marker_of(detail::unescape_json(label)) : marker_of(label);
+      if (!m) {
+        ++out_.unknown_labels;
+        return sc_.skip_value();
+      }
+      return marker(*m, label);
+    });
+  }
+
+  // One coordinate: a number, or the non-standard NaN/Infinity/-Infinity some bridges write.
+  bool coordinate(double& v) {
+    const char c = sc_.peek();
+    if (c == 'N' || c == 'I' || c == '-') {
+      JsonScanner probe = sc_;
+      if (probe.nonfinite_literal()) {
+        sc_ = probe;
+        v = std::numeric_limits<double>::infinity();
+        return true;
+      }
+      if (c != '-') return sc_.nonfinite_literal();  // reports the syntax error
+    }
+    JsonNumber n;
+    if (!sc_.number(n)) return false;
+    v = n.value;
+    return true;
+  }
+
+  static std::string shape_message(std::string_view label) {
+    return "marker \"" + std::string(label.substr(0, 40)) +
+           "\" must be [x,y,z] (three numbers) or null";
+  }
+
+  bool marker(core::Marker m, std::string_view label) {
+    const char c = sc_.peek();
+    out_.frame.clear(m);
+    if (c == 'n') return sc_.literal("null");
+    if (c != '[') {
+      field_error(ErrorKind::BadType, shape_message(label));
+      return sc_.skip_value();
+    }
+    sc_.consume('[');
+    double xyz[3] = {0, 0, 0};
+    bool shape_ok = true;
+    for (int k = 0; k < 3 && shape_ok; ++k) {
+      if (k) {
+        if (sc_.peek() == ']') {
+          shape_ok = false;
+          break;
+        }
+        if (!sc_.consume(',')) return false;
+      }
+      const char d = sc_.peek();
+      if (starts_number(d) || d == 'N' || d == 'I') {
+        if (!coordinate(xyz[k])) return false;
+      } else {
+        shape_ok = false;
+      }
+    }
+    if (!shape_ok || sc_.peek() != ']') {
+      // Not three numbers: skip the rest of the array, report a type error.
+      while (sc_.peek() != ']') {
+        if (sc_.peek() == ',') sc_.consume(',');
+        if (!sc_.skip_value()) return false;  // at the end: truncated
+      }
+      field_error(ErrorKind::BadType, shape_message(label));
+      shape_ok = false;
+    }
+    sc_.consume(']');
+    if (shape_ok && std::isfinite(xyz[0]) && std::isfinite(xyz[1]) && std::isfinite(xyz[2])) {
+      out_.frame.set(m, core::Vec3(xyz[0], xyz[1], xyz[2]));
+    }  // else occluded
+    return true;
+  }
+
+  JsonScanner sc_;
+  MarkerMessage& out_;
+  bool have_type_ = false, have_subject_ = false, have_frame_ = false, have_markers_ = false;
+  std::optional<DecodeError> field_error_, bad_version_;
+};
+
+}  // namespace
+
+std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out) {
+  if (bytes.size() > kMaxMessageBytes) {
+    return err(ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
+                                        " bytes is over the limit of " +
+                                        std::to_string(kMaxMessageBytes));
+  }
+  out.frame.present.reset();
+  out.frame.time.reset();
+  out.frame.frame = 0;
+  out.unknown_labels = 0;
+  return MarkerDecoder(bytes, out).run();
+}
+
+}  // namespace pigstream::protocol

@@ -1,0 +1,68 @@
+// Internal: a small allocation-free JSON scanner for the hot-path decoders (marker frames).
+// It validates JSON (RFC 8259) as it goes; values it is not asked for are skipped but still
+// checked. Not part of the public protocol API; not thread-safe per instance.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+namespace pigstream::protocol::detail {
+
+struct JsonNumber {
+  double value = 0;        // +-inf when the literal overflows a double
+  bool integer = false;    // no fraction and no exponent in the literal
+  bool int_ok = false;     // `as_int` holds the exact value (integer literal in int64 range)
+  std::int64_t as_int = 0;
+};
+
+class JsonScanner {
+ public:
+  explicit JsonScanner(std::string_view text) : s_(text) {}
+
+  enum class Fail : std::uint8_t { None, Syntax, Truncated, Depth };
+
+  void skip_ws() {
+    while (i_ < s_.size() && (s_[i_] == ' ' || s_[i_] == '\n' || s_[i_] == '\r' || s_[i_] == '\t'))
+      ++i_;
+  }
+  bool at_end() {
+    skip_ws();
+    return i_ >= s_.size();
+  }
+  // Next non-space character (0 at end of input) without consuming it.
+  char peek() {
+    skip_ws();
+    return i_ < s_.size() ? s_[i_] : '\0';
+  }
+  // The functions below return false on a syntax error (see fail(), pos()).
+  bool consume(char c);  // next non-space character is c
+  // A string; `raw` is its text between the quotes, escapes not decoded.
+  bool string(std::string_view& raw, bool& escaped);
+  bool number(JsonNumber& n);
+  bool literal(std::string_view word);  // `null`, `true`, `false`
+  bool nonfinite_literal();              // the non-standard NaN, Infinity, -Infinity
+  bool skip_value(int depth = 0);
+
+  Fail fail() const { return fail_; }
+  std::size_t pos() const { return i_; }
+  // "truncated JSON at byte N" / "bad JSON at byte N" / "JSON nested too deeply".
+  std::string error_text() const;
+
+ private:
+  bool error(Fail f) {
+    if (fail_ == Fail::None) fail_ = f;
+    return false;
+  }
+  bool syntax() { return error(i_ >= s_.size() ? Fail::Truncated : Fail::Syntax); }
+
+  std::string_view s_;
+  std::size_t i_ = 0;
+  Fail fail_ = Fail::None;
+};
+
+// Decodes the escapes of a JSON string's raw text (already validated by the scanner).
+std::string unescape_json(std::string_view raw);
+
+}  // namespace pigstream::protocol::detail

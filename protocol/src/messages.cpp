@@ -1,0 +1,358 @@
+// The messages off the per-frame path, decoded with nlohmann_json: subscribe, the
+// persisted calibration state and the control API's measurement updates.
+#include "json_text.hpp"
+#include "pigstream/protocol/messages.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+
+namespace pigstream::protocol {
+namespace {
+
+using core::Status;
+using nlohmann::json;
+
+// Parses `bytes` as one JSON object; nullopt (and `error`) when it is not.
+std::optional<json> parse_object(std::string_view bytes, std::optional<DecodeError>& error) {
+  if (bytes.size() > kMaxMessageBytes) {
+    error = DecodeError{ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
+                                                 " bytes is over the limit of " +
+                                                 std::to_string(kMaxMessageBytes)};
+    return std::nullopt;
+  }
+  json j = json::parse(bytes.begin(), bytes.end(), nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) {
+    error = DecodeError{ErrorKind::BadJson, "not valid JSON"};
+    return std::nullopt;
+  }
+  if (!j.is_object()) {
+    error = DecodeError{ErrorKind::BadJson, "not a JSON object"};
+    return std::nullopt;
+  }
+  return j;
+}
+
+// "v" absent or 1.
+std::optional<DecodeError> check_version(const json& j) {
+  auto it = j.find("v");
+  if (it == j.end()) return std::nullopt;
+  if (it->is_number() && it->get<double>() == kProtocolVersion) return std::nullopt;
+  return DecodeError{ErrorKind::BadVersion, "unsupported protocol version " +
+                                                it->dump().substr(0, 32) + " (supported: 1)"};
+}
+
+std::optional<DecodeError> check_type(const json& j, std::string_view want) {
+  auto it = j.find("type");
+  if (it == j.end()) {
+    return DecodeError{ErrorKind::BadType, "missing \"type\" (expected \"" + std::string(want) + "\")"};
+  }
+  if (!it->is_string() || it->get_ref<const std::string&>() != want) {
+    return DecodeError{ErrorKind::BadType, "unknown message type " + it->dump().substr(0, 40) +
+                                               " (expected \"" + std::string(want) + "\")"};
+  }
+  return std::nullopt;
+}
+
+std::optional<std::size_t> output_index(std::string_view name, int& kind) {
+  if (auto x = core::joint_from_name(name)) return kind = 0, static_cast<std::size_t>(*x);
+  if (auto x = core::segment_from_name(name)) return kind = 1, static_cast<std::size_t>(*x);
+  if (auto x = core::angle_from_name(name)) return kind = 2, static_cast<std::size_t>(*x);
+  return std::nullopt;
+}
+
+std::optional<core::HeadOffsetPolicy> head_policy_from_json(const json& v) {
+  if (v.is_string()) return core::head_offset_policy_from_text(v.get_ref<const std::string&>());
+  if (v.is_number()) {
+    const double rad = v.get<double>();
+    if (std::isfinite(rad)) return core::HeadOffsetPolicy{core::HeadOffsetPolicy::Mode::Given, rad};
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- subscribe
+
+std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeRequest& out) {
+  std::optional<DecodeError> error;
+  auto parsed = parse_object(bytes, error);
+  if (!parsed) return error;
+  const json& j = *parsed;
+  if (auto e = check_version(j)) return e;
+  if (auto e = check_type(j, "subscribe")) return e;
+  SubscribeRequest req;
+  auto bad = [](std::string m) { return DecodeError{ErrorKind::BadType, std::move(m)}; };
+
+  if (auto it = j.find("subjects"); it != j.end() && !it->is_null()) {
+    if (!it->is_array()) return bad("\"subjects\" must be an array of subject names");
+    for (const auto& s : *it) {
+      if (!s.is_string()) return bad("\"subjects\" must be an array of subject names");
+      const auto& name = s.get_ref<const std::string&>();
+      if (!valid_subject_name(name)) {
+        return DecodeError{ErrorKind::BadSubject,
+                           "subject name \"" + name.substr(0, 80) +
+                               "\" does not match [A-Za-z0-9_.-]{1,64}"};
+      }
+      req.subjects.push_back(name);
+    }
+  }
+  if (auto it = j.find("parts"); it != j.end() && !it->is_null()) {
+    if (!it->is_array()) return bad("\"parts\" must be an array of part names");
+    req.parts.joints = req.parts.segments = req.parts.angles = false;
+    for (const auto& p : *it) {
+      if (!p.is_string()) return bad("\"parts\" must be an array of part names");
+      const auto& part = p.get_ref<const std::string&>();
+      if (part == "joints") {
+        req.parts.joints = true;
+      } else if (part == "segments") {
+        req.parts.segments = true;
+      } else if (part == "angles") {
+        req.parts.angles = true;
+      } else if (part == "kinematics") {
+        req.parts.joints = req.parts.segments = req.parts.angles = true;
+      } else if (part == "markers") {
+        req.markers = true;
+      } else if (part == "calibrations") {
+        req.calibrations = true;
+      } else {
+        return bad("unknown part \"" + part.substr(0, 40) +
+                   "\" (expected joints, segments, angles, kinematics, markers, calibrations)");
+      }
+    }
+    req.kinematics = req.parts.joints || req.parts.segments || req.parts.angles;
+  }
+  if (auto it = j.find("outputs"); it != j.end() && !it->is_null()) {
+    if (!it->is_array()) return bad("\"outputs\" must be an array of output names");
+    for (const auto& o : *it) {
+      if (!o.is_string()) return bad("\"outputs\" must be an array of output names");
+      const auto& name = o.get_ref<const std::string&>();
+      int kind = 0;
+      auto idx = output_index(name, kind);
+      if (!idx) {
+        return bad("unknown output \"" + name.substr(0, 40) +
+                   "\" (expected a joint, segment or angle name such as LElbowAngles)");
+      }
+      if (kind == 0) req.parts.joint_only.set(*idx);
+      if (kind == 1) req.parts.segment_only.set(*idx);
+      if (kind == 2) req.parts.angle_only.set(*idx);
+      req.parts.named_only = true;
+    }
+  }
+  if (auto it = j.find("calibrations"); it != j.end()) {
+    if (!it->is_boolean()) return bad("\"calibrations\" must be true or false");
+    req.calibrations = it->get<bool>();
+  }
+  if (auto it = j.find("max_rate_hz"); it != j.end() && !it->is_null()) {
+    if (!it->is_number() || !std::isfinite(it->get<double>()) || it->get<double>() < 0) {
+      return bad("\"max_rate_hz\" must be a number >= 0 (0: no limit)");
+    }
+    req.max_rate_hz = it->get<double>();
+  }
+  out = std::move(req);
+  return std::nullopt;
+}
+
+void encode_subscribed(const SubscribeRequest& req, std::string& out) {
+  using namespace detail;
+  out.append("{\"v\":1,\"type\":\"subscribed\",\"subjects\":[");
+  for (std::size_t i = 0; i < req.subjects.size(); ++i) {
+    if (i) out.push_back(',');
+    append_string(req.subjects[i], out);
+  }
+  out.append("],\"parts\":[");
+  bool first = true;
+  auto part = [&](bool on, std::string_view name) {
+    if (!on) return;
+    if (!first) out.push_back(',');
+    first = false;
+    out.push_back('"');
+    out.append(name);
+    out.push_back('"');
+  };
+  part(req.kinematics && req.parts.joints, "joints");
+  part(req.kinematics && req.parts.segments, "segments");
+  part(req.kinematics && req.parts.angles, "angles");
+  part(req.markers, "markers");
+  out.append("],\"outputs\":[");
+  first = true;
+  if (req.parts.named_only) {
+    for (std::size_t i = 0; i < core::kJointCount; ++i) {
+      part(req.parts.joint_only.test(i), core::name(static_cast<core::Joint>(i)));
+    }
+    for (std::size_t i = 0; i < core::kSegmentCount; ++i) {
+      part(req.parts.segment_only.test(i), core::name(static_cast<core::Segment>(i)));
+    }
+    for (std::size_t i = 0; i < core::kAngleCount; ++i) {
+      part(req.parts.angle_only.test(i), core::name(static_cast<core::Angle>(i)));
+    }
+  }
+  out.append("],\"calibrations\":");
+  out.append(req.calibrations ? "true" : "false");
+  out.append(",\"max_rate_hz\":");
+  append_double(req.max_rate_hz, out);
+  out.push_back('}');
+}
+
+// ---------------------------------------------------------------- calibration state
+
+std::string encode_calibration_state(std::string_view subject, const core::Calibration& c) {
+  using namespace detail;
+  std::string out;
+  append_head("calibration_state", subject, out);
+  out.append(",\"measurements\":");
+  append_measurements(c.config.measurements, out);
+  out.append(",\"head_offset_policy\":");
+  append_head_offset_policy(c.config.head_offset, out);
+  out.append(",\"progression_policy\":\"");
+  out.append(core::name(c.config.progression));
+  out.append("\",\"head_offset_rad\":");
+  append_double(c.head_offset_rad, out);
+  out.append(",\"head_offset_applied\":");
+  out.append(c.head_offset_applied ? "true" : "false");
+  out.append(",\"facing\":");
+  append_optional_axis(c.facing, out);
+  out.append(",\"frames_used\":");
+  append_int(c.frames_used, out);
+  out.push_back('}');
+  return out;
+}
+
+core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
+                                                         std::string* subject) {
+  std::optional<DecodeError> error;
+  auto parsed = parse_object(bytes, error);
+  if (!parsed) return Status::Error("calibration state: " + error->message);
+  const json& j = *parsed;
+  if (auto e = check_version(j)) return Status::Error("calibration state: " + e->message);
+  if (auto e = check_type(j, "calibration_state")) {
+    return Status::Error("calibration state: " + e->message);
+  }
+  auto fail = [](const std::string& what) {
+    return Status::Error("calibration state: " + what);
+  };
+  core::Calibration c;
+  auto s = j.find("subject");
+  if (s == j.end() || !s->is_string() || !valid_subject_name(s->get_ref<const std::string&>())) {
+    return fail("missing or bad \"subject\"");
+  }
+  auto m = j.find("measurements");
+  if (m == j.end() || !m->is_object()) return fail("missing \"measurements\" object");
+  for (const auto& [key, value] : m->items()) {
+    auto measure = core::measure_from_name(key);
+    if (!measure) return fail("unknown measurement \"" + key.substr(0, 40) + "\"");
+    if (value.is_null()) continue;
+    if (!value.is_number()) return fail("measurement \"" + key + "\" is not a number");
+    c.config.measurements.set(*measure, value.get<double>());
+  }
+  auto h = j.find("head_offset_policy");
+  if (h == j.end()) return fail("missing \"head_offset_policy\"");
+  auto policy = head_policy_from_json(*h);
+  if (!policy) return fail("bad \"head_offset_policy\"");
+  c.config.head_offset = *policy;
+  auto p = j.find("progression_policy");
+  if (p == j.end() || !p->is_string()) return fail("missing \"progression_policy\"");
+  auto prog = core::progression_policy_from_name(p->get_ref<const std::string&>());
+  if (!prog) return fail("bad \"progression_policy\"");
+  c.config.progression = *prog;
+  auto r = j.find("head_offset_rad");
+  if (r == j.end() || !r->is_number()) return fail("missing or bad \"head_offset_rad\"");
+  c.head_offset_rad = r->get<double>();
+  auto a = j.find("head_offset_applied");
+  if (a == j.end() || !a->is_boolean()) return fail("missing or bad \"head_offset_applied\"");
+  c.head_offset_applied = a->get<bool>();
+  auto f = j.find("facing");
+  if (f == j.end()) return fail("missing \"facing\"");
+  if (!f->is_null()) {
+    if (!f->is_string()) return fail("bad \"facing\"");
+    c.facing = core::axis_from_name(f->get_ref<const std::string&>());
+    if (!c.facing) return fail("bad \"facing\" (expected +X, -X, +Y, -Y or null)");
+  }
+  auto n = j.find("frames_used");
+  if (n == j.end() || !n->is_number_integer()) return fail("missing or bad \"frames_used\"");
+  c.frames_used = n->get<std::int64_t>();
+  if (subject) *subject = s->get<std::string>();
+  return c;
+}
+
+// ---------------------------------------------------------------- control API
+
+void SubjectUpdate::apply(core::SubjectConfig& cfg) const {
+  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
+    if (measurements[i]) cfg.measurements.mm[i] = *measurements[i];
+  }
+  if (head_offset) cfg.head_offset = *head_offset;
+  if (progression) cfg.progression = *progression;
+}
+
+void SubjectUpdate::apply(core::InputConvention& conv) const {
+  if (up_axis) conv.up = *up_axis;
+  if (units) conv.units = *units;
+}
+
+core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
+  std::optional<DecodeError> error;
+  auto parsed = parse_object(body, error);
+  if (!parsed) return Status::Error(error->message);
+  const json& j = *parsed;
+  if (auto e = check_version(j)) return Status::Error(e->message);
+  SubjectUpdate u;
+  for (const auto& [key, value] : j.items()) {
+    if (key == "v") continue;
+    if (auto m = core::measure_from_name(key)) {
+      if (value.is_null()) {
+        u.measurements[static_cast<std::size_t>(*m)] = 0.0;
+        continue;
+      }
+      if (!value.is_number()) {
+        return Status::Error("\"" + key + "\" must be a number of millimetres (or null)");
+      }
+      const double mm = value.get<double>();
+      if (!std::isfinite(mm) || mm < 0) {
+        return Status::Error("\"" + key + "\" must be finite and >= 0 (got " + value.dump() + ")");
+      }
+      u.measurements[static_cast<std::size_t>(*m)] = mm;
+    } else if (key == "HeadOffsetPolicy") {
+      auto p = head_policy_from_json(value);
+      if (!p) {
+        return Status::Error("\"HeadOffsetPolicy\" must be \"off\", \"auto\" or a number of radians (got " +
+                             value.dump().substr(0, 40) + ")");
+      }
+      u.head_offset = *p;
+    } else if (key == "ProgressionPolicy") {
+      std::optional<core::ProgressionPolicy> p;
+      if (value.is_string()) p = core::progression_policy_from_name(value.get_ref<const std::string&>());
+      if (!p) {
+        return Status::Error(
+            "\"ProgressionPolicy\" must be one of auto, facing, travel, +X, -X, +Y, -Y (got " +
+            value.dump().substr(0, 40) + ")");
+      }
+      u.progression = *p;
+    } else if (key == "up_axis") {
+      const std::string v = value.is_string() ? value.get<std::string>() : "";
+      if (v == "Z" || v == "z") {
+        u.up_axis = core::UpAxis::Z;
+      } else if (v == "Y" || v == "y") {
+        u.up_axis = core::UpAxis::Y;
+      } else {
+        return Status::Error("\"up_axis\" must be \"Z\" or \"Y\" (got " + value.dump().substr(0, 40) + ")");
+      }
+    } else if (key == "units") {
+      const std::string v = value.is_string() ? value.get<std::string>() : "";
+      if (v == "mm") {
+        u.units = core::Units::Millimetres;
+      } else if (v == "m") {
+        u.units = core::Units::Metres;
+      } else {
+        return Status::Error("\"units\" must be \"mm\" or \"m\" (got " + value.dump().substr(0, 40) + ")");
+      }
+    } else {
+      return Status::Error("unknown key \"" + key.substr(0, 60) +
+                           "\" (expected measurement names such as LShoulderOffset or "
+                           "LeftShoulderOffset, HeadOffsetPolicy, ProgressionPolicy, up_axis, units)");
+    }
+  }
+  return u;
+}
+
+}  // namespace pigstream::protocol
