@@ -1,0 +1,350 @@
+// Golden tests: the pipeline on Nexus-processed C3D files (refdata) against Nexus's own
+// outputs stored in the same files, as pigcheck.py compares them. Tolerances: 0.001 mm for
+// joint centres and segment origins, 0.001 deg for segment axes and angles (the float32
+// storage of the files limits any comparison to about 2e-4 mm).
+#include "pigstream/core/model.hpp"
+#include "pigstream/core/pipeline.hpp"
+#include "pigstream/core/rotation.hpp"
+#include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/vsk.hpp"
+#include "refdata.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace pigstream::core {
+namespace {
+
+constexpr double kTolMm = 1e-3;
+constexpr double kTolDeg = 1e-3;
+
+std::vector<std::uint8_t> bytes_of(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+protocol::C3dFile load_c3d(const std::filesystem::path& p) {
+  auto bytes = bytes_of(p);
+  auto r = protocol::parse_c3d(bytes);
+  EXPECT_TRUE(r.ok()) << p << ": " << r.status().message();
+  return r.ok() ? std::move(r).value() : protocol::C3dFile{};
+}
+
+Measurements vsk_measurements(const std::filesystem::path& p, std::optional<double>* head = nullptr) {
+  auto bytes = bytes_of(p);
+  auto r = protocol::parse_vsk(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+  EXPECT_TRUE(r.ok()) << p << ": " << r.status().message();
+  if (head && r.ok()) *head = r->head_offset_rad;
+  return r.ok() ? r->measurements : Measurements{};
+}
+
+// Nexus's point `label` per frame (nullopt where invalid or absent).
+std::vector<std::optional<Vec3>> nexus_point(const protocol::C3dFile& f, const std::string& label) {
+  std::vector<std::optional<Vec3>> out(f.frame_count);
+  const auto i = f.point_index(label);
+  if (!i) return out;
+  for (std::size_t fr = 0; fr < f.frame_count; ++fr) {
+    const std::size_t idx = fr * f.point_count() + *i;
+    if (f.valid[idx]) out[fr] = Vec3(f.xyz[idx * 3], f.xyz[idx * 3 + 1], f.xyz[idx * 3 + 2]);
+  }
+  return out;
+}
+
+// Error statistics of one output: largest error, frames compared, frames Nexus has and
+// we do not.
+struct Stat {
+  double max = 0;
+  std::size_t compared = 0, missing = 0;
+  void add(double e) {
+    max = std::max(max, e);
+    ++compared;
+  }
+};
+
+struct Bone {
+  Segment segment;
+  const char* code;
+  // Nexus's bone axes are ours relabelled: our axis i = sign[i] * Nexus axis i. Only the
+  // thorax differs (its bone has z down and y right: ours turned 180 deg about X).
+  double sign[3];
+};
+constexpr Bone kBones[] = {
+    {Segment::Head, "HED", {1, 1, 1}},       {Segment::Thorax, "TRX", {1, -1, -1}},
+    {Segment::LClavicle, "LCL", {1, 1, 1}},  {Segment::RClavicle, "RCL", {1, 1, 1}},
+    {Segment::LHumerus, "LHU", {1, 1, 1}},   {Segment::RHumerus, "RHU", {1, 1, 1}},
+    {Segment::LRadius, "LRA", {1, 1, 1}},    {Segment::RRadius, "RRA", {1, 1, 1}},
+    {Segment::LHand, "LHN", {1, 1, 1}},      {Segment::RHand, "RHN", {1, 1, 1}},
+};
+
+double angle_between_deg(const Vec3& a, const Vec3& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b)) * kDegPerRad;
+}
+
+// Compares every output Nexus wrote in `ref` with `ours` (one Kinematics per C3D frame).
+// `angles_from` limits the Head/Thorax angle comparison to frames at or after it.
+void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinematics>& ours,
+                          std::size_t progression_angles_from = 0) {
+  ASSERT_EQ(ours.size(), ref.frame_count);
+  const auto n = ref.frame_count;
+  auto check_pos = [&](const std::string& what, const std::vector<std::optional<Vec3>>& nexus,
+                       auto get) {
+    Stat s;
+    for (std::size_t f = 0; f < n; ++f) {
+      if (!nexus[f]) continue;
+      const std::optional<Vec3> v = get(ours[f]);
+      if (!v) {
+        ++s.missing;
+        continue;
+      }
+      s.add((*v - *nexus[f]).norm());
+    }
+    EXPECT_GT(s.compared, 0u) << what;
+    EXPECT_EQ(s.missing, 0u) << what;
+    EXPECT_LT(s.max, kTolMm) << what << " max error mm";
+  };
+  constexpr std::pair<Joint, const char*> kJoints[] = {
+      {Joint::LSJC, "LCLO"}, {Joint::RSJC, "RCLO"}, {Joint::LEJC, "LHUO"},
+      {Joint::REJC, "RHUO"}, {Joint::LWJC, "LRAO"}, {Joint::RWJC, "RRAO"}};
+  for (auto [j, label] : kJoints) {
+    check_pos(std::string(name(j)), nexus_point(ref, label),
+              [j = j](const Kinematics& k) -> std::optional<Vec3> {
+                if (!k.has(j)) return std::nullopt;
+                return k.at(j);
+              });
+  }
+  for (const Bone& b : kBones) {
+    const std::string code = b.code;
+    const auto O = nexus_point(ref, code + "O");
+    const auto A = nexus_point(ref, code + "A");
+    const auto L = nexus_point(ref, code + "L");
+    const auto P = nexus_point(ref, code + "P");
+    // Origins as pigcheck.py defines them.
+    std::vector<std::optional<Vec3>> origin(n);
+    const auto lf = nexus_point(ref, "LFHD"), rf = nexus_point(ref, "RFHD");
+    const auto ra = nexus_point(ref, b.segment == Segment::LHand ? "LRAO" : "RRAO");
+    for (std::size_t f = 0; f < n; ++f) {
+      if (b.segment == Segment::Head) {
+        if (lf[f] && rf[f] && O[f]) origin[f] = (*lf[f] + *rf[f]) / 2;
+      } else if (b.segment == Segment::LHand || b.segment == Segment::RHand) {
+        if (O[f] && ra[f]) origin[f] = (*O[f] + *ra[f]) / 2;
+      } else {
+        origin[f] = O[f];
+      }
+    }
+    const Segment seg = b.segment;
+    check_pos(std::string(name(seg)) + ".origin", origin,
+              [seg](const Kinematics& k) -> std::optional<Vec3> {
+                if (!k.has(seg)) return std::nullopt;
+                return k.at(seg).origin;
+              });
+    Stat s;
+    for (std::size_t f = 0; f < n; ++f) {
+      if (!(O[f] && A[f] && L[f] && P[f])) continue;
+      if (!ours[f].has(seg)) {
+        ++s.missing;
+        continue;
+      }
+      const Vec3 nexus_axes[3] = {(*A[f] - *O[f]).normalized(), (*L[f] - *O[f]).normalized(),
+                                  (*P[f] - *O[f]).normalized()};
+      double worst = 0;
+      for (int i = 0; i < 3; ++i) {
+        worst = std::max(worst, angle_between_deg(ours[f].at(seg).R_lab_segment.col(i),
+                                                  b.sign[i] * nexus_axes[i]));
+      }
+      s.add(worst);
+    }
+    EXPECT_GT(s.compared, 0u) << name(seg) << ".axes";
+    EXPECT_EQ(s.missing, 0u) << name(seg) << ".axes";
+    EXPECT_LT(s.max, kTolDeg) << name(seg) << ".axes max error deg";
+  }
+  for (std::size_t ai = 0; ai < kAngleCount; ++ai) {
+    const Angle a = static_cast<Angle>(ai);
+    const bool needs_progression = a == Angle::LHead || a == Angle::RHead || a == Angle::LThorax ||
+                                   a == Angle::RThorax;
+    const auto nexus = nexus_point(ref, std::string(name(a)));
+    Stat s;
+    for (std::size_t f = needs_progression ? progression_angles_from : 0; f < n; ++f) {
+      if (!nexus[f]) continue;
+      if (!ours[f].has(a)) {
+        ++s.missing;
+        continue;
+      }
+      double worst = 0;
+      for (int c = 0; c < 3; ++c) {
+        worst = std::max(worst, std::abs(wrap_deg(ours[f].at(a)[c] - (*nexus[f])[c])));
+      }
+      s.add(worst);
+    }
+    EXPECT_GT(s.compared, 0u) << name(a);
+    EXPECT_EQ(s.missing, 0u) << name(a);
+    EXPECT_LT(s.max, kTolDeg) << name(a) << " max error deg";
+  }
+}
+
+struct PipelineRun {
+  Calibration calibration;
+  std::vector<Kinematics> frames;
+  std::vector<FrameOutcome> outcomes;
+};
+
+// Calibrates on `stat`, then runs `trial` through the pipeline; offline progression
+// (Nexus's whole-trial rule) unless `live`.
+PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile& trial, SubjectConfig cfg,
+                 bool live = false) {
+  PipelineRun r;
+  Pipeline p(cfg);
+  Kinematics k;
+  p.start_calibration();
+  for (const auto& f : protocol::marker_frames(stat)) p.process(f, k);
+  auto c = p.lock();
+  EXPECT_TRUE(c.ok()) << c.status().message();
+  if (!c.ok()) return r;
+  r.calibration = *c;
+  const auto frames = protocol::marker_frames(trial);
+  if (!live) p.set_offline_progression(progression_from_trial(frames));
+  for (const auto& f : frames) {
+    r.outcomes.push_back(p.process(f, k));
+    r.frames.push_back(k);
+  }
+  return r;
+}
+
+SubjectConfig config_with(const Measurements& m, HeadOffsetPolicy::Mode head = HeadOffsetPolicy::Mode::Off) {
+  SubjectConfig c;
+  c.measurements = m;
+  c.head_offset.mode = head;
+  return c;
+}
+
+TEST(Golden, TestFilesWalkingTrialMatchesNexus) {
+  PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
+  const auto stat = load_c3d(stat_path);
+  const auto trial = load_c3d(trial_path);
+  const PipelineRun r = run_pipeline(stat, trial, config_with(vsk_measurements(vsk_path)));
+  EXPECT_EQ(progression_from_trial(protocol::marker_frames(trial)), Axis::NegX);
+  EXPECT_EQ(r.calibration.facing, Axis::PosX);
+  expect_matches_nexus(trial, r.frames);
+}
+
+struct StaticCase {
+  const char* c3d;
+  const char* vsk;
+  HeadOffsetPolicy::Mode head;
+  Axis progression;
+};
+
+class GoldenStatic : public ::testing::TestWithParam<StaticCase> {};
+
+TEST_P(GoldenStatic, StaticTrialProcessedAsTrialMatchesNexus) {
+  const StaticCase& c = GetParam();
+  PIGSTREAM_REQUIRE_REFDATA(path, c.c3d);
+  PIGSTREAM_REQUIRE_REFDATA(vsk_path, c.vsk);
+  const auto file = load_c3d(path);
+  const PipelineRun r = run_pipeline(file, file, config_with(vsk_measurements(vsk_path), c.head));
+  ASSERT_FALSE(r.frames.empty());
+  EXPECT_EQ(r.frames.front().progression, c.progression);
+  expect_matches_nexus(file, r.frames);
+}
+
+// Sample_2's Nexus bones have its head offset applied (policy auto); the others do not.
+INSTANTIATE_TEST_SUITE_P(
+    Refdata, GoldenStatic,
+    ::testing::Values(
+        StaticCase{"cadop-pyCGM/Test_Files/Static_trial.c3d", "cadop-pyCGM/Test_Files/Test.vsk",
+                   HeadOffsetPolicy::Mode::Off, Axis::PosX},
+        StaticCase{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d",
+                   "cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk", HeadOffsetPolicy::Mode::Off, Axis::PosX},
+        StaticCase{"cadop-pyCGM/ROM/Sample_Static.c3d", "cadop-pyCGM/ROM/Sample_SM.vsk",
+                   HeadOffsetPolicy::Mode::Off, Axis::PosY},
+        StaticCase{"cadop-pyCGM/Sample_2/RoboStatic.c3d", "cadop-pyCGM/Sample_2/RoboSM.vsk",
+                   HeadOffsetPolicy::Mode::Auto, Axis::PosX}));
+
+TEST(Golden, Sample2HeadOffsetMatchesTheVsk) {
+  PIGSTREAM_REQUIRE_REFDATA(path, "cadop-pyCGM/Sample_2/RoboStatic.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Sample_2/RoboSM.vsk");
+  std::optional<double> vsk_head;
+  const auto m = vsk_measurements(vsk_path, &vsk_head);
+  ASSERT_TRUE(vsk_head);
+  EXPECT_NEAR(*vsk_head, 0.290629, 1e-6);
+  const auto file = load_c3d(path);
+  const PipelineRun r = run_pipeline(file, file, config_with(m));
+  EXPECT_NEAR(r.calibration.head_offset_rad, *vsk_head, 0.0005);
+  EXPECT_FALSE(r.calibration.head_offset_applied);  // policy off reports it only
+}
+
+TEST(Golden, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
+  PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
+  const auto stat = load_c3d(stat_path);
+  const auto trial = load_c3d(trial_path);
+  const PipelineRun r = run_pipeline(stat, trial, config_with(vsk_measurements(vsk_path)), /*live=*/true);
+  ASSERT_EQ(r.frames.size(), trial.frame_count);
+  // Where C7 first moved more than 800 mm horizontally from its first valid position.
+  const auto frames = protocol::marker_frames(trial);
+  std::optional<Vec3> first;
+  std::size_t expected_switch = frames.size();
+  for (std::size_t i = 0; i < frames.size() && expected_switch == frames.size(); ++i) {
+    if (!frames[i].has(Marker::C7)) continue;
+    const Vec3 c7 = frames[i].at(Marker::C7);
+    if (!first) first = c7;
+    if (std::hypot(c7.x() - first->x(), c7.y() - first->y()) > 800.0) expected_switch = i;
+  }
+  ASSERT_LT(expected_switch, frames.size());
+  std::size_t changes = 0;
+  for (std::size_t i = 0; i < r.frames.size(); ++i) {
+    EXPECT_EQ(r.frames[i].progression, i < expected_switch ? Axis::PosX : Axis::NegX) << "frame " << i;
+    if (i > 0 && r.outcomes[i].progression_changed) {
+      ++changes;
+      EXPECT_EQ(i, expected_switch);
+    }
+  }
+  EXPECT_EQ(changes, 1u);
+  expect_matches_nexus(trial, r.frames, expected_switch);
+}
+
+TEST(Golden, RealMarkerGapsNullOnlyTheirDependents) {
+  PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
+  const auto stat = load_c3d(stat_path);
+  const auto trial = load_c3d(trial_path);
+  const SubjectConfig cfg = config_with(vsk_measurements(vsk_path));
+  FixedValues fixed = fixed_values(cfg.measurements);
+  ModelParams params;
+  params.progression = Axis::NegX;
+  const auto frames = protocol::marker_frames(trial);
+  // Occlude LELB and CLAV on every 5th frame: the left arm below the shoulder, then the
+  // whole thorax chain, go null on those frames only; the head stays bit-identical.
+  std::size_t checked = 0;
+  for (std::size_t i = 0; i < frames.size(); i += 5) {
+    Kinematics full, gap;
+    compute_kinematics(frames[i], fixed, params, full);
+    MarkerFrame f = frames[i];
+    f.clear(Marker::LELB);
+    compute_kinematics(f, fixed, params, gap);
+    EXPECT_FALSE(gap.has(Joint::LEJC) || gap.has(Segment::LHand) || gap.has(Angle::LElbow) ||
+                 gap.has(Angle::LShoulder));
+    EXPECT_TRUE(gap.has(Joint::LSJC) && gap.has(Angle::RElbow) && gap.has(Angle::LNeck));
+    EXPECT_EQ(std::memcmp(gap.at(Angle::RWrist).data(), full.at(Angle::RWrist).data(), 24), 0);
+    EXPECT_EQ(std::memcmp(gap.at(Joint::LSJC).data(), full.at(Joint::LSJC).data(), 24), 0);
+    f.clear(Marker::CLAV);
+    compute_kinematics(f, fixed, params, gap);
+    EXPECT_EQ(gap.joint_valid.count(), 0u);
+    EXPECT_TRUE(gap.has(Segment::Head) && gap.has(Angle::LHead) && !gap.has(Angle::LNeck));
+    EXPECT_EQ(std::memcmp(gap.at(Angle::LHead).data(), full.at(Angle::LHead).data(), 24), 0);
+    ++checked;
+  }
+  EXPECT_GT(checked, 60u);
+}
+
+}  // namespace
+}  // namespace pigstream::core
