@@ -77,8 +77,10 @@ def format_frame(msg):
 class Printer:
     """Turns server messages into output lines; counts what it printed and skipped."""
 
-    def __init__(self, rate=None, out=sys.stdout, err=sys.stderr):
+    def __init__(self, rate=None, subjects=(), out=sys.stdout, err=sys.stderr):
         self.min_interval = 1.0 / rate if rate else 0.0
+        # Also filtered here: frames may arrive before the server has read the subscribe.
+        self.subjects = set(subjects)
         self.last_print = {}
         self.printed = 0
         self.decimated = 0
@@ -89,6 +91,9 @@ class Printer:
     def handle(self, msg, now):
         """Returns False when the server refused the subscription."""
         kind = msg.get("type")
+        if self.subjects and kind in ("kinematics", "calibration") \
+                and msg.get("subject") not in self.subjects:
+            return True
         if kind == "kinematics":
             subject = msg.get("subject")
             if now - self.last_print.get(subject, -1e18) < self.min_interval:
@@ -98,8 +103,9 @@ class Printer:
             print(format_frame(msg), file=self.out, flush=True)
             self.printed += 1
         elif kind == "calibration":
-            print(f"calibration: {msg.get('subject')} progression={msg.get('progression')} "
-                  f"head_offset_rad={msg.get('head_offset_rad')}", file=self.err, flush=True)
+            print(f"calibration: {msg.get('subject')} progression={json.dumps(msg.get('progression'))} "
+                  f"head_offset_rad={json.dumps(msg.get('head_offset_rad'))}", file=self.err,
+                  flush=True)
         elif kind == "dropped":
             self.dropped_total = msg.get("total", self.dropped_total)
             print(f"dropped: the server skipped {msg.get('count')} frames for us "
@@ -120,7 +126,7 @@ def run(args):
               file=sys.stderr)
         return 1
     sock.settimeout(None)
-    printer = Printer(args.rate)
+    printer = Printer(args.rate, args.subject)
     with sock, sock.makefile("rb") as stream:
         sock.sendall((json.dumps(subscribe_message(args)) + "\n").encode())
         for raw in stream:
