@@ -1,0 +1,65 @@
+// pigstream-server as a library: options (flags and --config JSON, interfaces.md) and the
+// Server that owns the io_context, its threads, the listeners and the subjects.
+// Server: construct, start() (opens every listener, loads --state-dir, writes
+// --ports-file), run() (blocks on the calling thread plus `threads - 1` more until
+// stop()). stop() is thread-safe and async-signal-safe use is not required: the server
+// installs its own SIGINT/SIGTERM handling through Asio.
+#pragma once
+
+#include "pigstream/core/status.hpp"
+#include "pigstream/core/model.hpp"
+#include "pigstream/core/types.hpp"
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+namespace pigstream::server {
+
+struct Options {
+  std::string bind = "127.0.0.1";
+  std::uint16_t ingest_udp = 9870;
+  std::uint16_t ingest_tcp = 9871;
+  std::uint16_t subscribe_tcp = 9872;
+  std::uint16_t http = 9873;
+  std::string state_dir;   // empty: calibrations are not persisted
+  std::string ports_file;  // empty: not written
+  std::size_t max_subjects = 64;
+  core::InputConvention input;
+  std::size_t queue_length = 1024;     // per-subscriber queue, messages
+  std::uint32_t stall_timeout_ms = 5000;  // no write progress for this long: disconnect
+  int subscriber_sndbuf = 0;           // SO_SNDBUF of subscriber sockets; 0: OS default
+  int threads = 2;                     // I/O threads
+  std::string log_level = "info";
+};
+
+// Parses the command line (and --config FILE; flags given on the command line win).
+// Returns the options, or a one-line error. With --help, `help` receives the text and
+// the result is an error whose message is empty.
+core::Result<Options> parse_options(int argc, const char* const* argv, std::string* help);
+
+struct Ports {
+  std::uint16_t ingest_udp = 0, ingest_tcp = 0, subscribe_tcp = 0, http = 0;
+};
+
+class Server {
+ public:
+  explicit Server(Options options);
+  ~Server();
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  // Opens every listener; on failure nothing stays open and the reason is returned.
+  core::Status start();
+  // Runs until stop() (or SIGINT/SIGTERM) and a graceful shutdown complete.
+  void run();
+  // Thread-safe: stop accepting, flush and close sessions, let run() return.
+  void stop();
+  Ports ports() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace pigstream::server

@@ -1,0 +1,236 @@
+// The only Beast translation unit: HTTP sessions (routes in control.cpp) and WebSocket
+// subscribers at /ws.
+#include "acceptor.hpp"
+#include "control.hpp"
+#include "listeners.hpp"
+
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <spdlog/spdlog.h>
+
+namespace pigstream::server {
+
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+
+constexpr std::size_t kMaxHttpBody = 1 << 20;
+constexpr auto kHttpIdle = std::chrono::seconds(60);
+
+// ------------------------------------------------------------------ WebSocket subscriber
+
+class WsSubscriber final : public SubscriberSession {
+ public:
+  WsSubscriber(tcp::socket&& socket, Hub& hub, SessionLimits limits, std::string peer)
+      : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Ws, limits,
+                          std::move(peer)),
+        ws_(std::move(socket)),
+        hub_(hub) {}
+
+  void start(http::request<http::string_body> req) {
+    req_ = std::move(req);
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "pigstream-server"); }));
+    ws_.read_message_max(protocol::kMaxMessageBytes);
+    ws_.text(true);
+    auto self = std::static_pointer_cast<WsSubscriber>(shared_from_this());
+    ws_.async_accept(req_, [self](const beast::error_code& ec) {
+      if (ec) {
+        spdlog::info("ws subscriber {}: handshake failed: {}", self->peer(), ec.message());
+        self->mark_closed();
+        return;
+      }
+      self->hub_.attach(self, self->subscription_);
+      self->start_watchdog();
+      self->read();
+    });
+  }
+
+ protected:
+  void do_write(const std::string& msg) override {
+    ws_.async_write(asio::buffer(msg),
+                    [self = std::static_pointer_cast<WsSubscriber>(shared_from_this())](
+                        const beast::error_code& ec, std::size_t) { self->write_done(ec); });
+  }
+  void do_close(bool graceful) override {
+    if (graceful && ws_.is_open()) {
+      ws_.async_close(websocket::close_code::going_away,
+                      [self = std::static_pointer_cast<WsSubscriber>(shared_from_this())](
+                          const beast::error_code& ec) {
+                        spdlog::info("ws subscriber {} #{} closed{} ({} dropped)", self->peer(),
+                                     self->id(), ec ? " (" + ec.message() + ")" : "",
+                                     self->dropped_total());
+                      });
+      return;
+    }
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().close(ec);
+    spdlog::info("ws subscriber {} #{} closed ({} dropped)", peer(), id(), dropped_total());
+  }
+
+ private:
+  void read() {
+    ws_.async_read(buffer_, [self = std::static_pointer_cast<WsSubscriber>(shared_from_this())](
+                                const beast::error_code& ec, std::size_t) { self->on_read(ec); });
+  }
+  void on_read(const beast::error_code& ec) {
+    if (ec) {
+      if (!closed()) {
+        spdlog::info("ws subscriber {} #{} disconnected ({})", peer(), id(),
+                     ec == websocket::error::closed ? "close frame" : ec.message());
+        mark_closed();
+        beast::error_code ignore;
+        beast::get_lowest_layer(ws_).socket().close(ignore);
+      }
+      return;
+    }
+    const std::string text = beast::buffers_to_string(buffer_.data());
+    buffer_.consume(buffer_.size());
+    hub_.subscriber_message(shared_from_this(), text, subscription_);
+    read();
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  Hub& hub_;
+  http::request<http::string_body> req_;
+  beast::flat_buffer buffer_;
+  std::shared_ptr<Subscription> subscription_;
+};
+
+// ------------------------------------------------------------------ HTTP session
+
+class HttpSession final : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(tcp::socket&& socket, Hub& hub, SubscriberOptions options)
+      : stream_(std::move(socket)), hub_(hub), options_(options) {}
+
+  void start() {
+    asio::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->read(); });
+  }
+  void close() {
+    asio::post(stream_.get_executor(), [self = shared_from_this()] {
+      self->closing_ = true;
+      if (!self->busy_) self->shut();
+    });
+  }
+
+ private:
+  void read() {
+    if (closing_) return shut();
+    parser_.emplace();
+    parser_->body_limit(kMaxHttpBody);
+    stream_.expires_after(kHttpIdle);
+    http::async_read(stream_, buffer_, *parser_,
+                     [self = shared_from_this()](const beast::error_code& ec, std::size_t) {
+                       self->on_read(ec);
+                     });
+  }
+
+  void on_read(const beast::error_code& ec) {
+    if (ec == http::error::end_of_stream || ec == asio::error::operation_aborted ||
+        ec == beast::error::timeout || ec == asio::error::eof ||
+        ec == asio::error::connection_reset) {
+      return shut();
+    }
+    if (ec) {
+      keep_alive_ = false;
+      hub_.metrics().control_requests.fetch_add(1);
+      HttpResponse r;
+      r.status = ec == http::error::body_limit ? 413 : 400;
+      r.body = "{\"error\":\"" +
+               std::string(ec == http::error::body_limit
+                               ? "body over " + std::to_string(kMaxHttpBody) + " bytes"
+                               : "bad HTTP request: " + ec.message()) +
+               "\"}";
+      hub_.metrics().control_errors.fetch_add(1);
+      return write(std::move(r));
+    }
+    http::request<http::string_body> req = parser_->release();
+    if (websocket::is_upgrade(req)) {
+      const std::string_view target(req.target().data(), req.target().size());
+      if (target == "/ws" || target.starts_with("/ws?")) {
+        tcp::socket socket = stream_.release_socket();
+        apply_send_buffer(socket, options_.send_buffer_bytes);
+        std::string peer = peer_name(socket);
+        auto ws = std::make_shared<WsSubscriber>(std::move(socket), hub_, options_.limits,
+                                                 std::move(peer));
+        ws->start(std::move(req));
+        return;
+      }
+    }
+    keep_alive_ = req.keep_alive();
+    version_ = req.version();
+    head_ = req.method() == http::verb::head;
+    busy_ = true;
+    HttpRequest r{std::string(req.method_string()), std::string(req.target()),
+                  std::move(req.body())};
+    handle_http(hub_, r, [self = shared_from_this()](HttpResponse resp) {
+      asio::post(self->stream_.get_executor(),
+                 [self, resp = std::move(resp)]() mutable { self->write(std::move(resp)); });
+    });
+  }
+
+  void write(HttpResponse resp) {
+    busy_ = true;
+    auto res = std::make_shared<http::response<http::string_body>>(
+        static_cast<http::status>(resp.status), version_);
+    res->set(http::field::server, "pigstream-server");
+    res->set(http::field::content_type, resp.content_type);
+    res->set(http::field::cache_control, "no-store");
+    if (!resp.allow.empty()) res->set(http::field::allow, resp.allow);
+    res->keep_alive(keep_alive_ && !closing_);
+    res->body() = std::move(resp.body);
+    res->prepare_payload();
+    if (head_) res->body().clear();
+    stream_.expires_after(kHttpIdle);
+    http::async_write(stream_, *res,
+                      [self = shared_from_this(), res](const beast::error_code& ec, std::size_t) {
+                        self->busy_ = false;
+                        if (ec || !res->keep_alive()) return self->shut();
+                        self->read();
+                      });
+  }
+
+  void shut() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    stream_.close();
+  }
+
+  beast::tcp_stream stream_;
+  Hub& hub_;
+  SubscriberOptions options_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  bool keep_alive_ = false, head_ = false, busy_ = false, closing_ = false;
+  unsigned version_ = 11;
+};
+
+struct HttpAccept {
+  Hub* hub;
+  SubscriberOptions options;
+  std::shared_ptr<Tracked<HttpSession>> sessions = std::make_shared<Tracked<HttpSession>>();
+  void operator()(tcp::socket socket) {
+    boost::system::error_code ec;
+    socket.set_option(tcp::no_delay(true), ec);
+    auto s = std::make_shared<HttpSession>(std::move(socket), *hub, options);
+    sessions->add(s);
+    s->start();
+  }
+  void close_all() {
+    for (auto& s : sessions->live()) s->close();
+  }
+};
+
+}  // namespace
+
+ListenerResult start_http(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
+                          SubscriberOptions options) {
+  return start_acceptor(ioc, at, "HTTP", HttpAccept{&hub, options});
+}
+
+}  // namespace pigstream::server

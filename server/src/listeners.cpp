@@ -1,0 +1,288 @@
+#include "listeners.hpp"
+
+#include "acceptor.hpp"
+#include "lines.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <array>
+#include <mutex>
+#include <vector>
+
+namespace pigstream::server {
+
+core::Status open_acceptor(tcp::acceptor& acceptor, const tcp::endpoint& at, std::string_view what) {
+  boost::system::error_code ec;
+  acceptor.open(at.protocol(), ec);
+  if (!ec) acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) acceptor.bind(at, ec);
+  if (!ec) acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    return core::Status::Error("cannot listen for " + std::string(what) + " on " +
+                               at.address().to_string() + ":" + std::to_string(at.port()) + ": " +
+                               ec.message());
+  }
+  return core::Status::Ok();
+}
+
+void apply_send_buffer(tcp::socket& socket, int bytes) {
+  boost::system::error_code ec;
+  socket.set_option(tcp::no_delay(true), ec);
+  if (bytes > 0) socket.set_option(asio::socket_base::send_buffer_size(bytes), ec);
+}
+
+std::string peer_name(const tcp::socket& socket) {
+  boost::system::error_code ec;
+  const auto ep = socket.remote_endpoint(ec);
+  if (ec) return "?";
+  return ep.address().to_string() + ":" + std::to_string(ep.port());
+}
+
+namespace {
+
+// ------------------------------------------------------------------ UDP ingest
+
+class UdpIngest final : public Listener, public std::enable_shared_from_this<UdpIngest> {
+ public:
+  UdpIngest(asio::io_context& ioc, Hub& hub)
+      : socket_(asio::make_strand(ioc)), hub_(hub), buffer_(protocol::kMaxMessageBytes + 1) {}
+
+  core::Status open(const udp::endpoint& at) {
+    boost::system::error_code ec;
+    socket_.open(at.protocol(), ec);
+    if (!ec) socket_.bind(at, ec);
+    if (ec) {
+      return core::Status::Error("cannot bind UDP ingest on " + at.address().to_string() + ":" +
+                                 std::to_string(at.port()) + ": " + ec.message());
+    }
+    // Room for bursts while a thread is busy (best effort).
+    socket_.set_option(asio::socket_base::receive_buffer_size(4 << 20), ec);
+    port_ = socket_.local_endpoint().port();
+    return core::Status::Ok();
+  }
+  void start() { receive(); }
+  std::uint16_t port() const override { return port_; }
+  void close() override {
+    asio::post(socket_.get_executor(), [self = shared_from_this()] {
+      boost::system::error_code ec;
+      self->socket_.close(ec);
+    });
+  }
+
+ private:
+  void receive() {
+    socket_.async_receive_from(
+        asio::buffer(buffer_), from_,
+        [self = shared_from_this()](const boost::system::error_code& ec, std::size_t n) {
+          self->on_receive(ec, n);
+        });
+  }
+  void on_receive(const boost::system::error_code& ec, std::size_t n) {
+    if (ec == asio::error::operation_aborted || !socket_.is_open()) return;
+    const auto received = Clock::now();
+    if (!ec) {
+      if (n > protocol::kMaxMessageBytes) {
+        hub_.reject(protocol::ErrorKind::TooLarge, "udp",
+                    "datagram from " + from_.address().to_string() + " over " +
+                        std::to_string(protocol::kMaxMessageBytes) + " bytes");
+      } else {
+        hub_.ingest(std::string_view(buffer_.data(), n), Transport::Udp, received);
+      }
+    } else {
+      spdlog::warn("udp ingest: receive error: {}", ec.message());
+    }
+    receive();
+  }
+
+  udp::socket socket_;
+  Hub& hub_;
+  std::vector<char> buffer_;
+  udp::endpoint from_;
+  std::uint16_t port_ = 0;
+};
+
+// ------------------------------------------------------------------ TCP ingest
+
+class IngestConnection final : public std::enable_shared_from_this<IngestConnection> {
+ public:
+  IngestConnection(tcp::socket socket, Hub& hub)
+      : socket_(std::move(socket)), hub_(hub), lines_(protocol::kMaxMessageBytes),
+        peer_(peer_name(socket_)) {}
+
+  void start() {
+    hub_.metrics().ingest_connections.fetch_add(1);
+    spdlog::info("tcp ingest: bridge {} connected", peer_);
+    read();
+  }
+  void close() {
+    asio::post(socket_.get_executor(), [self = shared_from_this()] {
+      boost::system::error_code ec;
+      self->socket_.shutdown(tcp::socket::shutdown_both, ec);
+      self->socket_.close(ec);
+    });
+  }
+
+ private:
+  void read() {
+    socket_.async_read_some(asio::buffer(chunk_), [self = shared_from_this()](
+                                                      const boost::system::error_code& ec,
+                                                      std::size_t n) { self->on_read(ec, n); });
+  }
+  void on_read(const boost::system::error_code& ec, std::size_t n) {
+    if (ec) {
+      hub_.metrics().ingest_connections.fetch_sub(1);
+      if (ec == asio::error::eof) {
+        spdlog::info("tcp ingest: bridge {} disconnected ({} lines)", peer_, lines_seen_);
+      } else if (ec != asio::error::operation_aborted) {
+        spdlog::info("tcp ingest: bridge {} closed: {} ({} lines)", peer_, ec.message(), lines_seen_);
+      } else {
+        spdlog::info("tcp ingest: bridge {} closed by the server ({} lines)", peer_, lines_seen_);
+      }
+      return;
+    }
+    const auto received = Clock::now();
+    lines_.feed(
+        std::string_view(chunk_.data(), n),
+        [&](std::string_view line) {
+          ++lines_seen_;
+          hub_.ingest(line, Transport::Tcp, received);
+        },
+        [&] {
+          ++lines_seen_;
+          hub_.reject(protocol::ErrorKind::TooLarge, "tcp",
+                      "line from " + peer_ + " over " +
+                          std::to_string(protocol::kMaxMessageBytes) +
+                          " bytes discarded up to its newline (connection kept)");
+        });
+    read();
+  }
+
+  tcp::socket socket_;
+  Hub& hub_;
+  LineSplitter lines_;
+  std::string peer_;
+  std::array<char, 65536> chunk_;
+  std::uint64_t lines_seen_ = 0;
+};
+
+// ------------------------------------------------------------------ TCP subscribers
+
+class TcpSubscriber final : public SubscriberSession {
+ public:
+  TcpSubscriber(tcp::socket socket, Hub& hub, SessionLimits limits)
+      : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Tcp, limits,
+                          peer_name(socket)),
+        socket_(std::move(socket)),
+        hub_(hub),
+        lines_(protocol::kMaxMessageBytes) {}
+
+  void start() {
+    auto self = std::static_pointer_cast<TcpSubscriber>(shared_from_this());
+    asio::dispatch(strand_, [self] {
+      self->hub_.attach(self, self->subscription_);
+      self->start_watchdog();
+      self->read();
+    });
+  }
+
+ protected:
+  void do_write(const std::string& msg) override {
+    const std::array<asio::const_buffer, 2> bufs{asio::buffer(msg), asio::buffer("\n", 1)};
+    asio::async_write(socket_, bufs,
+                      [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
+                          const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
+  }
+  void do_close(bool graceful) override {
+    boost::system::error_code ec;
+    if (graceful) socket_.shutdown(tcp::socket::shutdown_send, ec);
+    socket_.close(ec);
+    spdlog::info("tcp subscriber {} #{} closed ({} dropped)", peer(), id(), dropped_total());
+  }
+
+ private:
+  void read() {
+    socket_.async_read_some(
+        asio::buffer(chunk_), [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
+                                  const boost::system::error_code& ec, std::size_t n) {
+          self->on_read(ec, n);
+        });
+  }
+  void on_read(const boost::system::error_code& ec, std::size_t n) {
+    if (ec) {
+      if (!closed()) {
+        spdlog::info("tcp subscriber {} #{} disconnected ({})", peer(), id(),
+                     ec == asio::error::eof ? "end of stream" : ec.message());
+        mark_closed();
+        boost::system::error_code ignore;
+        socket_.close(ignore);
+      }
+      return;
+    }
+    auto self = shared_from_this();
+    lines_.feed(
+        std::string_view(chunk_.data(), n),
+        [&](std::string_view line) { hub_.subscriber_message(self, line, subscription_); },
+        [&] {
+          hub_.reject(protocol::ErrorKind::TooLarge, "tcp subscriber",
+                      "line from " + peer() + " over " +
+                          std::to_string(protocol::kMaxMessageBytes) + " bytes (connection kept)");
+          auto reply = std::make_shared<std::string>();
+          protocol::encode_error("line over " + std::to_string(protocol::kMaxMessageBytes) + " bytes",
+                                 *reply);
+          enqueue(std::move(reply));
+        });
+    read();
+  }
+
+  tcp::socket socket_;
+  Hub& hub_;
+  LineSplitter lines_;
+  std::shared_ptr<Subscription> subscription_;
+  std::array<char, 4096> chunk_;
+};
+
+struct IngestAccept {
+  Hub* hub;
+  std::shared_ptr<Tracked<IngestConnection>> conns = std::make_shared<Tracked<IngestConnection>>();
+  void operator()(tcp::socket socket) {
+    boost::system::error_code ec;
+    socket.set_option(asio::socket_base::receive_buffer_size(1 << 20), ec);
+    auto c = std::make_shared<IngestConnection>(std::move(socket), *hub);
+    conns->add(c);
+    c->start();
+  }
+  void close_all() {
+    for (auto& c : conns->live()) c->close();
+  }
+};
+
+struct SubscriberAccept {
+  Hub* hub;
+  SubscriberOptions options;
+  void operator()(tcp::socket socket) {
+    apply_send_buffer(socket, options.send_buffer_bytes);
+    auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, options.limits);
+    s->start();
+  }
+  void close_all() {}  // sessions are closed through Hub::shutdown_sessions
+};
+
+}  // namespace
+
+ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Hub& hub) {
+  auto u = std::make_shared<UdpIngest>(ioc, hub);
+  if (auto st = u->open(at); !st.ok()) return st;
+  u->start();
+  return std::shared_ptr<Listener>(u);
+}
+
+ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub) {
+  return start_acceptor(ioc, at, "TCP ingest", IngestAccept{&hub});
+}
+
+ListenerResult start_tcp_subscribers(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
+                                     SubscriberOptions options) {
+  return start_acceptor(ioc, at, "TCP subscribers", SubscriberAccept{&hub, options});
+}
+
+}  // namespace pigstream::server

@@ -1,0 +1,177 @@
+#include "pigstream/server/server.hpp"
+
+#include <boost/program_options.hpp>
+#include <nlohmann/json.hpp>
+
+#include <charconv>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+namespace pigstream::server {
+
+namespace {
+
+namespace po = boost::program_options;
+
+struct FlagInfo {
+  const char* name;
+  const char* help;
+};
+
+// Every flag but --config and --help; the JSON config uses the same names with '_'.
+constexpr FlagInfo kFlags[] = {
+    {"bind", "address to listen on (default 127.0.0.1)"},
+    {"ingest-udp", "UDP port for marker frames, one per datagram (default 9870; 0 = free port)"},
+    {"ingest-tcp", "TCP port for newline-delimited marker frames (default 9871)"},
+    {"subscribe-tcp", "TCP port for subscribers, newline-delimited JSON (default 9872)"},
+    {"http", "HTTP port: web display at /, WebSocket /ws, control /api, /health, /metrics (default 9873)"},
+    {"state-dir", "directory where locked calibrations are kept across restarts"},
+    {"max-subjects", "subjects that may exist at once (default 64)"},
+    {"ports-file", "write the ports in use here as JSON once every listener is open"},
+    {"up-axis", "up axis of incoming marker streams: Z (default) or Y"},
+    {"units", "units of incoming marker streams: mm (default) or m"},
+    {"queue-length", "messages queued per subscriber before the oldest are dropped (default 1024)"},
+    {"stall-timeout-ms", "disconnect a subscriber whose writes make no progress this long (default 5000)"},
+    {"subscriber-sndbuf", "SO_SNDBUF of subscriber sockets in bytes (default 0: the OS default)"},
+    {"threads", "I/O threads (default 2)"},
+    {"log-level", "trace, debug, info (default), warn, error, critical, off"},
+};
+
+template <class T>
+core::Status parse_uint(const std::string& flag, const std::string& text, T lo, T hi, T& out) {
+  std::uint64_t v = 0;
+  const char* end = text.data() + text.size();
+  auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end || text.empty() || v < static_cast<std::uint64_t>(lo) ||
+      v > static_cast<std::uint64_t>(hi)) {
+    return core::Status::Error("--" + flag + ": expected an integer from " + std::to_string(lo) +
+                               " to " + std::to_string(hi) + ", got '" + text + "'");
+  }
+  out = static_cast<T>(v);
+  return core::Status::Ok();
+}
+
+core::Status set_option(Options& o, const std::string& flag, const std::string& v) {
+  if (flag == "bind") {
+    if (v.empty()) return core::Status::Error("--bind: empty address");
+    o.bind = v;
+  } else if (flag == "ingest-udp") {
+    return parse_uint<std::uint16_t>(flag, v, 0, 65535, o.ingest_udp);
+  } else if (flag == "ingest-tcp") {
+    return parse_uint<std::uint16_t>(flag, v, 0, 65535, o.ingest_tcp);
+  } else if (flag == "subscribe-tcp") {
+    return parse_uint<std::uint16_t>(flag, v, 0, 65535, o.subscribe_tcp);
+  } else if (flag == "http") {
+    return parse_uint<std::uint16_t>(flag, v, 0, 65535, o.http);
+  } else if (flag == "state-dir") {
+    o.state_dir = v;
+  } else if (flag == "max-subjects") {
+    return parse_uint<std::size_t>(flag, v, 1, 100000, o.max_subjects);
+  } else if (flag == "ports-file") {
+    o.ports_file = v;
+  } else if (flag == "up-axis") {
+    if (v == "Z" || v == "z") {
+      o.input.up = core::UpAxis::Z;
+    } else if (v == "Y" || v == "y") {
+      o.input.up = core::UpAxis::Y;
+    } else {
+      return core::Status::Error("--up-axis: expected Z or Y, got '" + v + "'");
+    }
+  } else if (flag == "units") {
+    if (v == "mm") {
+      o.input.units = core::Units::Millimetres;
+    } else if (v == "m") {
+      o.input.units = core::Units::Metres;
+    } else {
+      return core::Status::Error("--units: expected mm or m, got '" + v + "'");
+    }
+  } else if (flag == "queue-length") {
+    return parse_uint<std::size_t>(flag, v, 1, 1000000, o.queue_length);
+  } else if (flag == "stall-timeout-ms") {
+    return parse_uint<std::uint32_t>(flag, v, 10, 86400000, o.stall_timeout_ms);
+  } else if (flag == "subscriber-sndbuf") {
+    return parse_uint<int>(flag, v, 0, 1 << 30, o.subscriber_sndbuf);
+  } else if (flag == "threads") {
+    return parse_uint<int>(flag, v, 1, 64, o.threads);
+  } else if (flag == "log-level") {
+    static const char* const kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
+    bool known = false;
+    for (const char* l : kLevels) known = known || v == l;
+    if (!known) return core::Status::Error("--log-level: unknown level '" + v + "'");
+    o.log_level = v;
+  } else {
+    return core::Status::Error("unknown option '" + flag + "'");
+  }
+  return core::Status::Ok();
+}
+
+core::Status apply_config(Options& o, const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return core::Status::Error("--config: cannot read " + path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const auto j = nlohmann::json::parse(ss.str(), nullptr, false);
+  if (j.is_discarded() || !j.is_object()) {
+    return core::Status::Error("--config: " + path + " is not a JSON object");
+  }
+  for (const auto& [key, value] : j.items()) {
+    std::string flag = key;
+    for (char& c : flag) {
+      if (c == '_') c = '-';
+    }
+    bool known = false;
+    for (const auto& f : kFlags) known = known || flag == f.name;
+    if (!known) return core::Status::Error("--config: unknown key '" + key + "' in " + path);
+    std::string text;
+    if (value.is_string()) {
+      text = value.get<std::string>();
+    } else if (value.is_number_unsigned() || value.is_number_integer()) {
+      text = value.dump();
+    } else {
+      return core::Status::Error("--config: key '" + key + "' must be a string or an integer");
+    }
+    if (auto st = set_option(o, flag, text); !st.ok()) {
+      return core::Status::Error("--config " + path + ": " + st.message());
+    }
+  }
+  return core::Status::Ok();
+}
+
+}  // namespace
+
+core::Result<Options> parse_options(int argc, const char* const* argv, std::string* help) {
+  po::options_description desc(
+      "pigstream-server: live Plug-in Gait upper-body kinematics\n"
+      "Usage: pigstream-server [options]\nOptions");
+  desc.add_options()("help,h", "show this help")("config", po::value<std::string>(),
+                                                 "JSON file with the same options (keys with '_')");
+  for (const auto& f : kFlags) desc.add_options()(f.name, po::value<std::string>(), f.help);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return core::Status::Error(std::string(e.what()) + " (see --help)");
+  }
+  if (vm.count("help")) {
+    if (help) {
+      std::ostringstream os;
+      os << desc;
+      *help = os.str();
+    }
+    return core::Status::Error("");
+  }
+  Options o;
+  if (vm.count("config")) {
+    if (auto st = apply_config(o, vm["config"].as<std::string>()); !st.ok()) return st;
+  }
+  for (const auto& f : kFlags) {
+    if (vm.count(f.name)) {
+      if (auto st = set_option(o, f.name, vm[f.name].as<std::string>()); !st.ok()) return st;
+    }
+  }
+  return o;
+}
+
+}  // namespace pigstream::server

@@ -1,0 +1,153 @@
+#include "pigstream/server/server.hpp"
+
+#include "asio.hpp"
+#include "hub.hpp"
+#include "listeners.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <condition_variable>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <mutex>
+#include <thread>
+
+namespace pigstream::server {
+
+struct Server::Impl {
+  explicit Impl(Options o)
+      : options(std::move(o)),
+        ioc(options.threads),
+        signals(ioc, SIGINT, SIGTERM),
+        hub(ioc,
+            HubOptions{options.max_subjects, options.input, std::filesystem::path(options.state_dir)},
+            metrics) {}
+
+  Options options;
+  asio::io_context ioc;
+  asio::signal_set signals;
+  Metrics metrics;
+  Hub hub;
+  std::vector<std::shared_ptr<Listener>> listeners;
+  Ports ports;
+  std::atomic<bool> stopping{false};
+  std::mutex mu;
+  std::condition_variable cv;
+  bool finished = false;
+  std::thread grace;  // started by begin_stop (an I/O thread), joined by finish()
+
+  void begin_stop(std::string_view why) {
+    if (stopping.exchange(true)) return;
+    spdlog::info("shutting down ({}): closing listeners and sessions", why);
+    boost::system::error_code ec;
+    signals.cancel(ec);
+    for (auto& l : listeners) l->close();
+    hub.shutdown_sessions();
+    // If a peer does not let go, stop the loop after a grace period.
+    grace = std::thread([this] {
+      std::unique_lock lock(mu);
+      if (!cv.wait_for(lock, std::chrono::seconds(3), [this] { return finished; })) {
+        spdlog::warn("shutdown: sessions still open after 3 s, stopping the event loop");
+        ioc.stop();
+      }
+    });
+  }
+
+  void finish() {
+    {
+      std::lock_guard lock(mu);
+      finished = true;
+    }
+    cv.notify_all();
+    if (grace.joinable()) grace.join();
+  }
+};
+
+Server::Server(Options options) : impl_(std::make_unique<Impl>(std::move(options))) {}
+
+Server::~Server() { impl_->finish(); }
+
+namespace {
+
+core::Status write_ports_file(const std::string& path, const Ports& p) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    out << "{\"ingest_udp\":" << p.ingest_udp << ",\"ingest_tcp\":" << p.ingest_tcp
+        << ",\"subscribe_tcp\":" << p.subscribe_tcp << ",\"http\":" << p.http << "}\n";
+    if (!out.flush()) return core::Status::Error("--ports-file: cannot write " + tmp);
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    return core::Status::Error("--ports-file: cannot rename " + tmp + " to " + path);
+  }
+  return core::Status::Ok();
+}
+
+}  // namespace
+
+core::Status Server::start() {
+  Impl& m = *impl_;
+  boost::system::error_code ec;
+  const auto address = asio::ip::make_address(m.options.bind, ec);
+  if (ec) return core::Status::Error("--bind: bad address '" + m.options.bind + "'");
+  m.hub.load_state();
+
+  SubscriberOptions sub;
+  sub.limits.queue_length = m.options.queue_length;
+  sub.limits.stall_timeout = std::chrono::milliseconds(m.options.stall_timeout_ms);
+  sub.send_buffer_bytes = m.options.subscriber_sndbuf;
+
+  auto fail = [&](const core::Status& st) {
+    for (auto& l : m.listeners) l->close();
+    m.listeners.clear();
+    return st;
+  };
+  auto udp_l = start_udp_ingest(m.ioc, udp::endpoint(address, m.options.ingest_udp), m.hub);
+  if (!udp_l.ok()) return fail(udp_l.status());
+  m.listeners.push_back(*udp_l);
+  auto tcp_l = start_tcp_ingest(m.ioc, tcp::endpoint(address, m.options.ingest_tcp), m.hub);
+  if (!tcp_l.ok()) return fail(tcp_l.status());
+  m.listeners.push_back(*tcp_l);
+  auto sub_l = start_tcp_subscribers(m.ioc, tcp::endpoint(address, m.options.subscribe_tcp), m.hub, sub);
+  if (!sub_l.ok()) return fail(sub_l.status());
+  m.listeners.push_back(*sub_l);
+  auto http_l = start_http(m.ioc, tcp::endpoint(address, m.options.http), m.hub, sub);
+  if (!http_l.ok()) return fail(http_l.status());
+  m.listeners.push_back(*http_l);
+
+  m.ports = Ports{(*udp_l)->port(), (*tcp_l)->port(), (*sub_l)->port(), (*http_l)->port()};
+  spdlog::info(
+      "pigstream-server listening on {}: ingest udp {} tcp {}, subscribers tcp {}, http {} "
+      "(web display http://{}:{}/, WebSocket /ws); {} thread(s), max {} subjects, queue {}, "
+      "stall timeout {} ms",
+      m.options.bind, m.ports.ingest_udp, m.ports.ingest_tcp, m.ports.subscribe_tcp, m.ports.http,
+      m.options.bind, m.ports.http, m.options.threads, m.options.max_subjects,
+      m.options.queue_length, m.options.stall_timeout_ms);
+  if (!m.options.ports_file.empty()) {
+    if (auto st = write_ports_file(m.options.ports_file, m.ports); !st.ok()) return fail(st);
+  }
+  m.signals.async_wait([this](const boost::system::error_code& e, int signo) {
+    if (e) return;
+    impl_->begin_stop(signo == SIGINT ? "SIGINT" : "SIGTERM");
+  });
+  return core::Status::Ok();
+}
+
+void Server::run() {
+  Impl& m = *impl_;
+  std::vector<std::thread> threads;
+  for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&m] { m.ioc.run(); });
+  m.ioc.run();
+  for (auto& t : threads) t.join();
+  m.finish();
+  spdlog::info("pigstream-server stopped");
+}
+
+void Server::stop() {
+  asio::post(impl_->ioc, [this] { impl_->begin_stop("stop requested"); });
+}
+
+Ports Server::ports() const { return impl_->ports; }
+
+}  // namespace pigstream::server

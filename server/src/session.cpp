@@ -1,0 +1,168 @@
+#include "session.hpp"
+
+#include <spdlog/spdlog.h>
+
+namespace pigstream::server {
+
+namespace {
+std::atomic<std::uint64_t> g_next_session_id{1};
+}
+
+SubscriberSession::SubscriberSession(asio::any_io_executor strand, Metrics& metrics,
+                                     Transport transport, SessionLimits limits, std::string peer)
+    : strand_(std::move(strand)),
+      metrics_(metrics),
+      transport_(transport),
+      limits_(limits),
+      peer_(std::move(peer)),
+      id_(g_next_session_id.fetch_add(1)),
+      ring_(std::max<std::size_t>(1, limits.queue_length)),
+      watchdog_(strand_) {
+  metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_add(1);
+  metrics_.connections_total[static_cast<std::size_t>(transport_)].fetch_add(1);
+}
+
+SubscriberSession::~SubscriberSession() {
+  metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+}
+
+void SubscriberSession::enqueue(Message msg) {
+  if (closed()) return;
+  bool kick = false;
+  {
+    std::lock_guard lock(mu_);
+    if (closing_) return;
+    if (size_ == ring_.size()) {
+      // Full: drop the oldest, never the newest.
+      ring_[head_].reset();
+      head_ = (head_ + 1) % ring_.size();
+      --size_;
+      ++pending_dropped_;
+      ++dropped_total_;
+      metrics_.subscriber_dropped.fetch_add(1, std::memory_order_relaxed);
+    }
+    ring_[(head_ + size_) % ring_.size()] = std::move(msg);
+    ++size_;
+    if (!writing_) {
+      writing_ = true;
+      last_progress_ = Clock::now();
+      kick = true;
+    }
+  }
+  if (kick) asio::post(strand_, [self = shared_from_this()] { self->write_next(); });
+}
+
+void SubscriberSession::write_next() {
+  if (closed()) return;
+  bool close_now = false;
+  {
+    std::lock_guard lock(mu_);
+    if (pending_dropped_ > 0) {
+      dropped_msg_.clear();
+      protocol::encode_dropped(pending_dropped_, dropped_total_, dropped_msg_);
+      pending_dropped_ = 0;
+      current_.reset();
+    } else if (size_ > 0) {
+      current_ = std::move(ring_[head_]);
+      head_ = (head_ + 1) % ring_.size();
+      --size_;
+    } else {
+      writing_ = false;
+      current_.reset();
+      close_now = closing_;
+      if (!close_now) return;
+    }
+  }
+  if (close_now) {
+    mark_closed();
+    do_close(true);
+    return;
+  }
+  do_write(current_ ? *current_ : dropped_msg_);
+}
+
+void SubscriberSession::write_done(const boost::system::error_code& ec) {
+  if (ec) {
+    if (!closed()) {
+      spdlog::info("{} subscriber {} #{}: write failed ({}), disconnecting", name(transport_),
+                   peer_, id_, ec.message());
+      mark_closed();
+      do_close(false);
+    }
+    return;
+  }
+  {
+    std::lock_guard lock(mu_);
+    last_progress_ = Clock::now();
+  }
+  write_next();
+}
+
+void SubscriberSession::shutdown() {
+  asio::post(strand_, [self = shared_from_this()] {
+    if (self->closed()) return;
+    bool idle;
+    {
+      std::lock_guard lock(self->mu_);
+      self->closing_ = true;
+      idle = !self->writing_;
+    }
+    if (idle) {
+      self->mark_closed();
+      self->do_close(true);
+    }
+  });
+}
+
+void SubscriberSession::start_watchdog() {
+  const auto period = std::max<std::chrono::milliseconds>(
+      std::chrono::milliseconds(20), std::min<std::chrono::milliseconds>(
+                                         limits_.stall_timeout / 4, std::chrono::milliseconds(250)));
+  watchdog_.expires_after(period);
+  watchdog_.async_wait([self = shared_from_this()](const boost::system::error_code& ec) {
+    if (!ec) self->on_watchdog();
+  });
+}
+
+void SubscriberSession::on_watchdog() {
+  if (closed()) return;
+  bool stalled;
+  std::size_t depth;
+  std::uint64_t dropped;
+  {
+    std::lock_guard lock(mu_);
+    stalled = writing_ && Clock::now() - last_progress_ > limits_.stall_timeout;
+    depth = size_;
+    dropped = dropped_total_;
+  }
+  if (stalled) {
+    spdlog::warn(
+        "{} subscriber {} #{}: no progress for {} ms ({} queued, {} dropped), disconnecting",
+        name(transport_), peer_, id_, limits_.stall_timeout.count(), depth, dropped);
+    metrics_.subscribers_stalled.fetch_add(1);
+    mark_closed();
+    do_close(false);
+    return;
+  }
+  start_watchdog();
+}
+
+void SubscriberSession::mark_closed() {
+  if (closed_.exchange(true)) return;
+  watchdog_.cancel();
+  std::lock_guard lock(mu_);
+  for (auto& m : ring_) m.reset();
+  size_ = 0;
+}
+
+std::size_t SubscriberSession::queue_depth() const {
+  std::lock_guard lock(mu_);
+  return size_;
+}
+
+std::uint64_t SubscriberSession::dropped_total() const {
+  std::lock_guard lock(mu_);
+  return dropped_total_;
+}
+
+}  // namespace pigstream::server

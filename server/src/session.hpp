@@ -1,0 +1,85 @@
+// A subscriber connection's outgoing side, common to TCP and WebSocket subscribers.
+// enqueue() is thread-safe and never blocks on the socket: it takes a small mutex only to
+// push into a bounded ring; when the ring is full the OLDEST queued message is dropped and
+// counted, and the subscriber is told {"type":"dropped",...} before its next message.
+// Writes run on the session's strand, one in flight; a session whose write has made no
+// progress for the stall timeout is disconnected. Owned by shared_ptr (the strand's
+// handlers keep it alive); the transport subclasses implement the socket side.
+#pragma once
+
+#include "asio.hpp"
+#include "metrics.hpp"
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace pigstream::server {
+
+using Message = std::shared_ptr<const std::string>;
+
+struct SessionLimits {
+  std::size_t queue_length = 1024;
+  std::chrono::milliseconds stall_timeout{5000};
+};
+
+class SubscriberSession : public std::enable_shared_from_this<SubscriberSession> {
+ public:
+  SubscriberSession(asio::any_io_executor strand, Metrics& metrics, Transport transport,
+                    SessionLimits limits, std::string peer);
+  virtual ~SubscriberSession();
+  SubscriberSession(const SubscriberSession&) = delete;
+  SubscriberSession& operator=(const SubscriberSession&) = delete;
+
+  // Thread-safe. Queues one message (a complete JSON object, no newline).
+  void enqueue(Message msg);
+  // Thread-safe. Flushes what is queued, then closes (WebSocket: a close frame).
+  void shutdown();
+  bool closed() const { return closed_.load(std::memory_order_acquire); }
+  Transport transport() const { return transport_; }
+  const std::string& peer() const { return peer_; }
+  std::size_t queue_depth() const;
+  std::uint64_t dropped_total() const;
+  std::uint64_t id() const { return id_; }
+
+ protected:
+  // Strand only. Writes one message; must call write_done(ec) on the strand when done.
+  virtual void do_write(const std::string& msg) = 0;
+  // Strand only. Closes the transport; graceful: orderly close (flushed), else abort.
+  virtual void do_close(bool graceful) = 0;
+  // Strand only.
+  void write_done(const boost::system::error_code& ec);
+  // Strand only. Starts the stall watchdog; subclasses call it once running.
+  void start_watchdog();
+  // Strand only: marks the session closed (subject pipelines forget it) and counts it.
+  void mark_closed();
+  asio::any_io_executor strand_;
+
+ private:
+  void write_next();
+  void on_watchdog();
+
+  Metrics& metrics_;
+  const Transport transport_;
+  const SessionLimits limits_;
+  const std::string peer_;
+  const std::uint64_t id_;
+
+  mutable std::mutex mu_;  // guards the ring and the counters below
+  std::vector<Message> ring_;
+  std::size_t head_ = 0, size_ = 0;
+  bool writing_ = false;
+  bool closing_ = false;
+  std::uint64_t pending_dropped_ = 0, dropped_total_ = 0;
+  Clock::time_point last_progress_{};
+
+  Message current_;       // strand only: the message being written
+  std::string dropped_msg_;  // strand only
+  asio::steady_timer watchdog_;
+  std::atomic<bool> closed_{false};
+};
+
+}  // namespace pigstream::server
