@@ -259,7 +259,10 @@ const Corruption kCorruptions[] = {
      [](auto& b) { b[kUsedType + 1] = 2, b[kUsedType + 2] = 255, b[kUsedType + 3] = 255; },
      "past the parameter section"},
     // Two whole frames (3 points x 16 bytes) and a bit, of the four in the header.
-    {"truncated data", [](auto& b) { b.resize(b.size() - 512 + 2 * 3 * 16 + 5); },
+    {"truncated data",
+     [](auto& b) {
+       if (b.size() > 512) b.resize(b.size() - 512 + 2 * 3 * 16 + 5);  // last block is data
+     },
      "it holds 2 frames, the header says 4"},
 };
 
