@@ -123,7 +123,7 @@ canvas.addEventListener('wheel', (e) => {
 canvas.addEventListener('dblclick', () => {
   view.cameraFor = null; // re-aim at the subject's front on the next frame
   view.userMoved = false;
-  camera.distance = 2800;
+  camera.resetView();
 });
 
 // -- drawing ---------------------------------------------------------------------------

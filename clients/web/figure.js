@@ -32,15 +32,19 @@ const norm = (a) => {
 // Orbit camera around a target point: yaw about lab Z, pitch above the horizontal.
 export class Camera {
   constructor() {
-    this.yaw = (-60 * Math.PI) / 180;
-    this.pitch = (15 * Math.PI) / 180;
-    this.distance = 2800;
+    this.resetView();
     this.target = [0, 0, 1000];
     this.fovY = (40 * Math.PI) / 180;
     this.near = 50;
     this.width = 1;
     this.height = 1;
     this.update();
+  }
+
+  resetView() {
+    this.yaw = (-60 * Math.PI) / 180;
+    this.pitch = (15 * Math.PI) / 180;
+    this.distance = 2800;
   }
 
   orbit(dxPx, dyPx) {
@@ -136,6 +140,21 @@ function circle(ctx, cam, c, u, v, r, color, width = 2) {
     else ctx.moveTo(s[0], s[1]);
     pen = true;
   }
+  ctx.stroke();
+}
+
+// A sphere's outline (its projection is a circle about the projected centre).
+function sphere(ctx, cam, c, r, fill, stroke) {
+  const cc = cam.toCamera(c);
+  if (cc[2] < cam.near + r) return;
+  const s = cam.cameraToScreen(cc);
+  ctx.fillStyle = fill;
+  ctx.strokeStyle = stroke;
+  ctx.lineWidth = 2;
+  ctx.setLineDash([]);
+  ctx.beginPath();
+  ctx.arc(s[0], s[1], (cam.focal * r) / cc[2], 0, 2 * Math.PI);
+  ctx.fill();
   ctx.stroke();
 }
 
@@ -235,10 +254,10 @@ export function drawFigure(ctx, cam, k, { showAxes = true, markers = null } = {}
   line(ctx, cam, p.TRXO, trunkEnd, COLORS.centre, 3, [8, 6]);
   line(ctx, cam, p.TRXO, neckBase, COLORS.centre, 3);
   if (head) {
-    const [hx, hy, hz] = head.axes;
-    circle(ctx, cam, headCentre, hx, hy, HEAD_RADIUS_MM, COLORS.centre, 2);
-    circle(ctx, cam, headCentre, hx, hz, HEAD_RADIUS_MM, COLORS.centre, 1);
-    line(ctx, cam, head.origin, add(head.origin, scale(hx, 40)), COLORS.centre, 3); // nose
+    const [hx, hy] = head.axes;
+    sphere(ctx, cam, headCentre, HEAD_RADIUS_MM, 'rgba(232,232,240,0.12)', COLORS.centre);
+    circle(ctx, cam, headCentre, hx, hy, HEAD_RADIUS_MM, 'rgba(232,232,240,0.55)', 1); // X-Y plane
+    line(ctx, cam, head.origin, add(head.origin, scale(hx, 45)), COLORS.centre, 3); // facing
   }
   for (const [a, b, color] of bones) line(ctx, cam, p[a], p[b], color, 4);
   for (const side of ['L', 'R']) {

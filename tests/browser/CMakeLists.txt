@@ -1,0 +1,20 @@
+# End-to-end tests of the display and the Python subscriber example, run against the real
+# pigstream-server and pigstream-replay in build/bin (ctest does not build them: the whole
+# build comes first, as in scripts/test.sh). Both exit 77 (skipped) when a program or
+# Chromium is missing, except under CI=true where they fail.
+find_program(PIGSTREAM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT PIGSTREAM_PYTHON3)
+  find_program(PIGSTREAM_PYTHON3 NAMES python3 REQUIRED)
+endif()
+
+add_test(NAME browser.display
+  COMMAND ${PIGSTREAM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/display_test.py
+          --bin-dir ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --out ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(browser.display PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180
+  LABELS "browser;e2e" RESOURCE_LOCK chromium)
+
+add_test(NAME python.elbows_example
+  COMMAND ${PIGSTREAM_PYTHON3} ${CMAKE_SOURCE_DIR}/clients/python/pigstream_elbows_test.py
+          --bin-dir ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+set_tests_properties(python.elbows_example PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120
+  LABELS "python;e2e" ENVIRONMENT "PIGSTREAM_TEST_LOGS=${CMAKE_CURRENT_BINARY_DIR}/python")
