@@ -1,5 +1,7 @@
 #include "pigstream/clients/cli.hpp"
 
+#include "pigstream/clients/version.hpp"
+
 #include <nlohmann/json.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -10,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iostream>
 #include <iterator>
 
 namespace pigstream::clients {
@@ -68,6 +71,31 @@ core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
 }
 
 bool stderr_is_tty() { return ::isatty(STDERR_FILENO) == 1; }
+
+std::optional<int> parse_command_line(std::string_view program, int argc, const char* const argv[],
+                                      const boost::program_options::options_description& visible,
+                                      const boost::program_options::options_description& hidden,
+                                      const boost::program_options::positional_options_description& positional,
+                                      boost::program_options::variables_map& vm) {
+  namespace po = boost::program_options;
+  po::options_description all;
+  all.add(visible).add(hidden);
+  try {
+    po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);
+    if (vm.count("help")) {
+      std::cout << visible << "\n";
+      return 0;
+    }
+    if (vm.count("version")) {
+      std::cout << program << " " << version() << "\n";
+      return 0;
+    }
+    po::notify(vm);
+  } catch (const std::exception& e) {
+    return fail(program, e.what());
+  }
+  return std::nullopt;
+}
 
 std::string format_duration(double seconds) {
   if (!(seconds >= 0)) seconds = 0;

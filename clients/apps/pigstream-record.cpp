@@ -1,0 +1,265 @@
+// pigstream-record: subscribes to a pigstream server (TCP lines or WebSocket) and writes
+// what it receives as JSON Lines (calibration, kinematics and, with --parts markers, the
+// raw marker frames, which pigstream-replay reads back), with a live summary on stderr.
+// Stops after --frames kinematics frames, --seconds, or SIGINT/SIGTERM (exit 0, every
+// line received written); reconnects with backoff when the connection drops.
+#include "pigstream/clients/cli.hpp"
+#include "pigstream/clients/pacing.hpp"
+#include "pigstream/clients/subscriber.hpp"
+
+#include <boost/program_options.hpp>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+namespace po = boost::program_options;
+using namespace pigstream;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr const char* kProgram = "pigstream-record";
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    item.erase(0, item.find_first_not_of(" \t"));
+    item.erase(item.find_last_not_of(" \t") + 1);
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// Counters and the live summary.
+struct Stats {
+  std::uint64_t kinematics = 0, calibrations = 0, markers = 0, other = 0, lines = 0;
+  std::uint64_t server_dropped = 0;  // "total" of the last dropped message
+  std::uint64_t reconnects = 0;
+  std::vector<double> latency_us;    // since the last summary
+  std::optional<double> last_p50_us, last_max_us;
+  std::uint64_t kinematics_at_last = 0;
+  Clock::time_point last_summary = Clock::now();
+  double rate_hz = 0;
+
+  void roll(Clock::time_point now) {
+    const double dt = std::chrono::duration<double>(now - last_summary).count();
+    rate_hz = dt > 0 ? static_cast<double>(kinematics - kinematics_at_last) / dt : 0;
+    kinematics_at_last = kinematics;
+    last_summary = now;
+    if (!latency_us.empty()) {
+      std::sort(latency_us.begin(), latency_us.end());
+      last_p50_us = latency_us[latency_us.size() / 2];
+      last_max_us = latency_us.back();
+      latency_us.clear();
+    } else {
+      last_p50_us.reset();
+      last_max_us.reset();
+    }
+  }
+  std::string text() const {
+    std::string s = fmt::format("{} kinematics frames ({:.1f}/s), {} calibration, {} marker lines, dropped by server {}",
+                                kinematics, rate_hz, calibrations, markers, server_dropped);
+    if (last_p50_us) s += fmt::format(", latency p50 {:.0f} us max {:.0f} us", *last_p50_us, *last_max_us);
+    if (reconnects) s += fmt::format(", {} reconnects", reconnects);
+    return s;
+  }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  clients::setup_logging("record");
+  std::string host = "127.0.0.1", ws_url, subject_list, parts, outputs, out_path, ports_file;
+  int port = 0;
+  std::uint64_t frames = 0;
+  double seconds = 0, max_rate = 0, connect_timeout = 10.0, summary_every = 5.0;
+  po::options_description desc(
+      "Usage: pigstream-record [options]\n"
+      "Subscribes to a pigstream server and writes what it receives as JSON Lines.\n\nOptions");
+  desc.add_options()
+      ("help,h", "show this help and exit")
+      ("version", "print the version and exit")
+      ("host", po::value(&host)->default_value(host), "server address (TCP subscribers)")
+      ("port", po::value(&port), "TCP subscriber port (default 9872)")
+      ("ws", po::value(&ws_url), "subscribe over WebSocket instead, e.g. ws://127.0.0.1:9873/ws")
+      ("ports-file", po::value(&ports_file), "read the subscriber port from a server's --ports-file")
+      ("subject", po::value(&subject_list), "subject(s) to record, comma-separated (default: all)")
+      ("parts", po::value(&parts), "parts to receive, comma-separated: joints,segments,angles,markers")
+      ("outputs", po::value(&outputs), "only these named outputs, comma-separated (e.g. LElbowAngles)")
+      ("max-rate", po::value(&max_rate), "maximum kinematics rate per subject (Hz)")
+      ("out", po::value(&out_path), "output file (default: stdout)")
+      ("frames", po::value(&frames), "stop after N kinematics frames")
+      ("seconds", po::value(&seconds), "stop after S seconds")
+      ("connect-timeout", po::value(&connect_timeout)->default_value(connect_timeout),
+       "seconds to keep trying the first connection")
+      ("summary-every", po::value(&summary_every)->default_value(summary_every),
+       "seconds between summary log lines when stderr is not a terminal");
+  po::variables_map vm;
+  if (auto code = clients::parse_command_line(kProgram, argc, argv, desc, {}, {}, vm)) return *code;
+  if (vm.count("frames") && frames == 0) return clients::fail(kProgram, "--frames must be at least 1");
+  if (vm.count("seconds") && !(seconds > 0)) return clients::fail(kProgram, "--seconds must be positive");
+  if (vm.count("max-rate") && !(max_rate > 0)) return clients::fail(kProgram, "--max-rate must be positive");
+  if (!(summary_every > 0)) return clients::fail(kProgram, "--summary-every must be positive");
+  if (port < 0 || port > 65535) return clients::fail(kProgram, "--port must be 1..65535");
+
+  clients::SubscriberEndpoint endpoint;
+  endpoint.host = host;
+  if (!ports_file.empty()) {
+    auto p = clients::read_ports_file(ports_file);
+    if (!p) return clients::fail(kProgram, p.status().message());
+    endpoint.port = p->subscribe_tcp;
+  }
+  if (port) endpoint.port = static_cast<std::uint16_t>(port);
+  if (!ws_url.empty()) {
+    if (port) return clients::fail(kProgram, "--port and --ws exclude each other");
+    auto e = clients::parse_ws_url(ws_url);
+    if (!e) return clients::fail(kProgram, e.status().message());
+    endpoint = *e;
+  }
+
+  // The subscribe message (sent only when something is filtered).
+  nlohmann::json subscribe = {{"type", "subscribe"}};
+  const auto subjects = split_list(subject_list);
+  const auto part_list = split_list(parts);
+  const auto output_list = split_list(outputs);
+  for (const auto& p : part_list) {
+    if (p != "joints" && p != "segments" && p != "angles" && p != "markers") {
+      return clients::fail(kProgram, "--parts: unknown part '" + p + "' (joints, segments, angles, markers)");
+    }
+  }
+  if (!subjects.empty()) subscribe["subjects"] = subjects;
+  if (!part_list.empty()) subscribe["parts"] = part_list;
+  if (!output_list.empty()) subscribe["outputs"] = output_list;
+  if (max_rate > 0) subscribe["max_rate_hz"] = max_rate;
+  const bool send_subscribe = subscribe.size() > 1;
+
+  std::ofstream file;
+  if (!out_path.empty()) {
+    file.open(out_path, std::ios::binary | std::ios::trunc);
+    if (!file) return clients::fail(kProgram, "cannot write '" + out_path + "'");
+  }
+  std::ostream& out = out_path.empty() ? std::cout : file;
+
+  const auto& stop = clients::install_stop_handler();
+  const auto start = Clock::now();
+  const std::optional<Clock::time_point> end_at =
+      vm.count("seconds") ? std::optional(start + std::chrono::duration_cast<Clock::duration>(
+                                                      std::chrono::duration<double>(seconds)))
+                          : std::nullopt;
+  const bool tty = clients::stderr_is_tty();
+  clients::ProgressLine progress(tty);
+  Stats stats;
+  auto next_log = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(summary_every));
+  auto next_flush = start + std::chrono::seconds(1);
+  const auto finished = [&] { return stop.load() || (end_at && Clock::now() >= *end_at) || (frames && stats.kinematics >= frames); };
+
+  int exit_code = 0;
+  bool ever_connected = false;
+  clients::Backoff backoff;
+  while (!finished()) {
+    // Connect (the first time within --connect-timeout; later for as long as it takes).
+    auto deadline = Clock::now() + std::chrono::seconds(3);
+    if (end_at) deadline = std::min(deadline, *end_at);
+    auto sub = clients::Subscriber::connect(endpoint, deadline);
+    if (!sub) {
+      const double waited = std::chrono::duration<double>(Clock::now() - start).count();
+      if (!ever_connected && waited >= connect_timeout) {
+        exit_code = clients::fail(kProgram, sub.status().message(), 1);
+        break;
+      }
+      const auto delay = backoff.next();
+      spdlog::warn("{}; retrying in {} ms", sub.status().message(), delay.count());
+      const auto until = Clock::now() + delay;
+      while (!finished() && Clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      continue;
+    }
+    if (ever_connected) ++stats.reconnects;
+    spdlog::info("{} {}", ever_connected ? "reconnected to" : "subscribed to", clients::describe(endpoint));
+    ever_connected = true;
+    backoff.reset();
+    if (send_subscribe) {
+      if (auto st = (*sub)->send(subscribe.dump()); !st.ok()) {
+        spdlog::warn("subscribe: {}", st.message());
+        continue;
+      }
+    }
+    bool fatal = false;
+    while (!finished()) {
+      auto read_deadline = Clock::now() + std::chrono::milliseconds(100);
+      if (end_at) read_deadline = std::min(read_deadline, *end_at);
+      auto line = (*sub)->read(read_deadline);
+      const auto now = Clock::now();
+      if (line && *line) {
+        ++stats.lines;
+        const std::string& text = **line;
+        const auto j = nlohmann::json::parse(text, nullptr, false);
+        std::string type;
+        if (j.is_object() && j.contains("type") && j["type"].is_string()) type = j["type"].get<std::string>();
+        if (type == "kinematics") {
+          ++stats.kinematics;
+          if (const auto l = j.find("latency_us"); l != j.end() && l->is_number()) stats.latency_us.push_back(l->get<double>());
+          out << text << '\n';
+        } else if (type == "calibration") {
+          ++stats.calibrations;
+          out << text << '\n';
+        } else if (type == "markers") {
+          ++stats.markers;
+          out << text << '\n';
+        } else if (type == "dropped") {
+          if (const auto t = j.find("total"); t != j.end() && t->is_number_unsigned()) stats.server_dropped = t->get<std::uint64_t>();
+          spdlog::warn("server dropped frames for this subscriber: {}", text);
+        } else if (type == "error") {
+          spdlog::error("server: {}", j.value("error", text));
+          exit_code = 1;
+          fatal = true;
+          break;
+        } else if (type == "subscribed") {
+          spdlog::info("server: {}", text);
+        } else {
+          ++stats.other;  // unknown types are skipped
+        }
+      } else if (!line) {
+        spdlog::warn("connection lost: {}", line.status().message());
+        break;
+      }
+      if (now >= next_flush) {
+        out.flush();
+        next_flush = now + std::chrono::seconds(1);
+      }
+      if (tty && now - stats.last_summary >= std::chrono::milliseconds(500)) {
+        stats.roll(now);
+        progress.update_text(stats.text());
+      } else if (!tty && now >= next_log) {
+        stats.roll(now);
+        spdlog::info("{}", stats.text());
+        next_log = now + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(summary_every));
+      }
+    }
+    (*sub)->close();
+    if (fatal) break;
+  }
+  out.flush();
+  progress.finish();
+  if (!ever_connected && exit_code != 0) return exit_code;
+  stats.roll(Clock::now());
+  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  spdlog::info("recorded {} kinematics frames in {:.2f} s ({:.1f}/s), {} calibration and {} marker lines, "
+               "dropped by server {}{}{}",
+               stats.kinematics, elapsed, elapsed > 0 ? static_cast<double>(stats.kinematics) / elapsed : 0.0,
+               stats.calibrations, stats.markers, stats.server_dropped,
+               stats.reconnects ? fmt::format(", {} reconnects", stats.reconnects) : std::string(),
+               out_path.empty() ? std::string() : " to " + out_path);
+  if (!out) return clients::fail(kProgram, "writing the output failed", 1);
+  return exit_code;
+}
