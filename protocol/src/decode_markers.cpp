@@ -3,6 +3,7 @@
 #include "json_scan.hpp"
 #include "pigstream/protocol/messages.hpp"
 
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -18,12 +19,33 @@ DecodeError err(ErrorKind k, std::string message) { return DecodeError{k, std::m
 
 bool starts_number(char c) { return c == '-' || (c >= '0' && c <= '9'); }
 
+// A label of up to four characters packed into one word, for a cheap table lookup.
+constexpr std::uint32_t pack(std::string_view s) {
+  std::uint32_t v = 0;
+  for (char c : s) v = (v << 8) | static_cast<unsigned char>(c);
+  return v;
+}
+
+struct MarkerTable {
+  std::array<std::uint32_t, core::kMarkerCount> packed{};
+  MarkerTable() {
+    for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+      packed[i] = pack(core::name(static_cast<core::Marker>(i)));
+    }
+  }
+};
+
 // Marker label after an optional "Subject:" prefix.
 std::optional<core::Marker> marker_of(std::string_view label) {
+  static const MarkerTable table;
   const auto colon = label.rfind(':');
   if (colon != std::string_view::npos) label.remove_prefix(colon + 1);
-  if (label.size() < 2 || label.size() > 4) return std::nullopt;
-  return core::marker_from_name(label);
+  if (label.size() < 2 || label.size() > 4) return std::nullopt;  // PiG names: C7, LFHD...
+  const std::uint32_t key = pack(label);
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+    if (table.packed[i] == key) return static_cast<core::Marker>(i);
+  }
+  return std::nullopt;
 }
 
 // Calls member(key, escaped) for each member of the object at the scanner; member returns
@@ -183,14 +205,9 @@ class MarkerDecoder {
   // One coordinate: a number, or the non-standard NaN/Infinity/-Infinity some bridges write.
   bool coordinate(double& v) {
     const char c = sc_.peek();
-    if (c == 'N' || c == 'I' || c == '-') {
-      JsonScanner probe = sc_;
-      if (probe.nonfinite_literal()) {
-        sc_ = probe;
-        v = std::numeric_limits<double>::infinity();
-        return true;
-      }
-      if (c != '-') return sc_.nonfinite_literal();  // reports the syntax error
+    if (c == 'N' || c == 'I' || (c == '-' && sc_.lookahead("-I"))) {
+      v = std::numeric_limits<double>::infinity();
+      return sc_.nonfinite_literal();
     }
     JsonNumber n;
     if (!sc_.number(n)) return false;

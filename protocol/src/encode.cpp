@@ -5,6 +5,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstring>
 
 namespace pigstream::protocol {
 
@@ -56,14 +57,22 @@ void append_string(std::string_view s, std::string& out) {
   out.push_back('"');
 }
 
+// Formats "[x,y,z]" on the stack and appends it once (this is most of a kinematics frame).
 void append_vec3(const core::Vec3& v, std::string& out) {
-  out.push_back('[');
-  append_double(v.x(), out);
-  out.push_back(',');
-  append_double(v.y(), out);
-  out.push_back(',');
-  append_double(v.z(), out);
-  out.push_back(']');
+  char buf[3 * 32 + 4];
+  char* p = buf;
+  *p++ = '[';
+  for (int k = 0; k < 3; ++k) {
+    if (k) *p++ = ',';
+    if (std::isfinite(v[k])) {
+      p = std::to_chars(p, p + 32, v[k]).ptr;
+    } else {
+      std::memcpy(p, "null", 4);
+      p += 4;
+    }
+  }
+  *p++ = ']';
+  out.append(buf, p);
 }
 
 void append_head(std::string_view type, std::string_view subject, std::string& out) {

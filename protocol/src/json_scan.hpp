@@ -38,6 +38,11 @@ class JsonScanner {
   }
   // The functions below return false on a syntax error (see fail(), pos()).
   bool consume(char c);  // next non-space character is c
+  // Whether the text after any spaces starts with `w` (consumes nothing, never fails).
+  bool lookahead(std::string_view w) {
+    skip_ws();
+    return s_.substr(i_, w.size()) == w;
+  }
   // A string; `raw` is its text between the quotes, escapes not decoded.
   bool string(std::string_view& raw, bool& escaped);
   bool number(JsonNumber& n);
