@@ -4,3 +4,5 @@ add_library(pigstream::core ALIAS pigstream_core)
 target_include_directories(pigstream_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pigstream_core PUBLIC Eigen3::Eigen)
 pigstream_warnings(pigstream_core)
+# The model never reads errno: lets sqrt compile to one instruction on the hot path.
+target_compile_options(pigstream_core PRIVATE -fno-math-errno)

@@ -20,9 +20,9 @@ constexpr double kMinLength = 1e-9;
 inline bool finite(const Vec3& v) { return std::isfinite(v.x() + v.y() + v.z()); }
 
 inline bool normalized(const Vec3& v, Vec3& unit) {
-  const double n = v.norm();
-  if (!(n > kMinLength) || !std::isfinite(n)) return false;
-  unit = v / n;
+  const double n2 = v.squaredNorm();
+  if (!(n2 > kMinLength * kMinLength) || !std::isfinite(n2)) return false;
+  unit = v * (1.0 / std::sqrt(n2));
   return true;
 }
 
@@ -30,11 +30,15 @@ inline bool normalized(const Vec3& v, Vec3& unit) {
 // `secondary` orthogonal to it, and the third by the right-hand rule. Columns of R_lab
 // are the axes. False when degenerate (zero or parallel directions).
 inline bool frame_from(int ia, const Vec3& primary, int ib, const Vec3& secondary, Mat3& R_lab) {
-  Vec3 ea, eb;
+  Vec3 ea;
   if (!normalized(primary, ea)) return false;
   const Vec3 perp = secondary - secondary.dot(ea) * ea;
-  if (!(perp.norm() > kMinLength * std::max(1.0, secondary.norm()))) return false;
-  if (!normalized(perp, eb)) return false;
+  const double p2 = perp.squaredNorm();
+  // Degenerate when the secondary direction is (nearly) parallel to the primary one.
+  if (!(p2 > kMinLength * kMinLength * std::max(1.0, secondary.squaredNorm())) || !std::isfinite(p2)) {
+    return false;
+  }
+  const Vec3 eb = perp * (1.0 / std::sqrt(p2));
   const int ic = 3 - ia - ib;
   const bool cyclic = ib == (ia + 1) % 3;
   R_lab.col(ia) = ea;
@@ -143,14 +147,17 @@ inline void set_pair_zxy(Kinematics& out, Angle left, Angle right, const Vec3& c
 
 std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
   const Vec3 v = P - M;
-  const double length = v.norm();
-  if (!(length > kMinLength) || !std::isfinite(length) || !std::isfinite(d)) return std::nullopt;
-  if (std::abs(d) > length) return std::nullopt;
-  const Vec3 u = v / length;
+  const double length2 = v.squaredNorm();
+  if (!(length2 > kMinLength * kMinLength) || !std::isfinite(length2) || !std::isfinite(d)) {
+    return std::nullopt;
+  }
+  const double inv_length = 1.0 / std::sqrt(length2);
+  const double cos_theta = d * inv_length;
+  if (std::abs(cos_theta) > 1.0) return std::nullopt;  // |d| > |PM|
+  const Vec3 u = v * inv_length;
   Vec3 n;
   if (!normalized((R - M).cross(v), n)) return std::nullopt;
   const Vec3 w = n.cross(u);
-  const double cos_theta = d / length;
   const double sin_theta = std::sqrt(std::max(0.0, 1.0 - cos_theta * cos_theta));
   const Vec3 J = M + d * (cos_theta * u + sin_theta * w);
   if (!finite(J)) return std::nullopt;

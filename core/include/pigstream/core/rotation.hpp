@@ -64,6 +64,8 @@ inline constexpr double kDegPerRad = 180.0 / kPi;
 // Wraps degrees to (-180, 180].
 inline double wrap_deg(double d) {
   if (d > -180.0 && d <= 180.0) return d;
+  if (d > 180.0 && d <= 540.0) return d - 360.0;  // one turn off: no fmod on the hot path
+  if (d <= -180.0 && d > -540.0) return d + 360.0;
   double w = std::fmod(d + 180.0, 360.0);
   if (w < 0) w += 360.0;
   w -= 180.0;
