@@ -1,17 +1,17 @@
 // pigstream-process: the pipeline offline (interfaces.md). Calibrates on a static C3D,
 // then writes one kinematics line per frame of a trial C3D, after a first calibration
 // line. Offline, the progression policy "auto" is decided from the whole trial.
+#include "pigstream/clients/cli.hpp"
+#include "pigstream/clients/take.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/messages.hpp"
 #include "pigstream/protocol/vsk.hpp"
 
 #include <boost/program_options.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <bitset>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -29,10 +29,7 @@ namespace {
 
 constexpr const char* kProgram = "pigstream-process";
 
-int fail(const std::string& message, int code) {
-  spdlog::error("{}", message);
-  return code;
-}
+int fail(const std::string& message, int code) { return clients::fail(kProgram, message, code); }
 
 core::Result<std::vector<std::uint8_t>> read_bytes(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
@@ -50,44 +47,6 @@ core::Result<protocol::C3dFile> read_c3d(const std::filesystem::path& path) {
   return file;
 }
 
-std::optional<double> parse_number(std::string_view s) {
-  double v = 0;
-  auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-  if (ec != std::errc() || ptr != s.data() + s.size() || !std::isfinite(v)) return std::nullopt;
-  return v;
-}
-
-// "--measure NAME=VALUE": a measurement name (either spelling) or, on the command line
-// only, a name without its side ("ShoulderOffset") for both sides.
-core::Status apply_measure(std::string_view arg, core::Measurements& m,
-                           std::bitset<core::kMeasureCount>& given) {
-  const auto eq = arg.find('=');
-  if (eq == std::string_view::npos) {
-    return core::Status::Error("--measure " + std::string(arg) + ": expected NAME=VALUE");
-  }
-  const std::string_view key = arg.substr(0, eq);
-  const auto value = parse_number(arg.substr(eq + 1));
-  if (!value || *value < 0) {
-    return core::Status::Error("--measure " + std::string(arg) + ": not a non-negative number");
-  }
-  std::vector<core::Measure> which;
-  if (auto one = core::measure_from_name(key)) {
-    which.push_back(*one);
-  } else {
-    const auto left = core::measure_from_name("L" + std::string(key));
-    const auto right = core::measure_from_name("R" + std::string(key));
-    if (!left || !right) {
-      return core::Status::Error("--measure: unknown measurement '" + std::string(key) + "'");
-    }
-    which = {*left, *right};
-  }
-  for (core::Measure w : which) {
-    m.set(w, *value);
-    given.set(static_cast<std::size_t>(w));
-  }
-  return core::Status::Ok();
-}
-
 struct Options {
   std::string static_path, trial_path, vsk_path, out_path;
   std::optional<double> marker_diameter;
@@ -100,9 +59,7 @@ struct Options {
 }  // namespace
 
 int main(int argc, char** argv) {
-  auto logger = spdlog::stderr_color_mt(kProgram);
-  logger->set_pattern("[%H:%M:%S.%e] [%n] [%l] %v");
-  spdlog::set_default_logger(logger);
+  clients::setup_logging(kProgram);
 
   Options opt;
   std::string head_offset_text = "off", progression_text = "auto";
@@ -157,7 +114,7 @@ int main(int argc, char** argv) {
   core::Measurements measures;
   std::bitset<core::kMeasureCount> given;
   for (const auto& m : opt.measures) {
-    if (auto st = apply_measure(m, measures, given); !st) return fail(st.message(), 2);
+    if (auto st = clients::apply_measure_arg(m, measures, given); !st) return fail(st.message(), 2);
   }
   if (opt.marker_diameter) {
     measures.set(core::Measure::MarkerDiameter, *opt.marker_diameter);

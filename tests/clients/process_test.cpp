@@ -1,0 +1,167 @@
+// pigstream-process, the real program: arguments, errors, measurement precedence and
+// the shape of its output (the Nexus comparison itself is tests/core's NexusAcceptance).
+#include "refdata.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Ran {
+  int status = -1;
+  std::string out, err;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Single-quoted for the shell.
+std::string q(const fs::path& p) {
+  std::string s(1, '\'');
+  s += p.string();
+  s += '\'';
+  return s;
+}
+
+// Runs pigstream-process with `args` (already shell-quoted), capturing stdout and stderr.
+Ran run_process(const std::string& args) {
+  const fs::path dir = fs::temp_directory_path() / ("pigstream-process-test-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path out = dir / "out", err = dir / "err";
+  std::string cmd = q(pigstream::testing::bin_dir() / "pigstream-process");
+  cmd += ' ';
+  cmd += args;
+  cmd += " >";
+  cmd += q(out);
+  cmd += " 2>";
+  cmd += q(err);
+  Ran r;
+  const int rc = std::system(cmd.c_str());
+  r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  r.out = slurp(out);
+  r.err = slurp(err);
+  fs::remove_all(dir);
+  return r;
+}
+
+std::vector<std::string> lines(const std::string& s) {
+  std::vector<std::string> v;
+  std::istringstream in(s);
+  for (std::string l; std::getline(in, l);) v.push_back(l);
+  return v;
+}
+
+
+TEST(Process, HelpListsTheOptionsAndExitsZero) {
+  const Ran r = run_process("--help");
+  EXPECT_EQ(r.status, 0);
+  for (const char* opt : {"--static", "--trial", "--vsk", "--marker-diameter", "--measure", "--head-offset",
+                          "--progression", "--out"}) {
+    EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
+  }
+}
+
+TEST(Process, MissingArgumentsGiveOneErrorLineAndNonZeroExit) {
+  const Ran r = run_process("--trial x.c3d");
+  EXPECT_NE(r.status, 0);
+  EXPECT_EQ(lines(r.err).size(), 1u) << r.err;
+  EXPECT_NE(r.err.find("--static"), std::string::npos) << r.err;
+  EXPECT_TRUE(r.out.empty());
+}
+
+TEST(Process, UnknownOptionAndBadPolicyAreRejected) {
+  EXPECT_NE(run_process("--static a --trial b --frobnicate").status, 0);
+  const Ran r = run_process("--static a --trial b --head-offset sideways");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("--head-offset"), std::string::npos) << r.err;
+  EXPECT_NE(run_process("--static a --trial b --progression +Z").status, 0);
+  EXPECT_NE(run_process("--static a --trial b --measure Wingspan=3").status, 0);
+}
+
+TEST(Process, UnreadableFileIsNamed) {
+  const Ran r = run_process("--static /nonexistent/static.c3d --trial /nonexistent/trial.c3d");
+  EXPECT_NE(r.status, 0);
+  EXPECT_EQ(lines(r.err).size(), 1u) << r.err;
+  EXPECT_NE(r.err.find("/nonexistent/static.c3d"), std::string::npos) << r.err;
+}
+
+TEST(Process, CorruptC3dIsRejected) {
+  const fs::path bad = fs::temp_directory_path() / "pigstream-process-test-bad.c3d";
+  std::ofstream(bad) << "this is not a C3D file, not even close";
+  const Ran r = run_process("--static " + q(bad) + " --trial " + q(bad));
+  fs::remove(bad);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("pigstream-process-test-bad.c3d"), std::string::npos) << r.err;
+}
+
+TEST(Process, RequiredMeasurementFoundNowhereIsAnErrorNamingIt) {
+  // ROM's C3D has no PROCESSING group: without --vsk nothing gives the measurements.
+  PIGSTREAM_REQUIRE_REFDATA(c3d, "cadop-pyCGM/ROM/Sample_Static.c3d");
+  const Ran r = run_process("--static " + q(c3d) + " --trial " + q(c3d));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("LShoulderOffset"), std::string::npos) << r.err;
+  // Given on the command line, the run succeeds.
+  const Ran ok = run_process("--static " + q(c3d) + " --trial " + q(c3d) +
+                             " --measure ShoulderOffset=40 --measure ElbowWidth=74 --measure WristWidth=55"
+                             " --measure HandThickness=34");
+  EXPECT_EQ(ok.status, 0) << ok.err;
+}
+
+TEST(Process, MeasureBeatsVskWhichBeatsProcessingAndShorthandSetsBothSides) {
+  PIGSTREAM_REQUIRE_REFDATA(stat, "cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(vsk, "cadop-pyCGM/Test_Files/Test.vsk");  // another subject's VSK
+  const Ran r = run_process("--static " + q(stat) + " --trial " + q(stat) + " --vsk " + q(vsk) +
+                            " --measure ShoulderOffset=45 --measure RWristWidth=41 --marker-diameter 16");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto out = lines(r.out);
+  ASSERT_FALSE(out.empty());
+  const std::string& cal = out.front();
+  EXPECT_NE(cal.find("\"type\":\"calibration\""), std::string::npos) << cal;
+  EXPECT_NE(cal.find("\"LShoulderOffset\":45,\"RShoulderOffset\":45"), std::string::npos) << cal;
+  EXPECT_NE(cal.find("\"RWristWidth\":41"), std::string::npos) << cal;
+  // From Test.vsk (96/92), not from 59993's PROCESSING (80/80).
+  EXPECT_NE(cal.find("\"LElbowWidth\":96,\"RElbowWidth\":92"), std::string::npos) << cal;
+  EXPECT_NE(cal.find("\"marker_diameter_mm\":16"), std::string::npos) << cal;
+}
+
+TEST(Process, WritesTheCalibrationLineThenOneKinematicsLinePerTrialFrame) {
+  PIGSTREAM_REQUIRE_REFDATA(stat, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(trial, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+  const fs::path out = fs::temp_directory_path() / "pigstream-process-test-out.jsonl";
+  const Ran r = run_process("--static " + q(stat) + " --trial " + q(trial) + " --out " + q(out));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.out.empty());  // data goes to --out, logs to stderr
+  const auto l = lines(slurp(out));
+  fs::remove(out);
+  ASSERT_EQ(l.size(), 1u + 323u);
+  EXPECT_NE(l[0].find("\"type\":\"calibration\""), std::string::npos);
+  EXPECT_NE(l[0].find("\"progression\":\"-X\""), std::string::npos) << l[0];  // whole trial
+  EXPECT_NE(l[0].find("\"head_offset_applied\":false"), std::string::npos) << l[0];
+  EXPECT_NE(l[1].find("\"frame\":695"), std::string::npos) << l[1].substr(0, 120);
+  EXPECT_NE(l.back().find("\"frame\":1017"), std::string::npos);
+  EXPECT_EQ(l[1].find("latency_us"), std::string::npos);
+  EXPECT_NE(l[1].find("\"progression\":\"-X\""), std::string::npos);
+}
+
+TEST(Process, MovingStaticIsRefusedUnlessForced) {
+  // The walking trial as a "static": the lock refuses it, --force-lock takes it.
+  PIGSTREAM_REQUIRE_REFDATA(trial, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+  const Ran r = run_process("--static " + q(trial) + " --trial " + q(trial));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("moved"), std::string::npos) << r.err;
+  EXPECT_EQ(run_process("--static " + q(trial) + " --trial " + q(trial) + " --force-lock").status, 0);
+}
+
+}  // namespace
