@@ -262,12 +262,22 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
   const C3dParameter* ts = file.parameter("TRIAL", "ACTUAL_START_FIELD");
   const C3dParameter* te = file.parameter("TRIAL", "ACTUAL_END_FIELD");
   if (ts && te && ts->numbers.size() >= 2 && te->numbers.size() >= 2) {
-    const auto word = [](double v) { return static_cast<std::int64_t>(v) & 0xFFFF; };
+    const auto word = [](double v) {
+      return std::fabs(v) < 1e9 ? static_cast<std::int64_t>(v) & 0xFFFF : 0;
+    };
     const std::int64_t t_first = word(ts->numbers[0]) + word(ts->numbers[1]) * 65536;
     const std::int64_t t_last = word(te->numbers[0]) + word(te->numbers[1]) * 65536;
     if (t_first > 0 && t_last >= t_first) {
       first = t_first;
       last = t_last;
+    }
+  } else if (h_last == 65535) {
+    // More frames than the header's 16 bits hold: POINT:LONG_FRAMES (or a larger POINT:FRAMES)
+    // gives the count, as Qualisys and C3Dserver write it.
+    auto count = scalar(file, "POINT", "LONG_FRAMES");
+    if (!count) count = scalar(file, "POINT", "FRAMES");
+    if (count && *count > static_cast<double>(h_last - h_first + 1) && *count < 1e10) {
+      last = h_first + static_cast<std::int64_t>(*count) - 1;
     }
   }
   file.first_frame = first;
@@ -348,7 +358,15 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
 std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map) {
   // marker -> first point that carries it (exact stripped name, else case-insensitive).
   std::array<std::optional<std::size_t>, core::kMarkerCount> point_of{};
+  // Whether point i belongs to map.subject (or to no subject).
+  const auto wanted = [&](std::size_t i) {
+    if (map.subject.empty()) return true;
+    const std::string& label = file.labels[i];
+    const auto colon = label.rfind(':');
+    return colon == std::string::npos || label.compare(0, colon, map.subject) == 0;
+  };
   for (std::size_t i = 0; i < file.point_count(); ++i) {
+    if (!wanted(i)) continue;
     std::optional<core::Marker> m;
     auto e = map.extra.find(file.labels[i]);
     if (e == map.extra.end()) e = map.extra.find(file.names[i]);
@@ -359,8 +377,13 @@ std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap
     }
     if (m && !point_of[static_cast<std::size_t>(*m)]) point_of[static_cast<std::size_t>(*m)] = i;
   }
+  // Case-insensitive fallback ("lfhd"), as pigcheck.py's point lookup.
   for (std::size_t k = 0; k < core::kMarkerCount; ++k) {
-    if (!point_of[k]) point_of[k] = file.point_index(core::name(static_cast<core::Marker>(k)));
+    if (point_of[k]) continue;
+    const std::string want = upper(core::name(static_cast<core::Marker>(k)));
+    for (std::size_t i = 0; i < file.point_count() && !point_of[k]; ++i) {
+      if (wanted(i) && upper(file.names[i]) == want) point_of[k] = i;
+    }
   }
 
   std::vector<core::MarkerFrame> frames(file.frame_count);

@@ -163,6 +163,33 @@ TEST(C3dReader, TrialActualFieldsOverrideHeaderFrameRange) {
   EXPECT_EQ(frames.back().frame, 70004);
 }
 
+TEST(C3dReader, LongFramesGivesTheCountBeyondTheHeaders16Bits) {
+  C3dSpec s;
+  s.labels = {"C7"};
+  s.long_frames = true;
+  s.frames.assign(70000, {{1.0f, 2.0f, 3.0f, 0.0f}});
+  s.frames.back()[0] = {4.0f, 5.0f, 6.0f, 0.0f};
+  auto f = parse(write_c3d(s));
+  ASSERT_TRUE(f.ok()) << f.status().message();
+  EXPECT_EQ(f->frame_count, 70000u);
+  const auto frames = marker_frames(*f);
+  EXPECT_EQ(frames.back().frame, 70000);
+  EXPECT_EQ(frames.back().at(core::Marker::C7), core::Vec3(4, 5, 6));
+}
+
+TEST(C3dReader, LabelMapSubjectPicksOneSubjectsMarkers) {
+  C3dSpec s = small_spec();
+  s.labels = {"Ann:C7", "Bob:C7", "RFIN"};
+  auto f = parse(write_c3d(s));
+  ASSERT_TRUE(f.ok()) << f.status().message();
+  LabelMap bob;
+  bob.subject = "Bob";
+  const auto frames = marker_frames(*f, bob);
+  EXPECT_EQ(frames[0].at(core::Marker::C7).x(), 110.5);  // the second point
+  EXPECT_TRUE(frames[0].has(core::Marker::RFIN));         // unprefixed: anyone's
+  EXPECT_EQ(marker_frames(*f)[0].at(core::Marker::C7).x(), 100.5);  // default: first point
+}
+
 TEST(C3dReader, AnalogWordsBetweenFramesAreSkipped) {
   for (bool int16 : {false, true}) {
     C3dSpec s = small_spec();

@@ -143,6 +143,7 @@ std::vector<std::uint8_t> write_c3d(const C3dSpec& spec) {
   p.ints(1, "USED", {static_cast<int>(npoints)});
   p.floats(1, "SCALE", {scale}, true);
   p.floats(1, "RATE", {spec.rate}, true);
+  if (spec.long_frames) p.floats(1, "LONG_FRAMES", {static_cast<float>(nframes)}, true);
   for (std::size_t i = 0, k = 1; i < npoints || k == 1; i += spec.labels_per_param, ++k) {
     std::vector<std::string> part(
         spec.labels.begin() + static_cast<std::ptrdiff_t>(std::min(i, npoints)),
@@ -179,7 +180,8 @@ std::vector<std::uint8_t> write_c3d(const C3dSpec& spec) {
   out.u16(static_cast<std::uint16_t>(npoints));
   out.u16(static_cast<std::uint16_t>(spec.analog_words));
   out.u16(static_cast<std::uint16_t>(spec.first_frame));
-  out.u16(static_cast<std::uint16_t>(spec.first_frame + nframes - 1));
+  out.u16(spec.long_frames ? std::uint16_t{65535}
+                           : static_cast<std::uint16_t>(spec.first_frame + nframes - 1));
   out.u16(10);  // max interpolation gap
   out.f32(scale);
   out.u16(static_cast<std::uint16_t>(2 + pblocks));  // data start block

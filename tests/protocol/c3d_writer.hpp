@@ -25,6 +25,8 @@ struct C3dSpec {
   std::vector<std::pair<std::string, float>> processing;  // PROCESSING floats
   std::vector<std::string> subject_names;                  // SUBJECTS:NAMES
   std::optional<std::pair<int, int>> actual_fields;         // TRIAL:ACTUAL_START/END_FIELD
+  // More frames than the header holds: the header says 65535, POINT:LONG_FRAMES the count.
+  bool long_frames = false;
 };
 
 std::vector<std::uint8_t> write_c3d(const C3dSpec& spec);

@@ -1,5 +1,7 @@
 #include "pigstream/protocol/messages.hpp"
 
+#include "samples.hpp"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -20,33 +22,6 @@ double read_back(const std::string& s) {
   EXPECT_EQ(ec, std::errc()) << s;
   EXPECT_EQ(ptr, s.data() + s.size()) << s;
   return v;
-}
-
-// A kinematics frame with every output valid and distinct values.
-core::Kinematics full_kinematics() {
-  core::Kinematics k;
-  k.frame = 695;
-  k.time = 5.791666666666667;
-  k.state = core::State::Tracking;
-  k.progression = core::Axis::NegX;
-  for (std::size_t i = 0; i < core::kJointCount; ++i) {
-    k.joints[i] = core::Vec3(100.0 + static_cast<double>(i), -2.5, 0.1);
-    k.joint_valid.set(i);
-  }
-  for (std::size_t i = 0; i < core::kSegmentCount; ++i) {
-    k.segments[i].origin = core::Vec3(static_cast<double>(i), 1.0 / 3.0, 1500.0);
-    core::Mat3 R;
-    R << 0.0, -1.0, 0.0,  //
-        1.0, 0.0, 0.0,    //
-        0.0, 0.0, 1.0;    // X axis = lab +Y, Y axis = lab -X, Z axis = lab Z
-    k.segments[i].R_lab_segment = R;
-    k.segment_valid.set(i);
-  }
-  for (std::size_t i = 0; i < core::kAngleCount; ++i) {
-    k.angles_deg[i] = core::Vec3(static_cast<double>(i) + 0.125, -90.0, 179.99);
-    k.angle_valid.set(i);
-  }
-  return k;
 }
 
 // ---------------------------------------------------------------- append_double
@@ -90,7 +65,7 @@ TEST(AppendDouble, AppendsWithoutTouchingExistingText) {
 // ---------------------------------------------------------------- kinematics
 
 TEST(EncodeKinematics, WritesTheInterfacesShape) {
-  const auto k = full_kinematics();
+  const auto k = testing::full_kinematics();
   std::string out;
   encode_kinematics("S01", k, 42, PartsFilter{}, out);
   const json j = json::parse(out);
@@ -113,7 +88,7 @@ TEST(EncodeKinematics, WritesTheInterfacesShape) {
 }
 
 TEST(EncodeKinematics, AxesRowsAreTheColumnsOfRLabSegment) {
-  const auto k = full_kinematics();
+  const auto k = testing::full_kinematics();
   std::string out;
   encode_kinematics("S01", k, std::nullopt, PartsFilter{}, out);
   const json axes = json::parse(out)["segments"]["LHumerus"]["axes"];
@@ -123,7 +98,7 @@ TEST(EncodeKinematics, AxesRowsAreTheColumnsOfRLabSegment) {
 }
 
 TEST(EncodeKinematics, InvalidOutputsAreNullAndLatencyAbsentOffline) {
-  auto k = full_kinematics();
+  auto k = testing::full_kinematics();
   k.joint_valid.reset(static_cast<std::size_t>(core::Joint::RWJC));
   k.segment_valid.reset(static_cast<std::size_t>(core::Segment::Pelvis));
   k.angle_valid.reset(static_cast<std::size_t>(core::Angle::LHead));
@@ -144,7 +119,7 @@ TEST(EncodeKinematics, InvalidOutputsAreNullAndLatencyAbsentOffline) {
 }
 
 TEST(EncodeKinematics, PartsFilterDropsPartsAndKeepsNamedOutputsOnly) {
-  const auto k = full_kinematics();
+  const auto k = testing::full_kinematics();
   PartsFilter parts;
   parts.segments = false;
   std::string out;
@@ -169,14 +144,14 @@ TEST(EncodeKinematics, PartsFilterDropsPartsAndKeepsNamedOutputsOnly) {
 
 TEST(EncodeKinematics, AppendsToTheCallersBuffer) {
   std::string out = "prefix";
-  encode_kinematics("S01", full_kinematics(), std::nullopt, PartsFilter{}, out);
+  encode_kinematics("S01", testing::full_kinematics(), std::nullopt, PartsFilter{}, out);
   EXPECT_EQ(out.rfind("prefix{", 0), 0u);
 }
 
 TEST(EncodeKinematics, NumbersReadBackAsTheSameDoubles) {
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-3000.0, 3000.0);
-  auto k = full_kinematics();
+  auto k = testing::full_kinematics();
   for (auto& v : k.joints) v = core::Vec3(u(rng), u(rng), u(rng));
   for (auto& a : k.angles_deg) a = core::Vec3(u(rng), u(rng), u(rng));
   std::string out;

@@ -48,9 +48,11 @@ struct C3dFile {
 core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes);
 
 // Label -> PiG marker mapping: identity on the stripped names, plus `extra`
-// (label -> PiG name) for other labelling.
+// (label -> PiG name) for other labelling. With `subject` set, only that subject's labels
+// ("subject:LFHD") and unprefixed ones are used (files holding several subjects).
 struct LabelMap {
   std::map<std::string, std::string> extra;
+  std::string subject;
 };
 
 // The frames of the file as model input (C3D frame numbers, time = index / rate).

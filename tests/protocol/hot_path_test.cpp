@@ -1,0 +1,70 @@
+// The per-frame codecs allocate nothing once the caller's buffers are warm: counted with a
+// replaced global operator new (this test binary only).
+#include "pigstream/protocol/messages.hpp"
+
+#include "samples.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+namespace {
+std::atomic<std::size_t> g_allocations{0};
+}  // namespace
+
+void* operator new(std::size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+namespace pigstream::protocol {
+namespace {
+
+TEST(HotPath, EncodeKinematicsAllocatesNothingIntoAWarmBuffer) {
+  const core::Kinematics k = testing::full_kinematics();
+  std::string out;
+  encode_kinematics("S01", k, 42, PartsFilter{}, out);  // warm up: sizes the buffer
+  const std::size_t before = g_allocations.load();
+  for (int i = 0; i < 100; ++i) {
+    out.clear();
+    encode_kinematics("S01", k, 42, PartsFilter{}, out);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0u);
+  EXPECT_GT(out.size(), 1500u);  // a full frame was written
+}
+
+TEST(HotPath, DecodeMarkersAllocatesNothingIntoAWarmMessage) {
+  core::MarkerFrame f;
+  f.frame = 695;
+  f.time = 5.79;
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+    f.set(static_cast<core::Marker>(i), core::Vec3(902.2787475585938, -188.78268432617188, 1e3));
+  }
+  std::string datagram;
+  encode_markers("Subject_01", f, datagram);
+  MarkerMessage msg;
+  ASSERT_FALSE(decode_markers(datagram, msg));  // warm up: subject capacity
+  const std::size_t before = g_allocations.load();
+  for (int i = 0; i < 100; ++i) {
+    ASSERT_FALSE(decode_markers(datagram, msg));
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0u);
+  EXPECT_EQ(msg.frame.present.count(), core::kMarkerCount);
+}
+
+TEST(HotPath, CountingAllocatorSeesAllocations) {
+  // The counter works: an oversize error message allocates.
+  MarkerMessage msg;
+  const std::string big(kMaxMessageBytes + 1, ' ');
+  const std::size_t before = g_allocations.load();
+  EXPECT_TRUE(decode_markers(big, msg).has_value());
+  EXPECT_GT(g_allocations.load() - before, 0u);
+}
+
+}  // namespace
+}  // namespace pigstream::protocol
