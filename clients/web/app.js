@@ -245,6 +245,7 @@ function publishStatus(subject, plotPoints) {
     apiFailures: api.failures,
     errors: [...store.errors],
     displayFrames: view.displayFrames,
+    drawMs: view.drawMs ?? null,
     camera: { yaw: camera.yaw, pitch: camera.pitch, distance: camera.distance, target: camera.target },
     figure: view.drawn ? {
       frame: view.drawnFrame,
@@ -271,6 +272,7 @@ function frame(nowMs) {
   view.fpsTimes.push(nowMs);
   while (view.fpsTimes.length > 2 && nowMs - view.fpsTimes[0] > 1000) view.fpsTimes.shift();
 
+  const t0 = performance.now();
   refreshSubjects();
   const subject = selectedSubject();
   if (subject && subjectSelect.value !== subject.name) subjectSelect.value = subject.name;
@@ -282,6 +284,9 @@ function frame(nowMs) {
     view.lastStatusText = nowMs;
     updateStatusText(subject, nowMs);
   }
+  // Smoothed cost of one drawn frame (figure, plots, status), for the status object.
+  view.drawMs = view.drawMs === undefined ? performance.now() - t0
+    : view.drawMs * 0.95 + (performance.now() - t0) * 0.05;
   publishStatus(subject, plotPoints);
   requestAnimationFrame(frame);
 }

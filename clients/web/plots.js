@@ -1,7 +1,7 @@
 // Scrolling angle plots: each panel draws one angle component for the left (red) and
 // right (green) side from a subject's ring buffer, over the last windowS seconds of the
-// stream's own time. NaN samples (null values) leave gaps; jumps across ±180° are not
-// joined.
+// stream's own time. NaN samples (null values) leave gaps, and so does a pause in the
+// stream (more than MAX_JOIN_S between samples); jumps across ±180° are not joined.
 
 import { ANGLE_NAMES } from './store.js';
 import { COLORS } from './figure.js';
@@ -16,6 +16,8 @@ export const COMPONENTS = {
   Elbow: ['flexion (x)', 'y', 'z'],
   Wrist: ['flexion (x)', 'ulnar dev. (y)', 'rotation (z)'],
 };
+
+const MAX_JOIN_S = 0.25;
 
 export const DEFAULT_PLOTS = ['Elbow.0', 'Shoulder.0', 'Shoulder.1', 'Head.2'];
 
@@ -174,6 +176,7 @@ export class PlotPanel {
         ctx.beginPath();
         let pen = false;
         let prev = NaN;
+        let prevT = NaN;
         let last = NaN;
         for (let i = first; i < ring.length; ++i) {
           const s = ring.slot(i);
@@ -183,12 +186,14 @@ export class PlotPanel {
             last = NaN;
             continue;
           }
-          const x = xOf(ring.t[s]);
+          const t = ring.t[s];
+          const x = xOf(t);
           const y = yOf(v);
-          if (pen && Math.abs(v - prev) < 180) ctx.lineTo(x, y);
+          if (pen && Math.abs(v - prev) < 180 && t - prevT <= MAX_JOIN_S) ctx.lineTo(x, y);
           else ctx.moveTo(x, y);
           pen = true;
           prev = v;
+          prevT = t;
           last = v;
           ++count;
         }

@@ -32,10 +32,10 @@ class Browser:
         self.profile = tempfile.mkdtemp(prefix="pigstream-chromium-")
         to_child_r, self._to_child_w = os.pipe()
         self._from_child_r, from_child_w = os.pipe()
-        args = [executable, *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}",
+        # --no-sandbox: required as root, and in containers without user namespaces; the
+        # browser only loads the local test page.
+        args = [executable, *CHROMIUM_FLAGS, "--no-sandbox", f"--user-data-dir={self.profile}",
                 f"--window-size={width},{height}", "about:blank"]
-        if os.geteuid() == 0:
-            args.insert(1, "--no-sandbox")
         log = open(log_path, "wb") if log_path else subprocess.DEVNULL
 
         def wire_fds():

@@ -173,6 +173,20 @@ def run(args):
         check(c["subject"] == "S02" and c["subjectFrames"] > 0,
               f"switched to S02 ({c['subjectFrames']} frames)")
 
+        # A server restart on the same ports: the page reconnects by itself and the
+        # replays' frames (UDP, same port) show again.
+        before = status(browser)
+        check(stack.stop_server() == 0, "server stopped cleanly (SIGINT, exit 0)")
+        browser.wait_for(f"!{STATUS}.connected", timeout=10)
+        time.sleep(1.0)
+        stack.start_server(ports=ports, name="server-restarted")
+        browser.wait_for(f"{STATUS}.connected && {STATUS}.connects >= 2 && "
+                         f"{STATUS}.frames > {before['frames'] + 50}", timeout=30)
+        again = status(browser)
+        check(again["reconnects"] > before["reconnects"],
+              f"reconnected after a server restart ({again['connects']} connections, "
+              f"{again['reconnects']} retries)")
+
         # Back to S01 for the screenshot, after its plots have filled for a while.
         browser.evaluate("(() => { const s = document.getElementById('subject');"
                          " s.value = 'S01'; s.dispatchEvent(new Event('change')); })()")
@@ -195,7 +209,7 @@ def run(args):
                 print("status:", json.dumps(status(browser))[:2000])
             except (cdp.CdpError, OSError):
                 pass
-        for name in ("server", "replay-S01", "replay-S02"):
+        for name in ("server", "server-restarted", "replay-S01", "replay-S02"):
             print(f"--- {name} log (tail) ---\n{stack.tail(name)}")
         return 1
     finally:

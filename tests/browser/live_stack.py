@@ -49,24 +49,29 @@ class LiveStack:
             return subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                     stderr=log)
 
-    def start_server(self, timeout=20.0):
+    def start_server(self, ports=None, timeout=20.0, name="server"):
+        """Starts the server on free ports, or on the given ones (a restart); returns them."""
         ports_file = os.path.join(self.tmp, "ports.json")
-        args = [self.server_bin, "--bind", "127.0.0.1", "--ingest-udp", "0", "--ingest-tcp", "0",
-                "--subscribe-tcp", "0", "--http", "0", "--ports-file", ports_file,
+        if os.path.exists(ports_file):
+            os.remove(ports_file)
+        p = ports or {}
+        args = [self.server_bin, "--bind", "127.0.0.1", "--ports-file", ports_file,
                 "--state-dir", os.path.join(self.tmp, "state")]
-        self.server = self._spawn(args, "server")
+        for key in ("ingest_udp", "ingest_tcp", "subscribe_tcp", "http"):
+            args += ["--" + key.replace("_", "-"), str(p.get(key, 0))]
+        self.server = self._spawn(args, name)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.server.poll() is not None:
                 raise RuntimeError(f"pigstream-server exited with {self.server.returncode}:\n"
-                                   + self.tail("server"))
+                                   + self.tail(name))
             try:
                 with open(ports_file) as f:
                     self.ports = json.load(f)
                 return self.ports
             except (OSError, ValueError):
                 time.sleep(0.05)
-        raise RuntimeError("pigstream-server wrote no --ports-file in time:\n" + self.tail("server"))
+        raise RuntimeError("pigstream-server wrote no --ports-file in time:\n" + self.tail(name))
 
     def start_replay(self, extra_args=(), name="replay"):
         """Starts a replay (replay_args + extra_args) logging to <name>.log."""
@@ -89,6 +94,10 @@ class LiveStack:
                 return "".join(f.readlines()[-lines:])
         except OSError:
             return ""
+
+    def stop_server(self):
+        """Stops the server (SIGINT); returns its exit status (None if it had to be killed)."""
+        return self._stop(self.server)
 
     @staticmethod
     def _stop(proc):
