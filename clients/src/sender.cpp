@@ -38,13 +38,13 @@ struct MarkerSender::Impl {
   }
 
   // Retries the connection with backoff until it succeeds, `deadline` passes or stop.
-  core::Status connect_with_backoff(std::optional<std::chrono::steady_clock::time_point> deadline) {
+  core::Status connect_with_backoff(std::optional<std::chrono::steady_clock::time_point> deadline, bool reconnect) {
     Backoff backoff;
     core::Status last;
     while (!stopped()) {
       last = connect_tcp();
       if (last.ok()) {
-        if (backoff.attempts() > 0) spdlog::info("reconnected to {}:{} after {} retries", host, port, backoff.attempts());
+        if (reconnect) spdlog::info("reconnected to {}:{} (tcp) after {} retries", host, port, backoff.attempts());
         return last;
       }
       const auto delay = backoff.next();
@@ -88,7 +88,7 @@ core::Result<std::unique_ptr<MarkerSender>> MarkerSender::open(Transport transpo
     const auto deadline = std::chrono::steady_clock::now() +
                           std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                               std::chrono::duration<double>(connect_timeout_s));
-    if (auto st = impl->connect_with_backoff(deadline); !st.ok()) return st;
+    if (auto st = impl->connect_with_backoff(deadline, false); !st.ok()) return st;
     spdlog::info("connected to {}:{} (tcp)", host, port);
   }
   return std::unique_ptr<MarkerSender>(new MarkerSender(std::move(impl)));
@@ -113,7 +113,7 @@ core::Status MarkerSender::send(std::string_view message) {
     ++m.send_errors;
     spdlog::warn("connection to {}:{} lost ({}); reconnecting", m.host, m.port, ec.message());
     ++m.reconnects;
-    if (auto st = m.connect_with_backoff(std::nullopt); !st.ok()) return st;
+    if (auto st = m.connect_with_backoff(std::nullopt, true); !st.ok()) return st;
   }
 }
 

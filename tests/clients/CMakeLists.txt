@@ -4,3 +4,21 @@
 pigstream_test(take_test SOURCES take_test.cpp LIBS pigstream::clients)
 pigstream_test(pacing_test SOURCES pacing_test.cpp LIBS pigstream::clients)
 pigstream_test(synthetic_test SOURCES synthetic_test.cpp LIBS pigstream::clients)
+
+# Loopback tests with the real server and programs (the server harness of tests/server,
+# configured before this folder).
+if(TARGET pigstream::server_harness)
+add_library(pigstream_clients_programs STATIC programs.cpp)
+target_include_directories(pigstream_clients_programs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(pigstream_clients_programs PUBLIC pigstream::testsupport)
+pigstream_warnings(pigstream_clients_programs)
+foreach(t replay_test record_test)
+  pigstream_test(${t} SOURCES ${t}.cpp LIBS pigstream_clients_programs pigstream::server_harness
+    nlohmann_json::nlohmann_json TIMEOUT 600)
+  add_dependencies(${t} pigstream-server pigstream-replay pigstream-record)
+endforeach()
+endif()
+
+# pigstream-process (core engineer's block).
+pigstream_test(process_test SOURCES process_test.cpp LIBS pigstream::core)
+add_dependencies(process_test pigstream-process)

@@ -1,0 +1,122 @@
+// pigstream-record against the real server: --frames stops exactly, SIGINT writes every
+// line received and exits 0, --seconds ends a quiet session, bad arguments fail in one line.
+#include "harness.hpp"
+#include "programs.hpp"
+#include "refdata.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <csignal>
+
+namespace fs = std::filesystem;
+using namespace pigstream::testing;
+using namespace std::chrono_literals;
+
+namespace {
+
+const fs::path kReplay = bin_dir() / "pigstream-replay";
+const fs::path kRecord = bin_dir() / "pigstream-record";
+
+struct Session {
+  fs::path dir;
+  std::unique_ptr<ServerProcess> server;
+  std::string ports_file() const { return (server->dir() / "ports.json").string(); }
+};
+
+Session start_session(const std::string& name) {
+  Session s{fresh_dir(name), nullptr};
+  std::string error;
+  s.server = ServerProcess::start({}, &error, s.dir / "server");
+  EXPECT_TRUE(s.server) << error;
+  return s;
+}
+
+bool subscribed(const Program& p) { return p.err().find("subscribed to") != std::string::npos; }
+
+}  // namespace
+
+TEST(Record, FramesStopsAfterExactlyNKinematicsFrames) {
+  auto s = start_session("frames");
+  ASSERT_TRUE(s.server);
+  Program rec(kRecord, {"--ports-file", s.ports_file(), "--frames", "250", "--out", (s.dir / "rec.jsonl").string()},
+              s.dir, "record");
+  ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
+  Program replay(kReplay, {"--synthetic", "--ports-file", s.ports_file(), "--speed", "4"}, s.dir, "replay");
+  ASSERT_EQ(rec.wait(60s), 0) << rec.err();
+  const auto lines = read_lines(s.dir / "rec.jsonl");
+  EXPECT_EQ(lines_of_type(lines, "kinematics").size(), 250u);
+  EXPECT_EQ(lines.size(), lines_of_type(lines, "kinematics").size() + lines_of_type(lines, "calibration").size());
+  EXPECT_EQ(replay.wait(60s), 0) << replay.err();
+}
+
+TEST(Record, SigintWritesEveryLineReceivedAndExitsZero) {
+  auto s = start_session("sigint");
+  ASSERT_TRUE(s.server);
+  Program rec(kRecord, {"--ports-file", s.ports_file(), "--parts", "angles", "--out", (s.dir / "rec.jsonl").string()},
+              s.dir, "record");
+  ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
+  std::string err;
+  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--ports-file", s.ports_file(), "--speed", "8"}, s.dir, "replay", 60s,
+                        &err),
+            0)
+      << err;
+  // Every frame has been handed to the subscriber sockets; then stop the recorder at once
+  // (its periodic flush has not necessarily run).
+  ASSERT_TRUE(eventually([&] {
+    const auto v = metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
+    return v && *v >= 1700;
+  }));
+  pigstream::testing::sleep_for_ms(200);
+  rec.signal(SIGINT);
+  ASSERT_EQ(rec.wait(10s), 0) << rec.err();
+  const std::string text = read_text(s.dir / "rec.jsonl");
+  ASSERT_FALSE(text.empty());
+  EXPECT_EQ(text.back(), '\n');
+  const auto lines = read_lines(s.dir / "rec.jsonl");
+  for (const auto& l : lines) EXPECT_FALSE(nlohmann::json::parse(l, nullptr, false).is_discarded()) << l;
+  const auto kin = lines_of_type(lines, "kinematics");
+  ASSERT_EQ(kin.size(), 1700u);
+  EXPECT_EQ(nlohmann::json::parse(kin.back())["frame"], 1400);  // the trial's last frame
+  EXPECT_NE(rec.err().find("recorded 1700 kinematics frames"), std::string::npos) << rec.err();
+}
+
+TEST(Record, SecondsEndsTheSessionWithoutFrames) {
+  auto s = start_session("seconds");
+  ASSERT_TRUE(s.server);
+  const auto start = std::chrono::steady_clock::now();
+  std::string err;
+  const int rc = run_program(kRecord, {"--ports-file", s.ports_file(), "--seconds", "1", "--out",
+                                       (s.dir / "rec.jsonl").string()},
+                             s.dir, "record", 20s, &err);
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_EQ(rc, 0) << err;
+  EXPECT_GE(elapsed, 0.9);
+  EXPECT_LT(elapsed, 5.0);
+  EXPECT_TRUE(lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics").empty());
+}
+
+TEST(Record, BadArgumentsExitNonZeroWithOneErrorLine) {
+  const fs::path dir = fresh_dir("record_badargs");
+  const std::vector<std::vector<std::string>> cases = {
+      {"--bogus"},
+      {"--frames", "x"},
+      {"--frames", "0"},
+      {"--seconds", "-1"},
+      {"--parts", "joints,bones"},
+      {"--ws", "http://127.0.0.1:1/ws"},
+      {"--ws", "ws://127.0.0.1:1/ws", "--port", "5"},
+      {"--out", "/nonexistent/dir/rec.jsonl"},
+      {"--ports-file", "/nonexistent.json"},
+  };
+  int i = 0;
+  for (const auto& args : cases) {
+    std::string err;
+    const int rc = run_program(kRecord, args, dir, "case" + std::to_string(i++), 20s, &err);
+    EXPECT_NE(rc, 0) << join_args(args);
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << join_args(args) << ": " << err;
+    EXPECT_NE(err.find("pigstream-record: error: "), std::string::npos) << err;
+  }
+}
