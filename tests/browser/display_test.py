@@ -86,6 +86,18 @@ def drag(browser, x0, y0, dx, dy, steps=8):
                                               "clickCount": 1})
 
 
+def touch_drag(browser, starts, ends, steps=8):
+    """Touches at starts, moves each point linearly to ends, lifts."""
+    def points(f):
+        return [{"x": a[0] + (b[0] - a[0]) * f, "y": a[1] + (b[1] - a[1]) * f, "id": i + 1}
+                for i, (a, b) in enumerate(zip(starts, ends))]
+    browser.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": points(0)})
+    for i in range(1, steps + 1):
+        browser.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": points(i / steps)})
+    browser.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+    time.sleep(0.2)
+
+
 def double_click(browser, x, y):
     for count in (1, 2):
         for kind in ("mousePressed", "mouseReleased"):
@@ -155,11 +167,31 @@ def run(args):
         after = status(browser)["camera"]
         check(abs(after["yaw"] - before["yaw"]) > 0.5, f"drag rotates the view "
               f"(yaw {before['yaw']:.2f} -> {after['yaw']:.2f})")
+        # Touch: one finger rotates, two fingers pinch-zoom.
+        browser.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 2})
+        touch_drag(browser, [(400, 400)], [(560, 400)])
+        touched = status(browser)["camera"]
+        check(abs(touched["yaw"] - after["yaw"]) > 0.5,
+              f"a one-finger drag rotates (yaw {after['yaw']:.2f} -> {touched['yaw']:.2f})")
+        touch_drag(browser, [(350, 400), (450, 400)], [(270, 400), (530, 400)])
+        pinched = status(browser)["camera"]
+        check(pinched["distance"] < touched["distance"] * 0.8,
+              f"spreading two fingers zooms in ({touched['distance']:.0f} -> {pinched['distance']:.0f} mm)")
         double_click(browser, 400, 400)
         time.sleep(0.3)
         reset = status(browser)["camera"]
-        check(abs(reset["yaw"] - after["yaw"]) > 0.5 and abs(reset["pitch"] - before["pitch"]) < 1e-6,
-              f"double-click resets the view (yaw {reset['yaw']:.2f}, pitch {reset['pitch']:.2f})")
+        check(reset["distance"] == before["distance"] and abs(reset["pitch"] - before["pitch"]) < 1e-9,
+              f"double-click resets the view (distance {reset['distance']:.0f}, pitch {reset['pitch']:.2f})")
+
+        # The plot control: another angle chosen in a panel is plotted.
+        browser.evaluate("(() => { const s = document.querySelector('#plots select');"
+                         " s.value = 'Wrist.0'; s.dispatchEvent(new Event('change')); })()")
+        time.sleep(0.3)
+        plot = status(browser)["plot"]
+        check(plot["panels"][0] == "Wrist.0" and plot["points"][0] > 0,
+              f"first panel switched to wrist flexion ({plot['points'][0]} points)")
+        browser.evaluate("(() => { const s = document.querySelector('#plots select');"
+                         " s.value = 'Elbow.0'; s.dispatchEvent(new Event('change')); })()")
 
         # A second subject: it appears in the selector; the view stays until switched.
         stack.start_replay(["--subject", "S02"], name="replay-S02")
