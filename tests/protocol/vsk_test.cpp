@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <random>
 #include <sstream>
 
 namespace pigstream::protocol {
@@ -77,6 +78,33 @@ TEST(VskReader, RejectsUnterminatedTagAndBadAttributes) {
   auto x = parse_vsk("<KinematicModel></KinematicModel>");
   ASSERT_FALSE(x.ok());
   EXPECT_NE(x.status().message().find("no <Parameter>"), std::string::npos);
+}
+
+TEST(VskReader, RandomMutationsNeverCrashAndFailCleanly) {
+  std::mt19937 rng(4242);
+  const std::string good = kSmallVsk;
+  int parsed = 0, rejected = 0;
+  for (int i = 0; i < 5000; ++i) {
+    std::string s = good;
+    const int edits = 1 + static_cast<int>(rng() % 6);
+    for (int k = 0; k < edits && !s.empty(); ++k) {
+      const std::size_t at = rng() % s.size();
+      if (rng() % 2) {
+        s[at] = "<>\"'=/!?-& \nA0"[rng() % 14];
+      } else {
+        s.erase(at, 1 + rng() % 16);
+      }
+    }
+    auto v = parse_vsk(s);
+    if (v.ok()) {
+      ++parsed;
+    } else {
+      ++rejected;
+      EXPECT_FALSE(v.status().message().empty());
+    }
+  }
+  EXPECT_GT(parsed, 0);
+  EXPECT_GT(rejected, 0);
 }
 
 TEST(VskReader, TruncatedNexusVskFailsOrKeepsOnlyCompleteEntries) {
