@@ -7,7 +7,9 @@
 
 import { Store } from './store.js';
 import { Connection, defaultUrl } from './connection.js';
-import { Camera, drawLab, drawFigure, drawGizmo, labCentroid, frontYaw } from './figure.js';
+import {
+  Camera, drawLab, drawFigure, drawGizmo, labCentroid, frontYaw, fitCanvas,
+} from './figure.js';
 import { PlotPanel, DEFAULT_PLOTS, COMPONENTS } from './plots.js';
 import { ApiPoller, httpBase } from './api.js';
 
@@ -132,22 +134,9 @@ function selectedSubject() {
   return view.selected ? store.subjects.get(view.selected) ?? null : null;
 }
 
-function resizeCanvas(c, dpr) {
-  const w = Math.max(1, Math.round(c.clientWidth * dpr));
-  const h = Math.max(1, Math.round(c.clientHeight * dpr));
-  if (c.width !== w || c.height !== h) {
-    c.width = w;
-    c.height = h;
-  }
-}
-
 function drawScene(subject, nowMs, dtS) {
   const dpr = window.devicePixelRatio || 1;
-  resizeCanvas(canvas, dpr);
-  const ctx = canvas.getContext('2d');
-  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-  const W = canvas.width / dpr;
-  const H = canvas.height / dpr;
+  const { ctx, W, H } = fitCanvas(canvas, dpr);
   ctx.fillStyle = '#14161f';
   ctx.fillRect(0, 0, W, H);
   camera.width = W;

@@ -19,6 +19,20 @@ export const COLORS = {
   marker: 'rgba(200,200,210,0.8)',
 };
 
+// Sizes a canvas's backing store to its CSS box at devicePixelRatio dpr; returns its 2D
+// context (scaled to CSS pixels) and the CSS width W and height H.
+export function fitCanvas(canvas, dpr) {
+  const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
+  const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
+  if (canvas.width !== w || canvas.height !== h) {
+    canvas.width = w;
+    canvas.height = h;
+  }
+  const ctx = canvas.getContext('2d');
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  return { ctx, W: w / dpr, H: h / dpr };
+}
+
 const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
 const add = (a, b) => [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
 const scale = (a, s) => [a[0] * s, a[1] * s, a[2] * s];

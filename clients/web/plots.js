@@ -4,7 +4,7 @@
 // stream (more than MAX_JOIN_S between samples); jumps across ±180° are not joined.
 
 import { ANGLE_NAMES } from './store.js';
-import { COLORS } from './figure.js';
+import { COLORS, fitCanvas } from './figure.js';
 
 // Joint name -> component labels in Nexus's conventions.
 export const COMPONENTS = {
@@ -78,17 +78,7 @@ export class PlotPanel {
   // Draws the panel from ring (or an empty panel when ring is null); returns the number
   // of finite samples drawn.
   draw(ring, windowS, dpr) {
-    const c = this.canvas;
-    const w = Math.max(1, Math.round(c.clientWidth * dpr));
-    const h = Math.max(1, Math.round(c.clientHeight * dpr));
-    if (c.width !== w || c.height !== h) {
-      c.width = w;
-      c.height = h;
-    }
-    const ctx = c.getContext('2d');
-    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    const W = w / dpr;
-    const H = h / dpr;
+    const { ctx, W, H } = fitCanvas(this.canvas, dpr);
     ctx.clearRect(0, 0, W, H);
     const left = 44;
     const right = W - 8;
