@@ -7,7 +7,6 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
-#include <cmath>
 #include <vector>
 
 namespace pigstream::server {
@@ -117,68 +116,6 @@ std::optional<json> object_body(const std::string& body, bool allow_empty, HttpR
   return j;
 }
 
-// Applies a measurements body onto `cfg`: the given fields replace, the others stay.
-core::Status apply_measurements(const json& body, core::SubjectConfig& cfg) {
-  for (const auto& [key, value] : body.items()) {
-    if (key == "v") {
-      if (!value.is_number_integer() || value.get<int>() != protocol::kProtocolVersion) {
-        return core::Status::Error("unsupported protocol version (supported: 1)");
-      }
-    } else if (key == "HeadOffsetPolicy" || key == "HeadOffset") {
-      std::optional<core::HeadOffsetPolicy> p;
-      if (value.is_string()) {
-        p = core::head_offset_policy_from_text(value.get<std::string>());
-      } else if (value.is_number() && std::isfinite(value.get<double>())) {
-        p = core::HeadOffsetPolicy{core::HeadOffsetPolicy::Mode::Given, value.get<double>()};
-      }
-      if (!p) return core::Status::Error(key + " must be \"off\", \"auto\" or a number in radians");
-      cfg.head_offset = *p;
-    } else if (key == "ProgressionPolicy") {
-      std::optional<core::ProgressionPolicy> p;
-      if (value.is_string()) p = core::progression_policy_from_name(value.get<std::string>());
-      if (!p) {
-        return core::Status::Error(
-            "ProgressionPolicy must be one of auto, facing, travel, +X, -X, +Y, -Y");
-      }
-      cfg.progression = *p;
-    } else if (auto m = core::measure_from_name(key)) {
-      if (!value.is_number() || !std::isfinite(value.get<double>()) || value.get<double>() < 0) {
-        return core::Status::Error(key + " must be a finite number of millimetres >= 0");
-      }
-      cfg.measurements.set(*m, value.get<double>());
-    } else {
-      return core::Status::Error("unknown field '" + key + "'");
-    }
-  }
-  return core::Status::Ok();
-}
-
-core::Status apply_input(const json& body, core::InputConvention& in) {
-  for (const auto& [key, value] : body.items()) {
-    const std::string v = value.is_string() ? value.get<std::string>() : std::string();
-    if (key == "up_axis") {
-      if (v == "Z" || v == "z") {
-        in.up = core::UpAxis::Z;
-      } else if (v == "Y" || v == "y") {
-        in.up = core::UpAxis::Y;
-      } else {
-        return core::Status::Error("up_axis must be \"Z\" or \"Y\"");
-      }
-    } else if (key == "units") {
-      if (v == "mm") {
-        in.units = core::Units::Millimetres;
-      } else if (v == "m") {
-        in.units = core::Units::Metres;
-      } else {
-        return core::Status::Error("units must be \"mm\" or \"m\"");
-      }
-    } else {
-      return core::Status::Error("unknown field '" + key + "'");
-    }
-  }
-  return core::Status::Ok();
-}
-
 HttpResponse method_not_allowed(std::string allow) {
   HttpResponse r = error_response(405, "method not allowed (allowed: " + allow + ")");
   r.allow = std::move(allow);
@@ -234,41 +171,25 @@ void handle_subject(Hub& hub, const HttpRequest& req, std::string_view name,
   }
 
   const std::string_view what = rest[0];
-  if (what == "measurements" && rest.size() == 1) {
+  if ((what == "measurements" || what == "input") && rest.size() == 1) {
+    // "input" (an extension) takes the same body; only up_axis and units matter there.
     if (m != "PUT") return respond(method_not_allowed("PUT"));
-    HttpResponse err;
-    auto body = object_body(req.body, false, err);
-    if (!body) return respond(err);
-    core::SubjectConfig probe;
-    if (auto st = apply_measurements(*body, probe); !st.ok()) {
-      return respond(error_response(400, st.message()));
-    }
+    auto update = protocol::decode_subject_update(req.body);
+    if (!update.ok()) return respond(error_response(400, update.status().message()));
     auto s = create("control API");
     if (!s) return;
-    on_strand(s, std::move(respond), [&hub, body = std::move(*body)](Subject& subj) {
+    on_strand(s, std::move(respond), [&hub, u = std::move(update.value())](Subject& subj) {
       core::SubjectConfig cfg = subj.pipeline.config();
-      (void)apply_measurements(body, cfg);
+      u.apply(cfg);
       subj.pipeline.configure(cfg);
-      spdlog::info("subject {}: measurements and policies set (head offset {}, progression {})",
-                   subj.name, policy_json(cfg.head_offset).dump(), core::name(cfg.progression));
-      return json_response(200, subject_json(hub, subj));
-    });
-    return;
-  }
-  if (what == "input" && rest.size() == 1) {
-    if (m != "PUT") return respond(method_not_allowed("PUT"));
-    HttpResponse err;
-    auto body = object_body(req.body, false, err);
-    if (!body) return respond(err);
-    core::InputConvention probe = hub.options().input;
-    if (auto st = apply_input(*body, probe); !st.ok()) return respond(error_response(400, st.message()));
-    auto s = create("control API");
-    if (!s) return;
-    on_strand(s, std::move(respond), [&hub, body = std::move(*body)](Subject& subj) {
-      core::InputConvention in = subj.input ? *subj.input : hub.options().input;
-      (void)apply_input(body, in);
-      subj.input = in;
-      spdlog::info("subject {}: input convention {}", subj.name, input_json(in).dump());
+      if (u.up_axis || u.units) {
+        core::InputConvention in = subj.input ? *subj.input : hub.options().input;
+        u.apply(in);
+        subj.input = in;
+      }
+      spdlog::info("subject {}: measurements and policies set (head offset {}, progression {}, input {})",
+                   subj.name, policy_json(cfg.head_offset).dump(), core::name(cfg.progression),
+                   input_json(subj.input ? *subj.input : hub.options().input).dump());
       return json_response(200, subject_json(hub, subj));
     });
     return;

@@ -203,7 +203,11 @@ core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
   spdlog::info("subject {} created ({}); {} subject(s)", s->name, why, subjects_.size());
   std::vector<std::shared_ptr<Subscription>> subs;
   for (auto& sub : subscriptions_) {
-    if (sub->active() && sub->wants(s->name)) subs.push_back(sub);
+    if (sub->active() && sub->wants(s->name)) {
+      subs.push_back(sub);
+      // Counted now, so that the raw bytes of this very first frame are kept.
+      if (sub->req.markers) s->markers_subscribers.fetch_add(1);
+    }
   }
   asio::post(s->strand, [this, s, subs = std::move(subs)] {
     for (auto& sub : subs) add_entry(*s, sub, true);
@@ -254,6 +258,7 @@ std::shared_ptr<Subscription> Hub::subscribe(std::shared_ptr<SubscriberSession> 
   subscriptions_.push_back(sub);
   for (auto& [n, s] : subjects_) {
     if (!sub->wants(n)) continue;
+    if (sub->req.markers) s->markers_subscribers.fetch_add(1);
     asio::post(s->strand, [this, s = s, sub] { add_entry(*s, sub, true); });
   }
   return sub;
@@ -290,9 +295,12 @@ void Hub::subscriber_message(const std::shared_ptr<SubscriberSession>& session,
 }
 
 void Hub::add_entry(Subject& s, const std::shared_ptr<Subscription>& sub, bool send_calibration) {
-  if (!sub->active() || s.removed.load()) return;
+  // markers_subscribers was counted by the caller.
+  if (!sub->active() || s.removed.load()) {
+    if (sub->req.markers) s.markers_subscribers.fetch_sub(1);
+    return;
+  }
   s.entries.push_back({sub, {}});
-  if (sub->req.markers) s.markers_subscribers.fetch_add(1);
   if (send_calibration && sub->req.calibrations) sub->session->enqueue(calibration_message(s));
 }
 

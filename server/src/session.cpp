@@ -23,7 +23,7 @@ SubscriberSession::SubscriberSession(asio::any_io_executor strand, Metrics& metr
 }
 
 SubscriberSession::~SubscriberSession() {
-  metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+  if (!closed_.exchange(true)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
 }
 
 void SubscriberSession::enqueue(Message msg) {
@@ -149,6 +149,7 @@ void SubscriberSession::on_watchdog() {
 
 void SubscriberSession::mark_closed() {
   if (closed_.exchange(true)) return;
+  metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
   watchdog_.cancel();
   std::lock_guard lock(mu_);
   for (auto& m : ring_) m.reset();

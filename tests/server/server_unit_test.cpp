@@ -1,0 +1,126 @@
+// Units of server/src that need no sockets: the line splitter of the TCP ports and the
+// option parsing (flags, --config JSON).
+#include "lines.hpp"
+
+#include "pigstream/server/server.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+using pigstream::server::LineSplitter;
+
+struct Fed {
+  std::vector<std::string> lines;
+  int oversize = 0;
+};
+
+void feed(LineSplitter& s, std::string_view bytes, Fed& f) {
+  s.feed(bytes, [&](std::string_view l) { f.lines.emplace_back(l); }, [&] { ++f.oversize; });
+}
+
+TEST(LineSplitter, SplitsLinesAcrossChunksAndStripsCarriageReturns) {
+  LineSplitter s(100);
+  Fed f;
+  feed(s, "ab", f);
+  feed(s, "c\r\nde", f);
+  feed(s, "f\n\n  \ng\n", f);
+  EXPECT_EQ(f.lines, (std::vector<std::string>{"abc", "def", "g"}));
+  EXPECT_EQ(f.oversize, 0);
+  EXPECT_EQ(s.buffered(), 0u);
+}
+
+TEST(LineSplitter, OversizeLineIsReportedOnceAndTheNextLineStillArrives) {
+  LineSplitter s(10);
+  Fed f;
+  feed(s, std::string(7, 'x'), f);
+  feed(s, std::string(7, 'x'), f);  // 14 bytes without newline: over the limit
+  feed(s, std::string(50, 'y'), f);  // still the same line: discarded silently
+  feed(s, "z\nok\n", f);
+  EXPECT_EQ(f.oversize, 1);
+  EXPECT_EQ(f.lines, (std::vector<std::string>{"ok"}));
+}
+
+TEST(LineSplitter, LineOfExactlyTheLimitIsAcceptedOneMoreIsNot) {
+  LineSplitter s(4);
+  Fed f;
+  feed(s, "abcd\r\nabcde\nab", f);
+  feed(s, "cd\n", f);
+  EXPECT_EQ(f.lines, (std::vector<std::string>{"abcd", "abcd"}));
+  EXPECT_EQ(f.oversize, 1);
+}
+
+pigstream::core::Result<pigstream::server::Options> parse(std::vector<std::string> args,
+                                                          std::string* help = nullptr) {
+  args.insert(args.begin(), "pigstream-server");
+  std::vector<const char*> argv;
+  for (auto& a : args) argv.push_back(a.c_str());
+  return pigstream::server::parse_options(static_cast<int>(argv.size()), argv.data(), help);
+}
+
+TEST(Options, DefaultsAreThoseOfInterfaces) {
+  auto o = parse({});
+  ASSERT_TRUE(o.ok()) << o.status().message();
+  EXPECT_EQ(o->bind, "127.0.0.1");
+  EXPECT_EQ(o->ingest_udp, 9870);
+  EXPECT_EQ(o->ingest_tcp, 9871);
+  EXPECT_EQ(o->subscribe_tcp, 9872);
+  EXPECT_EQ(o->http, 9873);
+  EXPECT_EQ(o->max_subjects, 64u);
+  EXPECT_EQ(o->input.up, pigstream::core::UpAxis::Z);
+  EXPECT_EQ(o->input.units, pigstream::core::Units::Millimetres);
+}
+
+TEST(Options, ConfigFileUsesUnderscoreKeysAndCommandLineWins) {
+  const auto path = std::filesystem::temp_directory_path() / "pigstream-options-test.json";
+  {
+    std::ofstream out(path);
+    out << R"({"ingest_udp":0,"http":"9999","max_subjects":3,"up_axis":"Y","units":"m",)"
+        << R"("queue_length":8,"state_dir":"/tmp/x"})";
+  }
+  auto o = parse({"--config", path.string(), "--http", "1234"});
+  std::filesystem::remove(path);
+  ASSERT_TRUE(o.ok()) << o.status().message();
+  EXPECT_EQ(o->ingest_udp, 0);
+  EXPECT_EQ(o->http, 1234);
+  EXPECT_EQ(o->max_subjects, 3u);
+  EXPECT_EQ(o->input.up, pigstream::core::UpAxis::Y);
+  EXPECT_EQ(o->input.units, pigstream::core::Units::Metres);
+  EXPECT_EQ(o->queue_length, 8u);
+  EXPECT_EQ(o->state_dir, "/tmp/x");
+}
+
+TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
+  EXPECT_NE(parse({"--http", "70000"}).status().message().find("--http"), std::string::npos);
+  EXPECT_NE(parse({"--up-axis", "X"}).status().message().find("--up-axis"), std::string::npos);
+  EXPECT_NE(parse({"--units", "cm"}).status().message().find("--units"), std::string::npos);
+  EXPECT_NE(parse({"--max-subjects", "0"}).status().message().find("--max-subjects"), std::string::npos);
+  EXPECT_FALSE(parse({"--no-such-flag"}).ok());
+  EXPECT_NE(parse({"--config", "/nonexistent/pigstream.json"}).status().message().find("cannot read"),
+            std::string::npos);
+  const auto path = std::filesystem::temp_directory_path() / "pigstream-options-bad.json";
+  {
+    std::ofstream out(path);
+    out << R"({"ingest-udp-typo":1})";
+  }
+  auto o = parse({"--config", path.string()});
+  std::filesystem::remove(path);
+  EXPECT_NE(o.status().message().find("unknown key"), std::string::npos) << o.status().message();
+}
+
+TEST(Options, HelpReturnsTheTextAndNoError) {
+  std::string help;
+  auto o = parse({"--help"}, &help);
+  EXPECT_FALSE(o.ok());
+  EXPECT_TRUE(o.status().message().empty());
+  EXPECT_NE(help.find("--ingest-udp"), std::string::npos);
+  EXPECT_NE(help.find("--stall-timeout-ms"), std::string::npos);
+}
+
+}  // namespace
