@@ -14,6 +14,10 @@ namespace {
 std::atomic<std::size_t> g_allocations{0};
 }  // namespace
 
+// Replacing the global operator new/delete with malloc/free is the standard's intent; GCC's
+// mismatched-new-delete check sees the inlined pair and warns, wrongly.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
 void* operator new(std::size_t n) {
   g_allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n ? n : 1)) return p;
