@@ -354,6 +354,7 @@ struct RefExpect {
   std::size_t points;
   std::size_t valid_points;  // counted by pigcheck.py's reader on the same file
   const char* subject;
+  double sum_abs, sum_z;     // pigcheck.py: nansum(|xyz|), nansum(z) over every point
 };
 
 class C3dRefdata : public ::testing::TestWithParam<RefExpect> {};
@@ -371,6 +372,14 @@ TEST_P(C3dRefdata, FrameRangeRateLabelsAndValidityMatchPigcheck) {
   std::size_t valid = 0;
   for (auto v : f->valid) valid += v;
   EXPECT_EQ(valid, e.valid_points);
+  double sum_abs = 0, sum_z = 0;
+  for (std::size_t i = 0; i < f->valid.size(); ++i) {
+    if (!f->valid[i]) continue;
+    for (int k = 0; k < 3; ++k) sum_abs += std::fabs(f->xyz[i * 3 + k]);
+    sum_z += f->xyz[i * 3 + 2];
+  }
+  EXPECT_NEAR(sum_abs, e.sum_abs, 1e-9 * e.sum_abs);  // summation order differs
+  EXPECT_NEAR(sum_z, e.sum_z, 1e-9 * std::fabs(e.sum_z));
   EXPECT_EQ(f->subjects, (std::vector<std::string>{e.subject}));
   const auto frames = marker_frames(*f);
   ASSERT_EQ(frames.size(), e.frames);
@@ -384,12 +393,16 @@ TEST_P(C3dRefdata, FrameRangeRateLabelsAndValidityMatchPigcheck) {
 INSTANTIATE_TEST_SUITE_P(
     Nexus, C3dRefdata,
     ::testing::Values(
-        RefExpect{"cadop-pyCGM/Test_Files/Movement_trial.c3d", 695, 323, 120.0, 239, 74462, "Test"},
-        RefExpect{"cadop-pyCGM/Test_Files/Static_trial.c3d", 1, 498, 120.0, 179, 88649, "Test"},
-        RefExpect{"cadop-pyCGM/Sample_2/RoboStatic.c3d", 1, 560, 240.0, 137, 76720, "Jisub"},
-        RefExpect{"cadop-pyCGM/ROM/Sample_Static.c3d", 1, 275, 100.0, 141, 38775, "New_Col"},
+        RefExpect{"cadop-pyCGM/Test_Files/Movement_trial.c3d", 695, 323, 120.0, 239, 74462, "Test",
+                  89026061.63878994, 49516917.895641424},
+        RefExpect{"cadop-pyCGM/Test_Files/Static_trial.c3d", 1, 498, 120.0, 179, 88649, "Test",
+                  122082249.96108896, 45446427.51589775},
+        RefExpect{"cadop-pyCGM/Sample_2/RoboStatic.c3d", 1, 560, 240.0, 137, 76720, "Jisub",
+                  82800334.3818375, 57543770.42448902},
+        RefExpect{"cadop-pyCGM/ROM/Sample_Static.c3d", 1, 275, 100.0, 141, 38775, "New_Col",
+                  48863408.00509311, 28350191.043806672},
         RefExpect{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d", 1, 371, 100.0, 189, 69735,
-                  "Jong"}));
+                  "Jong", 51645191.7953265, 34527936.72828861}));
 
 TEST(C3dReaderNexus, MovementTrialFirstLfhdIsTheStoredFloat) {
   PIGSTREAM_REQUIRE_REFDATA(path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
