@@ -129,8 +129,22 @@ canvas.addEventListener('dblclick', () => {
 });
 
 // -- drawing ---------------------------------------------------------------------------
-function selectedSubject() {
-  if (!view.userChose && store.firstStreaming) view.selected = store.firstStreaming;
+// Until the viewer chooses, the view follows the first subject that streams, and moves
+// on to another streaming subject once that one has been silent for 3 s.
+function selectedSubject(nowMs) {
+  if (!view.userChose) {
+    const current = view.selected ? store.subjects.get(view.selected) : null;
+    if (!current && store.firstStreaming) {
+      view.selected = store.firstStreaming;
+    } else if (current && !(nowMs - current.lastArrivalMs <= 3000)) {
+      for (const s of store.subjects.values()) {
+        if (nowMs - s.lastArrivalMs < 1000) {
+          view.selected = s.name;
+          break;
+        }
+      }
+    }
+  }
   return view.selected ? store.subjects.get(view.selected) ?? null : null;
 }
 
@@ -263,7 +277,7 @@ function frame(nowMs) {
 
   const t0 = performance.now();
   refreshSubjects();
-  const subject = selectedSubject();
+  const subject = selectedSubject(performance.now());
   if (subject && subjectSelect.value !== subject.name) subjectSelect.value = subject.name;
   drawScene(subject, nowMs, dtS);
   const dpr = window.devicePixelRatio || 1;

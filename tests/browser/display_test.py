@@ -206,7 +206,10 @@ def run(args):
               f"switched to S02 ({c['subjectFrames']} frames)")
 
         # A server restart on the same ports: the page reconnects by itself and the
-        # replays' frames (UDP, same port) show again.
+        # replays' frames (UDP, same port) show again. Only once S02 is locked: a restart
+        # during its calibration would (rightly) make its replay's lock fail.
+        browser.wait_for(f"{STATUS}.subject === 'S02' && {STATUS}.state === 'tracking'", timeout=30)
+        stack.check_replay()
         before = status(browser)
         check(stack.stop_server() == 0, "server stopped cleanly (SIGINT, exit 0)")
         browser.wait_for(f"!{STATUS}.connected", timeout=10)
@@ -232,6 +235,18 @@ def run(args):
         with open(os.path.join(args.out, "status.json"), "w") as f:
             json.dump(final, f, indent=1)
         check(os.path.getsize(shot) > 10000, f"screenshot saved to {shot}")
+
+        # A fresh page follows the first subject that streams; when that one goes silent
+        # it moves on to one still streaming (the viewer has not chosen).
+        browser.evaluate("location.reload()")
+        shown = browser.wait_for(f"{STATUS} && {STATUS}.figure !== null && {STATUS}.subject",
+                                 timeout=20)
+        other = "S02" if shown == "S01" else "S01"
+        stack.stop_replay(f"replay-{shown}")
+        browser.wait_for(f"{STATUS}.subject === '{other}'", timeout=15)
+        check(True, f"after {shown} went silent the view moved to {other}")
+        errors = browser.console_errors()
+        check(not errors, f"still no page errors ({errors[:3]})")
         return 0
     except (Failure, cdp.CdpError, RuntimeError) as e:
         print(f"FAIL: {e}", flush=True)

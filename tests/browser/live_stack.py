@@ -95,6 +95,10 @@ class LiveStack:
         except OSError:
             return ""
 
+    def stop_replay(self, name):
+        """Stops one replay (SIGINT); returns its exit status."""
+        return self._stop(self.replays.pop(name))
+
     def stop_server(self):
         """Stops the server (SIGINT); returns its exit status (None if it had to be killed)."""
         return self._stop(self.server)
