@@ -111,15 +111,30 @@ class Browser:
         return result.get("result", {}).get("value")
 
     def wait_for(self, expression, timeout=20.0, interval=0.1):
-        """Polls expression until it is truthy; returns its value or raises CdpError."""
+        """Polls expression until it is truthy; returns its value or raises CdpError. An
+        exception in the page (say, during a navigation) counts as not yet."""
         deadline = time.monotonic() + timeout
         while True:
-            value = self.evaluate(expression)
+            error = None
+            try:
+                value = self.evaluate(expression)
+            except CdpError as e:
+                if not str(e).startswith("page exception"):
+                    raise
+                value, error = None, e
             if value:
                 return value
             if time.monotonic() > deadline:
-                raise CdpError(f"timed out waiting for: {expression} (last value {value!r})")
+                last = f"last error {error}" if error else f"last value {value!r}"
+                raise CdpError(f"timed out waiting for: {expression} ({last})")
             time.sleep(interval)
+
+    def reload(self, timeout=30.0):
+        """Reloads the page and returns once the new document has loaded."""
+        self.evaluate("window.__cdpBeforeReload = true")
+        self.send("Page.reload", {"ignoreCache": True})
+        self.wait_for("!window.__cdpBeforeReload && document.readyState === 'complete'",
+                      timeout=timeout)
 
     def console_errors(self):
         """Exceptions and console errors the page reported so far (texts)."""

@@ -238,7 +238,7 @@ def run(args):
 
         # A fresh page follows the first subject that streams; when that one goes silent
         # it moves on to one still streaming (the viewer has not chosen).
-        browser.evaluate("location.reload()")
+        browser.reload()
         shown = browser.wait_for(f"{STATUS} && {STATUS}.figure !== null && {STATUS}.subject",
                                  timeout=20)
         other = "S02" if shown == "S01" else "S01"
