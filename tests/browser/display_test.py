@@ -146,6 +146,13 @@ def run(args):
               f"figure inside the canvas, bbox {b['figure']['bbox']}")
         # The synthetic subject stands still for its calibration, then moves once locked.
         check(first["state"] == "calibrating", f"state shown while calibrating ({first['state']})")
+        # No progression before the lock: the server sends the Head angles as null, so
+        # their panel has nothing to draw while the elbow panel does.
+        cal = browser.wait_for(f"{STATUS}.plot.points[0] > 0 && {STATUS}", timeout=5)
+        if cal["state"] == "calibrating":
+            check(cal["plot"]["panels"][3] == "Head.2" and cal["plot"]["points"][3] == 0 and
+                  cal["progression"] is None,
+                  f"null Head angles from the server draw nothing ({cal['plot']['points']} points)")
         browser.wait_for(f"{STATUS}.state === 'tracking'", timeout=30)
         stack.check_replay()
         a = status(browser)
