@@ -51,6 +51,7 @@ struct Stats {
   std::uint64_t kinematics_at_last = 0;
   Clock::time_point last_summary = Clock::now();
   double rate_hz = 0;
+  std::string last_state;  // "subject state progression" of the last kinematics frame
 
   void roll(Clock::time_point now) {
     const double dt = std::chrono::duration<double>(now - last_summary).count();
@@ -72,6 +73,7 @@ struct Stats {
                                 kinematics, rate_hz, calibrations, markers, server_dropped);
     if (last_p50_us) s += fmt::format(", latency p50 {:.0f} us max {:.0f} us", *last_p50_us, *last_max_us);
     if (reconnects) s += fmt::format(", {} reconnects", reconnects);
+    if (!last_state.empty()) s += "; last: " + last_state;
     return s;
   }
 };
@@ -209,6 +211,11 @@ int main(int argc, char** argv) {
         if (type == "kinematics") {
           ++stats.kinematics;
           if (const auto l = j.find("latency_us"); l != j.end() && l->is_number()) stats.latency_us.push_back(l->get<double>());
+          const auto field = [&j](const char* key) {
+            const auto it = j.find(key);
+            return it == j.end() ? std::string("?") : it->is_string() ? it->get<std::string>() : it->dump();
+          };
+          stats.last_state = field("subject") + " " + field("state") + " progression " + field("progression");
           out << text << '\n';
         } else if (type == "calibration") {
           ++stats.calibrations;

@@ -37,7 +37,8 @@ std::string q(const fs::path& p) {
 
 // Runs pigstream-process with `args` (already shell-quoted), capturing stdout and stderr.
 Ran run_process(const std::string& args) {
-  const fs::path dir = fs::temp_directory_path() / ("pigstream-process-test-" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("pigstream-process-test-" + std::to_string(::getpid()));
   fs::create_directories(dir);
   const fs::path out = dir / "out", err = dir / "err";
   std::string cmd = q(pigstream::testing::bin_dir() / "pigstream-process");
@@ -63,12 +64,11 @@ std::vector<std::string> lines(const std::string& s) {
   return v;
 }
 
-
 TEST(Process, HelpListsTheOptionsAndExitsZero) {
   const Ran r = run_process("--help");
   EXPECT_EQ(r.status, 0);
-  for (const char* opt : {"--static", "--trial", "--vsk", "--marker-diameter", "--measure", "--head-offset",
-                          "--progression", "--out"}) {
+  for (const char* opt : {"--static", "--trial", "--vsk", "--marker-diameter", "--measure",
+                          "--head-offset", "--progression", "--out"}) {
     EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
   }
 }
@@ -113,17 +113,19 @@ TEST(Process, RequiredMeasurementFoundNowhereIsAnErrorNamingIt) {
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.err.find("LShoulderOffset"), std::string::npos) << r.err;
   // Given on the command line, the run succeeds.
-  const Ran ok = run_process("--static " + q(c3d) + " --trial " + q(c3d) +
-                             " --measure ShoulderOffset=40 --measure ElbowWidth=74 --measure WristWidth=55"
-                             " --measure HandThickness=34");
+  const Ran ok =
+      run_process("--static " + q(c3d) + " --trial " + q(c3d) +
+                  " --measure ShoulderOffset=40 --measure ElbowWidth=74 --measure WristWidth=55"
+                  " --measure HandThickness=34");
   EXPECT_EQ(ok.status, 0) << ok.err;
 }
 
 TEST(Process, MeasureBeatsVskWhichBeatsProcessingAndShorthandSetsBothSides) {
   PIGSTREAM_REQUIRE_REFDATA(stat, "cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d");
   PIGSTREAM_REQUIRE_REFDATA(vsk, "cadop-pyCGM/Test_Files/Test.vsk");  // another subject's VSK
-  const Ran r = run_process("--static " + q(stat) + " --trial " + q(stat) + " --vsk " + q(vsk) +
-                            " --measure ShoulderOffset=45 --measure RWristWidth=41 --marker-diameter 16");
+  const Ran r =
+      run_process("--static " + q(stat) + " --trial " + q(stat) + " --vsk " + q(vsk) +
+                  " --measure ShoulderOffset=45 --measure RWristWidth=41 --marker-diameter 16");
   ASSERT_EQ(r.status, 0) << r.err;
   const auto out = lines(r.out);
   ASSERT_FALSE(out.empty());
@@ -161,7 +163,8 @@ TEST(Process, MovingStaticIsRefusedUnlessForced) {
   const Ran r = run_process("--static " + q(trial) + " --trial " + q(trial));
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.err.find("moved"), std::string::npos) << r.err;
-  EXPECT_EQ(run_process("--static " + q(trial) + " --trial " + q(trial) + " --force-lock").status, 0);
+  EXPECT_EQ(run_process("--static " + q(trial) + " --trial " + q(trial) + " --force-lock").status,
+            0);
 }
 
 }  // namespace
