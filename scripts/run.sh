@@ -28,7 +28,8 @@ while [ $# -gt 0 ]; do
     -*) replay_args+=("$1") ;;  # a replay option (its value follows as a plain word)
     *)
       # The first plain word that is not an option's value is the trial file.
-      prev=${replay_args[${#replay_args[@]}-1]:-}
+      prev=""
+      [ ${#replay_args[@]} -gt 0 ] && prev=${replay_args[${#replay_args[@]}-1]}
       if [ $have_file = 0 ] && ! [[ "$prev" =~ ^--(static|speed|transport|subject|vsk|measure|marker-diameter|head-offset|progression|from|to|map|rate|loops|host|port|http-port)$ ]]; then
         [ -r "$1" ] || { echo "run.sh: cannot read '$1'" >&2; exit 2; }
         have_file=1
