@@ -8,6 +8,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <string>
 #include <vector>
 
 using namespace pigstream;
@@ -37,6 +39,12 @@ core::Pipeline calibrated(const SyntheticSubject& s, core::HeadOffsetPolicy::Mod
   auto locked = p.lock();
   EXPECT_TRUE(locked.ok()) << locked.status().message();
   return p;
+}
+
+std::string fmt_g(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
 }
 
 double angle_between_deg(const core::Vec3& a, const core::Vec3& b) {
@@ -75,7 +83,8 @@ void expect_trial_recovered(const SyntheticSubject& s) {
   EXPECT_LT(worst_origin, kTolMm);
   EXPECT_LT(worst_axis_deg, 1e-6);
   EXPECT_LT(worst_elbow, 1e-6);
-  ::testing::Test::RecordProperty("worst_joint_mm", std::to_string(worst_joint));
+  ::testing::Test::RecordProperty("worst_joint_mm", fmt_g(worst_joint));
+  ::testing::Test::RecordProperty("worst_elbow_deg", fmt_g(worst_elbow));
 }
 
 }  // namespace
