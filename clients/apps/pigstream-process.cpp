@@ -8,8 +8,8 @@
 #include "pigstream/protocol/messages.hpp"
 #include "pigstream/protocol/vsk.hpp"
 
-#include <boost/program_options.hpp>
 #include <spdlog/spdlog.h>
+#include <boost/program_options.hpp>
 
 #include <bitset>
 #include <cmath>
@@ -34,7 +34,8 @@ int fail(const std::string& message, int code) { return clients::fail(kProgram, 
 core::Result<std::vector<std::uint8_t>> read_bytes(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return core::Status::Error("cannot open " + path.string());
-  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                                  std::istreambuf_iterator<char>());
   if (in.bad()) return core::Status::Error("cannot read " + path.string());
   return bytes;
 }
@@ -70,19 +71,23 @@ int main(int argc, char** argv) {
       "then writes JSON Lines: a calibration line, then one kinematics line per trial frame.\n"
       "Measurements come from the first of: --measure, --vsk, the static's PROCESSING group,\n"
       "the trial's PROCESSING group.\nOptions");
-  desc.add_options()("help,h", "this help")
-      ("static", po::value(&opt.static_path)->value_name("STATIC.c3d"), "static (calibration) trial")
-      ("trial", po::value(&opt.trial_path)->value_name("TRIAL.c3d"), "trial to process")
-      ("vsk", po::value(&opt.vsk_path)->value_name("SUBJECT.vsk"), "subject measurements (Vicon VSK)")
-      ("marker-diameter", po::value(&marker_diameter)->value_name("MM"), "marker diameter (default 14)")
-      ("measure", po::value(&opt.measures)->value_name("NAME=VALUE"),
-       "a measurement in mm, e.g. LShoulderOffset=50 or ShoulderOffset=50 (both sides); repeatable")
-      ("head-offset", po::value(&head_offset_text)->value_name("off|auto|RADIANS"),
-       "head offset policy (default off: computed and reported, not applied)")
-      ("progression", po::value(&progression_text)->value_name("POLICY"),
-       "auto (default: from the whole trial, as Nexus), facing, travel, +X, -X, +Y, -Y")
-      ("force-lock", po::bool_switch(&opt.force_lock), "lock the calibration even if it looks untrustworthy")
-      ("out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)");
+  desc.add_options()("help,h", "this help")("static",
+                                            po::value(&opt.static_path)->value_name("STATIC.c3d"),
+                                            "static (calibration) trial")(
+      "trial", po::value(&opt.trial_path)->value_name("TRIAL.c3d"), "trial to process")(
+      "vsk", po::value(&opt.vsk_path)->value_name("SUBJECT.vsk"),
+      "subject measurements (Vicon VSK)")("marker-diameter",
+                                          po::value(&marker_diameter)->value_name("MM"),
+                                          "marker diameter (default 14)")(
+      "measure", po::value(&opt.measures)->value_name("NAME=VALUE"),
+      "a measurement in mm, e.g. LShoulderOffset=50 or ShoulderOffset=50 (both sides); repeatable")(
+      "head-offset", po::value(&head_offset_text)->value_name("off|auto|RADIANS"),
+      "head offset policy (default off: computed and reported, not applied)")(
+      "progression", po::value(&progression_text)->value_name("POLICY"),
+      "auto (default: from the whole trial, as Nexus), facing, travel, +X, -X, +Y, -Y")(
+      "force-lock", po::bool_switch(&opt.force_lock),
+      "lock the calibration even if it looks untrustworthy")(
+      "out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)");
   po::variables_map vm;
   try {
     po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
@@ -101,7 +106,8 @@ int main(int argc, char** argv) {
   if (!head_policy) return fail("--head-offset: expected off, auto or a number of radians", 2);
   opt.head_offset = *head_policy;
   const auto prog_policy = core::progression_policy_from_name(progression_text);
-  if (!prog_policy) return fail("--progression: expected auto, facing, travel, +X, -X, +Y or -Y", 2);
+  if (!prog_policy)
+    return fail("--progression: expected auto, facing, travel, +X, -X, +Y or -Y", 2);
   opt.progression = *prog_policy;
   if (vm.count("marker-diameter")) {
     if (!(marker_diameter > 0) || !std::isfinite(marker_diameter)) {
@@ -128,12 +134,15 @@ int main(int argc, char** argv) {
   if (!opt.vsk_path.empty()) {
     auto bytes = read_bytes(opt.vsk_path);
     if (!bytes) return fail(bytes.status().message(), 1);
-    auto vsk = protocol::parse_vsk(std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+    auto vsk = protocol::parse_vsk(
+        std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
     if (!vsk) return fail(opt.vsk_path + ": " + vsk.status().message(), 1);
     sources.emplace_back("--vsk", vsk->measurements);
   }
-  sources.emplace_back("the static trial's PROCESSING", protocol::measurements_from_processing(*static_file));
-  sources.emplace_back("the trial's PROCESSING", protocol::measurements_from_processing(*trial_file));
+  sources.emplace_back("the static trial's PROCESSING",
+                       protocol::measurements_from_processing(*static_file));
+  sources.emplace_back("the trial's PROCESSING",
+                       protocol::measurements_from_processing(*trial_file));
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
     const auto m = static_cast<core::Measure>(i);
     if (given.test(i)) continue;
@@ -172,16 +181,19 @@ int main(int argc, char** argv) {
   for (const auto& f : static_frames) pipeline.process(f, k);
   auto calibration = pipeline.lock(opt.force_lock);
   if (!calibration) {
-    return fail(opt.static_path + ": " + calibration.status().message() + " (--force-lock to lock anyway)", 1);
+    return fail(
+        opt.static_path + ": " + calibration.status().message() + " (--force-lock to lock anyway)",
+        1);
   }
   if (opt.progression == core::ProgressionPolicy::Auto) {
     const auto axis = core::progression_from_trial(trial_frames);
     if (axis) {
       pipeline.set_offline_progression(*axis);
     } else {
-      spdlog::warn("{}: no progression from the trial (no C7 travel, no T10/CLAV/STRN); using the "
-                   "static's facing",
-                   opt.trial_path);
+      spdlog::warn(
+          "{}: no progression from the trial (no C7 travel, no T10/CLAV/STRN); using the "
+          "static's facing",
+          opt.trial_path);
     }
   }
   spdlog::info("{}: calibrated on {} frames, head offset {:.6f} rad ({}), progression {}", subject,
@@ -209,8 +221,10 @@ int main(int argc, char** argv) {
     ++written;
   }
   out.flush();
-  if (!out) return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path), 1);
+  if (!out)
+    return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path), 1);
   const auto& c = pipeline.counters();
-  spdlog::info("{}: {} kinematics frames written ({} late, {} lost)", subject, written, c.late, c.lost);
+  spdlog::info("{}: {} kinematics frames written ({} late, {} lost)", subject, written, c.late,
+               c.lost);
   return 0;
 }

@@ -28,22 +28,24 @@ inline bool normalized(const Vec3& v, Vec3& unit) {
 
 // A right-handed frame whose axis `ia` is along `primary`, axis `ib` along the part of
 // `secondary` orthogonal to it, and the third by the right-hand rule. Columns of R_lab
-// are the axes. False when degenerate (zero or parallel directions).
-inline bool frame_from(int ia, const Vec3& primary, int ib, const Vec3& secondary, Mat3& R_lab) {
-  Vec3 ea;
-  if (!normalized(primary, ea)) return false;
-  const Vec3 perp = secondary - secondary.dot(ea) * ea;
-  const double p2 = perp.squaredNorm();
-  // Degenerate when the secondary direction is (nearly) parallel to the primary one.
-  if (!(p2 > kMinLength * kMinLength * std::max(1.0, secondary.squaredNorm())) || !std::isfinite(p2)) {
+// are the axes. False when degenerate (zero or parallel directions). The third axis is
+// normalised from primary x secondary, so both square roots are independent.
+template <int ia, int ib>
+inline bool frame_from(const Vec3& primary, const Vec3& secondary, Mat3& R_lab) {
+  constexpr bool cyclic = ib == (ia + 1) % 3;
+  const Vec3 c = cyclic ? Vec3(primary.cross(secondary)) : Vec3(secondary.cross(primary));
+  const double p2 = primary.squaredNorm(), c2 = c.squaredNorm();
+  // Degenerate: zero primary, or a secondary (nearly) parallel to it.
+  if (!(p2 > kMinLength * kMinLength) || !std::isfinite(p2) || !std::isfinite(c2) ||
+      !(c2 > kMinLength * kMinLength * p2 * std::max(1.0, secondary.squaredNorm()))) {
     return false;
   }
-  const Vec3 eb = perp * (1.0 / std::sqrt(p2));
-  const int ic = 3 - ia - ib;
-  const bool cyclic = ib == (ia + 1) % 3;
+  const Vec3 ea = primary * (1.0 / std::sqrt(p2));
+  const Vec3 ec = c * (1.0 / std::sqrt(c2));
+  constexpr int ic = 3 - ia - ib;
   R_lab.col(ia) = ea;
-  R_lab.col(ib) = eb;
-  R_lab.col(ic) = cyclic ? ea.cross(eb) : eb.cross(ea);
+  R_lab.col(ic) = ec;
+  R_lab.col(ib) = cyclic ? ec.cross(ea) : ea.cross(ec);
   return true;
 }
 
@@ -71,6 +73,13 @@ inline Usable usable_markers(const MarkerFrame& in) {
 
 inline Vec3 mid(const Vec3& a, const Vec3& b) { return (a + b) * 0.5; }
 
+// R_a_b = R_lab_a^T R_lab_b: the rotation of frame b relative to frame a.
+inline Mat3 relative(const Mat3& R_lab_a, const Mat3& R_lab_b) {
+  Mat3 R;
+  R.noalias() = R_lab_a.transpose().lazyProduct(R_lab_b);
+  return R;
+}
+
 // Head frame without offset: origin Front, X = Front - Back, Y ~ Left - Right.
 inline bool head_frame(const MarkerFrame& in, SegmentPose& head) {
   const Vec3& lf = in.at(Marker::LFHD);
@@ -80,7 +89,7 @@ inline bool head_frame(const MarkerFrame& in, SegmentPose& head) {
   const Vec3 front = mid(lf, rf);
   const Vec3 back = mid(lb, rb);
   head.origin = front;
-  return frame_from(X, front - back, Y, mid(lf, lb) - mid(rf, rb), head.R_lab_segment);
+  return frame_from<X, Y>(front - back, mid(lf, lb) - mid(rf, rb), head.R_lab_segment);
 }
 
 struct Arm {
@@ -93,12 +102,12 @@ struct Arm {
   double hand_sign;   // hand Y = hand_sign * (WRI - WRA)
 };
 constexpr Arm kArms[2] = {
-    {Marker::LSHO, Marker::LELB, Marker::LWRA, Marker::LWRB, Marker::LFIN, Joint::LSJC,
-     Joint::LEJC, Joint::LWJC, Segment::LClavicle, Segment::LHumerus, Segment::LRadius,
-     Segment::LHand, +1.0, +1.0, +1.0, +1.0},
-    {Marker::RSHO, Marker::RELB, Marker::RWRA, Marker::RWRB, Marker::RFIN, Joint::RSJC,
-     Joint::REJC, Joint::RWJC, Segment::RClavicle, Segment::RHumerus, Segment::RRadius,
-     Segment::RHand, -1.0, -1.0, -1.0, -1.0},
+    {Marker::LSHO, Marker::LELB, Marker::LWRA, Marker::LWRB, Marker::LFIN, Joint::LSJC, Joint::LEJC,
+     Joint::LWJC, Segment::LClavicle, Segment::LHumerus, Segment::LRadius, Segment::LHand, +1.0,
+     +1.0, +1.0, +1.0},
+    {Marker::RSHO, Marker::RELB, Marker::RWRA, Marker::RWRB, Marker::RFIN, Joint::RSJC, Joint::REJC,
+     Joint::RWJC, Segment::RClavicle, Segment::RHumerus, Segment::RRadius, Segment::RHand, -1.0,
+     -1.0, -1.0, -1.0},
 };
 
 inline std::size_t idx(Joint j) { return static_cast<std::size_t>(j); }
@@ -146,20 +155,22 @@ inline void set_pair_zxy(Kinematics& out, Angle left, Angle right, const Vec3& c
 }  // namespace
 
 std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
+  // J = M + d (cos t u + sin t w), u = v/|v|, w = n x u, n = unit((R - M) x v),
+  // cos t = d/|v|, sin t = sqrt(|v|^2 - d^2)/|v|; written so that the square roots and
+  // the division are independent of each other.
   const Vec3 v = P - M;
-  const double length2 = v.squaredNorm();
-  if (!(length2 > kMinLength * kMinLength) || !std::isfinite(length2) || !std::isfinite(d)) {
+  const double L2 = v.squaredNorm();
+  if (!(L2 > kMinLength * kMinLength) || !std::isfinite(L2) || !std::isfinite(d)) {
     return std::nullopt;
   }
-  const double inv_length = 1.0 / std::sqrt(length2);
-  const double cos_theta = d * inv_length;
-  if (std::abs(cos_theta) > 1.0) return std::nullopt;  // |d| > |PM|
-  const Vec3 u = v * inv_length;
-  Vec3 n;
-  if (!normalized((R - M).cross(v), n)) return std::nullopt;
-  const Vec3 w = n.cross(u);
-  const double sin_theta = std::sqrt(std::max(0.0, 1.0 - cos_theta * cos_theta));
-  const Vec3 J = M + d * (cos_theta * u + sin_theta * w);
+  const double h2 = L2 - d * d;
+  if (h2 < 0.0) return std::nullopt;  // |d| > |PM|
+  const Vec3 c = (R - M).cross(v);
+  const double c2 = c.squaredNorm();
+  if (!(c2 > kMinLength * kMinLength) || !std::isfinite(c2)) return std::nullopt;
+  const double inv_L2 = 1.0 / L2;
+  const double h_over_c = std::sqrt(h2) / std::sqrt(c2);
+  const Vec3 J = M + (d * inv_L2) * (d * v + h_over_c * c.cross(v));
   if (!finite(J)) return std::nullopt;
   return J;
 }
@@ -189,10 +200,18 @@ FixedValues fixed_values(const Measurements& m) {
 Mat3 R_lab_progression(Axis a) {
   Mat3 R;
   switch (a) {
-    case Axis::PosX: R << 1, 0, 0, 0, 1, 0, 0, 0, 1; break;
-    case Axis::NegX: R << -1, 0, 0, 0, -1, 0, 0, 0, 1; break;
-    case Axis::PosY: R << 0, -1, 0, 1, 0, 0, 0, 0, 1; break;
-    case Axis::NegY: R << 0, 1, 0, -1, 0, 0, 0, 0, 1; break;
+    case Axis::PosX:
+      R << 1, 0, 0, 0, 1, 0, 0, 0, 1;
+      break;
+    case Axis::NegX:
+      R << -1, 0, 0, 0, -1, 0, 0, 0, 1;
+      break;
+    case Axis::PosY:
+      R << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+      break;
+    case Axis::NegY:
+      R << 0, 1, 0, -1, 0, 0, 0, 0, 1;
+      break;
   }
   return R;
 }
@@ -255,8 +274,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const Vec3& t10 = in.at(Marker::T10);
     const Vec3& clav = in.at(Marker::CLAV);
     const Vec3& strn = in.at(Marker::STRN);
-    if (frame_from(Z, mid(clav, c7) - mid(strn, t10), X, mid(clav, strn) - mid(c7, t10),
-                   thorax.R_lab_segment)) {
+    if (frame_from<Z, X>(mid(clav, c7) - mid(strn, t10), mid(clav, strn) - mid(c7, t10),
+                         thorax.R_lab_segment)) {
       thorax.origin = clav - (fixed.marker_diameter / 2.0) * thorax.R_lab_segment.col(X);
       thorax_ok = finite_pose(thorax);
       if (thorax_ok) set_segment(out, Segment::Thorax, thorax);
@@ -266,13 +285,12 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   // ---- pelvis (optional, Spine angles only)
   SegmentPose pelvis;
   bool pelvis_ok = false;
-  if (u.all(Marker::LASI, Marker::RASI) &&
-      (u(Marker::SACR) || u.all(Marker::LPSI, Marker::RPSI))) {
-    const Vec3 sacrum = u(Marker::SACR) ? in.at(Marker::SACR)
-                                        : mid(in.at(Marker::LPSI), in.at(Marker::RPSI));
+  if (u.all(Marker::LASI, Marker::RASI) && (u(Marker::SACR) || u.all(Marker::LPSI, Marker::RPSI))) {
+    const Vec3 sacrum =
+        u(Marker::SACR) ? in.at(Marker::SACR) : mid(in.at(Marker::LPSI), in.at(Marker::RPSI));
     pelvis.origin = mid(in.at(Marker::LASI), in.at(Marker::RASI));
-    if (frame_from(Y, in.at(Marker::LASI) - in.at(Marker::RASI), X, pelvis.origin - sacrum,
-                   pelvis.R_lab_segment)) {
+    if (frame_from<Y, X>(in.at(Marker::LASI) - in.at(Marker::RASI), pelvis.origin - sacrum,
+                         pelvis.R_lab_segment)) {
       pelvis_ok = finite_pose(pelvis);
       if (pelvis_ok) set_segment(out, Segment::Pelvis, pelvis);
     }
@@ -296,7 +314,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
 
     SegmentPose clavicle;
     clavicle.origin = *sjc;
-    if (frame_from(Z, O - *sjc, Y, arm.wand_sign * wand_dir, clavicle.R_lab_segment)) {
+    if (frame_from<Z, Y>(O - *sjc, arm.wand_sign * wand_dir, clavicle.R_lab_segment)) {
       set_segment(out, arm.clavicle, clavicle);
     }
 
@@ -308,7 +326,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const Vec3 wri = mid(wra, wrb);
     Vec3 construction_dir;
     if (!normalized((*sjc - elb).cross(wri - elb), construction_dir)) continue;
-    const auto ejc = chord(elb, *sjc, elb + construction_dir, arm.elbow_sign * fixed.elbow_offset[s]);
+    const auto ejc =
+        chord(elb, *sjc, elb + construction_dir, arm.elbow_sign * fixed.elbow_offset[s]);
     if (!ejc) continue;
     Vec3 wrist_dir;
     if (!normalized((wra - wrb).cross(*ejc - wri), wrist_dir)) continue;
@@ -317,13 +336,13 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     set_joint(out, arm.wjc, wjc);
 
     humerus[s].origin = *ejc;
-    if (!frame_from(Z, *sjc - *ejc, X, *ejc - wjc, humerus[s].R_lab_segment)) continue;
+    if (!frame_from<Z, X>(*sjc - *ejc, *ejc - wjc, humerus[s].R_lab_segment)) continue;
     humerus_ok[s] = finite_pose(humerus[s]);
     if (!humerus_ok[s]) continue;
     set_segment(out, arm.humerus, humerus[s]);
 
     radius[s].origin = wjc;
-    if (!frame_from(Z, *ejc - wjc, Y, humerus[s].R_lab_segment.col(Y), radius[s].R_lab_segment)) {
+    if (!frame_from<Z, Y>(*ejc - wjc, humerus[s].R_lab_segment.col(Y), radius[s].R_lab_segment)) {
       continue;
     }
     radius_ok[s] = finite_pose(radius[s]);
@@ -335,7 +354,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const auto ho = chord(in.at(arm.fin), wjc, wri, fixed.hand_offset[s]);
     if (!ho) continue;
     hand[s].origin = *ho;
-    if (!frame_from(Z, wjc - *ho, Y, arm.hand_sign * (wri - wra), hand[s].R_lab_segment)) continue;
+    if (!frame_from<Z, Y>(wjc - *ho, arm.hand_sign * (wri - wra), hand[s].R_lab_segment)) continue;
     hand_ok[s] = finite_pose(hand[s]);
     if (hand_ok[s]) set_segment(out, arm.hand, hand[s]);
   }
@@ -344,28 +363,28 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   if (params.progression) {
     const Mat3 R_lab_prog = R_lab_progression(*params.progression);
     if (thorax_ok) {
-      const Vec3 c = cardan_yxz(R_lab_prog.transpose() * thorax.R_lab_segment);
+      const Vec3 c = cardan_yxz(relative(R_lab_prog, thorax.R_lab_segment));
       set_pair_yxz_global(out, Angle::LThorax, Angle::RThorax, c, +1.0);
     }
     if (head_ok) {
-      const Vec3 c = cardan_yxz(R_lab_prog.transpose() * head.R_lab_segment);
+      const Vec3 c = cardan_yxz(relative(R_lab_prog, head.R_lab_segment));
       set_pair_yxz_global(out, Angle::LHead, Angle::RHead, c, -1.0);
     }
   }
   if (head_ok && thorax_ok) {
     set_pair_zxy(out, Angle::LNeck, Angle::RNeck,
-                 cardan_zxy(thorax.R_lab_segment.transpose() * head.R_lab_segment));
+                 cardan_zxy(relative(thorax.R_lab_segment, head.R_lab_segment)));
   }
   if (pelvis_ok && thorax_ok) {
     set_pair_zxy(out, Angle::LSpine, Angle::RSpine,
-                 cardan_zxy(pelvis.R_lab_segment.transpose() * thorax.R_lab_segment));
+                 cardan_zxy(relative(pelvis.R_lab_segment, thorax.R_lab_segment)));
   }
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
   for (int s = kL; s <= kR; ++s) {
     if (thorax_ok && humerus_ok[s]) {
-      const Vec3 c = cardan_xyz(thorax.R_lab_segment.transpose() * humerus[s].R_lab_segment);
+      const Vec3 c = cardan_xyz(relative(thorax.R_lab_segment, humerus[s].R_lab_segment));
       if (s == kL) {
         set_angle(out, kShoulder[s], -c.y(), c.x(), kPi - c.z());
       } else {
@@ -375,11 +394,11 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (humerus_ok[s] && radius_ok[s]) {
       // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
       // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
-      const Mat3 R = humerus[s].R_lab_segment.transpose() * radius[s].R_lab_segment;
-      set_angle(out, kElbow[s], std::atan2(R(0, 2), R(2, 2)), 0.0, 0.0);
+      const Mat3 R = relative(humerus[s].R_lab_segment, radius[s].R_lab_segment);
+      set_angle(out, kElbow[s], fast_atan2(R(0, 2), R(2, 2)), 0.0, 0.0);
     }
     if (radius_ok[s] && hand_ok[s]) {
-      const Vec3 c = cardan_yxz(radius[s].R_lab_segment.transpose() * hand[s].R_lab_segment);
+      const Vec3 c = cardan_yxz(relative(radius[s].R_lab_segment, hand[s].R_lab_segment));
       if (s == kL) {
         set_angle(out, kWrist[s], c.x(), -c.y(), -c.z());
       } else {

@@ -14,19 +14,19 @@ constexpr std::string_view kMarkerNames[kMarkerCount] = {
 constexpr std::string_view kJointNames[kJointCount] = {"LSJC", "RSJC", "LEJC",
                                                        "REJC", "LWJC", "RWJC"};
 constexpr std::string_view kSegmentNames[kSegmentCount] = {
-    "Head",     "Thorax",  "LClavicle", "RClavicle", "LHumerus", "RHumerus",
-    "LRadius",  "RRadius", "LHand",     "RHand",     "Pelvis"};
+    "Head",    "Thorax",  "LClavicle", "RClavicle", "LHumerus", "RHumerus",
+    "LRadius", "RRadius", "LHand",     "RHand",     "Pelvis"};
 constexpr std::string_view kAngleNames[kAngleCount] = {
-    "LHeadAngles",     "RHeadAngles",     "LThoraxAngles", "RThoraxAngles", "LNeckAngles",
-    "RNeckAngles",     "LSpineAngles",    "RSpineAngles",  "LShoulderAngles",
-    "RShoulderAngles", "LElbowAngles",    "RElbowAngles",  "LWristAngles",  "RWristAngles"};
+    "LHeadAngles",  "RHeadAngles",  "LThoraxAngles", "RThoraxAngles",   "LNeckAngles",
+    "RNeckAngles",  "LSpineAngles", "RSpineAngles",  "LShoulderAngles", "RShoulderAngles",
+    "LElbowAngles", "RElbowAngles", "LWristAngles",  "RWristAngles"};
 constexpr std::string_view kMeasureNames[kMeasureCount] = {
     "LShoulderOffset", "RShoulderOffset", "LElbowWidth",    "RElbowWidth",   "LWristWidth",
     "RWristWidth",     "LHandThickness",  "RHandThickness", "MarkerDiameter"};
 constexpr std::string_view kMeasureVskNames[kMeasureCount] = {
-    "LeftShoulderOffset", "RightShoulderOffset", "LeftElbowWidth",    "RightElbowWidth",
-    "LeftWristWidth",     "RightWristWidth",     "LeftHandThickness", "RightHandThickness",
-    "MarkerDiameter"};
+    "LeftShoulderOffset", "RightShoulderOffset", "LeftElbowWidth",
+    "RightElbowWidth",    "LeftWristWidth",      "RightWristWidth",
+    "LeftHandThickness",  "RightHandThickness",  "MarkerDiameter"};
 constexpr std::string_view kStateNames[] = {"uncalibrated", "calibrating", "tracking"};
 constexpr std::string_view kAxisNames[] = {"+X", "-X", "+Y", "-Y"};
 constexpr std::string_view kProgressionNames[] = {"auto", "facing", "travel", "+X",

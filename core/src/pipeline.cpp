@@ -148,13 +148,18 @@ struct Pipeline::Impl {
 
   std::optional<Axis> progression_now() const {
     switch (config.progression) {
-      case ProgressionPolicy::PosX: return Axis::PosX;
-      case ProgressionPolicy::NegX: return Axis::NegX;
-      case ProgressionPolicy::PosY: return Axis::PosY;
-      case ProgressionPolicy::NegY: return Axis::NegY;
+      case ProgressionPolicy::PosX:
+        return Axis::PosX;
+      case ProgressionPolicy::NegX:
+        return Axis::NegX;
+      case ProgressionPolicy::PosY:
+        return Axis::PosY;
+      case ProgressionPolicy::NegY:
+        return Axis::NegY;
       case ProgressionPolicy::Facing:
         return calibration ? calibration->facing : std::nullopt;
-      case ProgressionPolicy::Travel: return seq_travel;
+      case ProgressionPolicy::Travel:
+        return seq_travel;
       case ProgressionPolicy::Auto:
         if (offline_progression) return offline_progression;
         if (seq_travel) return seq_travel;
@@ -168,8 +173,11 @@ struct Pipeline::Impl {
     p.state = state;
     p.progression = progression_now();
     switch (config.head_offset.mode) {
-      case HeadOffsetPolicy::Mode::Off: break;
-      case HeadOffsetPolicy::Mode::Given: p.head_offset_rad = config.head_offset.given_rad; break;
+      case HeadOffsetPolicy::Mode::Off:
+        break;
+      case HeadOffsetPolicy::Mode::Given:
+        p.head_offset_rad = config.head_offset.given_rad;
+        break;
       case HeadOffsetPolicy::Mode::Auto:
         p.head_needs_offset = true;
         if (calibration) p.head_offset_rad = calibration->head_offset_rad;
@@ -209,14 +217,16 @@ struct Pipeline::Impl {
   bool sequence(const MarkerFrame& in, FrameOutcome& o) {
     if (!sequence_pending) {
       if (in.frame <= last_frame) {
-        const auto back = static_cast<std::uint64_t>(last_frame) - static_cast<std::uint64_t>(in.frame);
+        const auto back =
+            static_cast<std::uint64_t>(last_frame) - static_cast<std::uint64_t>(in.frame);
         if (back <= static_cast<std::uint64_t>(kMaxJumpBack)) {
           ++counters.late;
           return false;
         }
         sequence_pending = true;
       } else {
-        const auto gap = static_cast<std::uint64_t>(in.frame) - static_cast<std::uint64_t>(last_frame) - 1;
+        const auto gap =
+            static_cast<std::uint64_t>(in.frame) - static_cast<std::uint64_t>(last_frame) - 1;
         const auto lost = static_cast<std::int64_t>(
             std::min<std::uint64_t>(gap, std::numeric_limits<std::int64_t>::max()));
         o.lost = lost;
@@ -250,8 +260,9 @@ struct Pipeline::Impl {
     if (cal_frames == 0) return Status::Error("lock: no static frames were collected");
     if (!force) {
       if (cal_frames < kMinCalibrationFrames) {
-        return Status::Error("lock: only " + std::to_string(cal_frames) + " static frames (at least " +
-                             std::to_string(kMinCalibrationFrames) + " needed)");
+        return Status::Error("lock: only " + std::to_string(cal_frames) +
+                             " static frames (at least " + std::to_string(kMinCalibrationFrames) +
+                             " needed)");
       }
       for (Marker m : kRequiredMarkers) {
         const auto present = cal_present[static_cast<std::size_t>(m)];
@@ -351,7 +362,8 @@ Status Pipeline::import_calibration(const Calibration& c) {
   for (std::size_t i = 0; i < kMeasureCount; ++i) {
     const double v = c.config.measurements.mm[i];
     if (!std::isfinite(v) || v < 0) {
-      return Status::Error("calibration: measurement " + std::string(name(static_cast<Measure>(i))) +
+      return Status::Error("calibration: measurement " +
+                           std::string(name(static_cast<Measure>(i))) +
                            " is negative or not finite");
     }
   }

@@ -29,8 +29,8 @@ std::vector<core::MarkerFrame> walking_frames() {
   std::mt19937_64 rng(1);
   std::normal_distribution<double> jitter(0, 3);
   for (int i = 0; i < 1024; ++i) {
-    core::MarkerFrame f = testpose::moved(testpose::frame(i + 1), core::rotation_z(0.01 * std::sin(i * 0.1)),
-                                          Vec3(-12.0 * i, 0, 0));
+    core::MarkerFrame f = testpose::moved(
+        testpose::frame(i + 1), core::rotation_z(0.01 * std::sin(i * 0.1)), Vec3(-12.0 * i, 0, 0));
     for (auto& p : f.p_lab) p += Vec3(jitter(rng), jitter(rng), jitter(rng));
     frames.push_back(f);
   }
@@ -134,11 +134,12 @@ class JsonReporter : public benchmark::BenchmarkReporter {
       }
       const double to_ns = 1e9 / benchmark::GetTimeUnitMultiplier(r.time_unit);
       char buf[512];
-      std::snprintf(buf, sizeof buf,
-                    "\"%s\":{\"real_ns\":%.3f,\"cpu_ns\":%.3f,\"iterations\":%lld,\"per_second\":%.0f}",
-                    r.benchmark_name().c_str(), r.GetAdjustedRealTime() * to_ns,
-                    r.GetAdjustedCPUTime() * to_ns, static_cast<long long>(r.iterations),
-                    1e9 / (r.GetAdjustedCPUTime() * to_ns));
+      std::snprintf(
+          buf, sizeof buf,
+          "\"%s\":{\"real_ns\":%.3f,\"cpu_ns\":%.3f,\"iterations\":%lld,\"per_second\":%.0f}",
+          r.benchmark_name().c_str(), r.GetAdjustedRealTime() * to_ns,
+          r.GetAdjustedCPUTime() * to_ns, static_cast<long long>(r.iterations),
+          1e9 / (r.GetAdjustedCPUTime() * to_ns));
       entries_.push_back(buf);
     }
   }

@@ -36,9 +36,11 @@ protocol::C3dFile load_c3d(const std::filesystem::path& p) {
   return r.ok() ? std::move(r).value() : protocol::C3dFile{};
 }
 
-Measurements vsk_measurements(const std::filesystem::path& p, std::optional<double>* head = nullptr) {
+Measurements vsk_measurements(const std::filesystem::path& p,
+                              std::optional<double>* head = nullptr) {
   auto bytes = bytes_of(p);
-  auto r = protocol::parse_vsk(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+  auto r = protocol::parse_vsk(
+      std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
   EXPECT_TRUE(r.ok()) << p << ": " << r.status().message();
   if (head && r.ok()) *head = r->head_offset_rad;
   return r.ok() ? r->measurements : Measurements{};
@@ -75,11 +77,11 @@ struct Bone {
   double sign[3];
 };
 constexpr Bone kBones[] = {
-    {Segment::Head, "HED", {1, 1, 1}},       {Segment::Thorax, "TRX", {1, -1, -1}},
-    {Segment::LClavicle, "LCL", {1, 1, 1}},  {Segment::RClavicle, "RCL", {1, 1, 1}},
-    {Segment::LHumerus, "LHU", {1, 1, 1}},   {Segment::RHumerus, "RHU", {1, 1, 1}},
-    {Segment::LRadius, "LRA", {1, 1, 1}},    {Segment::RRadius, "RRA", {1, 1, 1}},
-    {Segment::LHand, "LHN", {1, 1, 1}},      {Segment::RHand, "RHN", {1, 1, 1}},
+    {Segment::Head, "HED", {1, 1, 1}},      {Segment::Thorax, "TRX", {1, -1, -1}},
+    {Segment::LClavicle, "LCL", {1, 1, 1}}, {Segment::RClavicle, "RCL", {1, 1, 1}},
+    {Segment::LHumerus, "LHU", {1, 1, 1}},  {Segment::RHumerus, "RHU", {1, 1, 1}},
+    {Segment::LRadius, "LRA", {1, 1, 1}},   {Segment::RRadius, "RRA", {1, 1, 1}},
+    {Segment::LHand, "LHN", {1, 1, 1}},     {Segment::RHand, "RHN", {1, 1, 1}},
 };
 
 double angle_between_deg(const Vec3& a, const Vec3& b) {
@@ -165,8 +167,8 @@ void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinema
   }
   for (std::size_t ai = 0; ai < kAngleCount; ++ai) {
     const Angle a = static_cast<Angle>(ai);
-    const bool needs_progression = a == Angle::LHead || a == Angle::RHead || a == Angle::LThorax ||
-                                   a == Angle::RThorax;
+    const bool needs_progression =
+        a == Angle::LHead || a == Angle::RHead || a == Angle::LThorax || a == Angle::RThorax;
     const auto nexus = nexus_point(ref, std::string(name(a)));
     Stat s;
     for (std::size_t f = needs_progression ? progression_angles_from : 0; f < n; ++f) {
@@ -195,8 +197,8 @@ struct PipelineRun {
 
 // Calibrates on `stat`, then runs `trial` through the pipeline; offline progression
 // (Nexus's whole-trial rule) unless `live`.
-PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile& trial, SubjectConfig cfg,
-                 bool live = false) {
+PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile& trial,
+                         SubjectConfig cfg, bool live = false) {
   PipelineRun r;
   Pipeline p(cfg);
   Kinematics k;
@@ -215,7 +217,8 @@ PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile&
   return r;
 }
 
-SubjectConfig config_with(const Measurements& m, HeadOffsetPolicy::Mode head = HeadOffsetPolicy::Mode::Off) {
+SubjectConfig config_with(const Measurements& m,
+                          HeadOffsetPolicy::Mode head = HeadOffsetPolicy::Mode::Off) {
   SubjectConfig c;
   c.measurements = m;
   c.head_offset.mode = head;
@@ -261,7 +264,8 @@ INSTANTIATE_TEST_SUITE_P(
         StaticCase{"cadop-pyCGM/Test_Files/Static_trial.c3d", "cadop-pyCGM/Test_Files/Test.vsk",
                    HeadOffsetPolicy::Mode::Off, Axis::PosX},
         StaticCase{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d",
-                   "cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk", HeadOffsetPolicy::Mode::Off, Axis::PosX},
+                   "cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk", HeadOffsetPolicy::Mode::Off,
+                   Axis::PosX},
         StaticCase{"cadop-pyCGM/ROM/Sample_Static.c3d", "cadop-pyCGM/ROM/Sample_SM.vsk",
                    HeadOffsetPolicy::Mode::Off, Axis::PosY},
         StaticCase{"cadop-pyCGM/Sample_2/RoboStatic.c3d", "cadop-pyCGM/Sample_2/RoboSM.vsk",
@@ -286,7 +290,8 @@ TEST(Golden, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
   PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
   const auto stat = load_c3d(stat_path);
   const auto trial = load_c3d(trial_path);
-  const PipelineRun r = run_pipeline(stat, trial, config_with(vsk_measurements(vsk_path)), /*live=*/true);
+  const PipelineRun r =
+      run_pipeline(stat, trial, config_with(vsk_measurements(vsk_path)), /*live=*/true);
   ASSERT_EQ(r.frames.size(), trial.frame_count);
   // Where C7 first moved more than 800 mm horizontally from its first valid position.
   const auto frames = protocol::marker_frames(trial);
@@ -301,7 +306,8 @@ TEST(Golden, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
   ASSERT_LT(expected_switch, frames.size());
   std::size_t changes = 0;
   for (std::size_t i = 0; i < r.frames.size(); ++i) {
-    EXPECT_EQ(r.frames[i].progression, i < expected_switch ? Axis::PosX : Axis::NegX) << "frame " << i;
+    EXPECT_EQ(r.frames[i].progression, i < expected_switch ? Axis::PosX : Axis::NegX)
+        << "frame " << i;
     if (i > 0 && r.outcomes[i].progression_changed) {
       ++changes;
       EXPECT_EQ(i, expected_switch);

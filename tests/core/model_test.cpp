@@ -35,8 +35,8 @@ Kinematics run(const MarkerFrame& f, const ModelParams& p = params_plus_x(),
 }
 
 void expect_vec(const Vec3& actual, const Vec3& expected, double tol = kTol) {
-  EXPECT_LE((actual - expected).norm(), tol) << "actual " << actual.transpose() << " expected "
-                                             << expected.transpose();
+  EXPECT_LE((actual - expected).norm(), tol)
+      << "actual " << actual.transpose() << " expected " << expected.transpose();
 }
 
 void expect_orthonormal_right_handed(const Mat3& R) {
@@ -352,10 +352,10 @@ TEST(Angles, WristComponentsRecomposeTheRadiusToHandRotation) {
   const Kinematics k = run(testpose::frame());
   const Vec3 l = k.at(Angle::LWrist) / kDegPerRad;
   const Vec3 r = k.at(Angle::RWrist) / kDegPerRad;
-  const Mat3 RL = k.at(Segment::LRadius).R_lab_segment.transpose() *
-                  k.at(Segment::LHand).R_lab_segment;
-  const Mat3 RR = k.at(Segment::RRadius).R_lab_segment.transpose() *
-                  k.at(Segment::RHand).R_lab_segment;
+  const Mat3 RL =
+      k.at(Segment::LRadius).R_lab_segment.transpose() * k.at(Segment::LHand).R_lab_segment;
+  const Mat3 RR =
+      k.at(Segment::RRadius).R_lab_segment.transpose() * k.at(Segment::RHand).R_lab_segment;
   // Left (alpha, -beta, -gamma), right (alpha, beta, gamma) of cardan_yxz.
   EXPECT_LT((rotation_cardan_yxz(Vec3(l.x(), -l.y(), -l.z())) - RL).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT((rotation_cardan_yxz(r) - RR).cwiseAbs().maxCoeff(), 1e-12);
@@ -371,8 +371,9 @@ TEST(Angles, RigidMotionOfTheSubjectLeavesJointAnglesUnchanged) {
     expect_vec(km.joints[j], R * k.joints[j] + t, 1e-9);
   }
   for (std::size_t s = 0; s < kSegmentCount; ++s) {
-    EXPECT_LT((km.segments[s].R_lab_segment - R * k.segments[s].R_lab_segment).cwiseAbs().maxCoeff(),
-              1e-12);
+    EXPECT_LT(
+        (km.segments[s].R_lab_segment - R * k.segments[s].R_lab_segment).cwiseAbs().maxCoeff(),
+        1e-12);
   }
   for (Angle a : {Angle::LNeck, Angle::RNeck, Angle::LSpine, Angle::RSpine, Angle::LShoulder,
                   Angle::RShoulder, Angle::LElbow, Angle::RElbow, Angle::LWrist, Angle::RWrist}) {
@@ -407,8 +408,9 @@ Table dependency_table() {
   for (int s = 0; s < 2; ++s) {
     const bool l = s == 0;
     const MarkerSet sjc = join({kThorax, {l ? Marker::LSHO : Marker::RSHO}});
-    const MarkerSet arm = join({sjc, {l ? Marker::LELB : Marker::RELB, l ? Marker::LWRA : Marker::RWRA,
-                                      l ? Marker::LWRB : Marker::RWRB}});
+    const MarkerSet arm = join({sjc,
+                                {l ? Marker::LELB : Marker::RELB, l ? Marker::LWRA : Marker::RWRA,
+                                 l ? Marker::LWRB : Marker::RWRB}});
     const MarkerSet hand = join({arm, {l ? Marker::LFIN : Marker::RFIN}});
     t.joints[l ? Joint::LSJC : Joint::RSJC] = sjc;
     t.joints[l ? Joint::LEJC : Joint::REJC] = arm;
@@ -428,7 +430,9 @@ Table dependency_table() {
   return t;
 }
 
-bool same_bits(const Vec3& a, const Vec3& b) { return std::memcmp(a.data(), b.data(), sizeof(double) * 3) == 0; }
+bool same_bits(const Vec3& a, const Vec3& b) {
+  return std::memcmp(a.data(), b.data(), sizeof(double) * 3) == 0;
+}
 bool same_bits(const SegmentPose& a, const SegmentPose& b) {
   return same_bits(a.origin, b.origin) &&
          std::memcmp(a.R_lab_segment.data(), b.R_lab_segment.data(), sizeof(double) * 9) == 0;
@@ -505,7 +509,8 @@ TEST(Gaps, HeadOutputsWaitForARequiredOffset) {
 
 TEST(Gaps, NoProgressionNullsOnlyHeadAndThoraxAngles) {
   const Kinematics k = run(testpose::frame(), ModelParams{});
-  for (Angle a : {Angle::LHead, Angle::RHead, Angle::LThorax, Angle::RThorax}) EXPECT_FALSE(k.has(a));
+  for (Angle a : {Angle::LHead, Angle::RHead, Angle::LThorax, Angle::RThorax})
+    EXPECT_FALSE(k.has(a));
   EXPECT_EQ(k.angle_valid.count(), kAngleCount - 4);
   EXPECT_FALSE(k.progression);
 }
@@ -581,7 +586,7 @@ TEST(InputConvention, YUpMetresBecomeZUpMillimetres) {
 TEST(Progression, SnapToAxisPicksTheLargerHorizontalComponent) {
   EXPECT_EQ(snap_to_axis({10, 3, 100}), Axis::PosX);
   EXPECT_EQ(snap_to_axis({-10, 3, 0}), Axis::NegX);
-  EXPECT_EQ(snap_to_axis({std::cos(0.9), std::sin(0.9), 0}), Axis::PosY);  // 51.6 deg
+  EXPECT_EQ(snap_to_axis({std::cos(0.9), std::sin(0.9), 0}), Axis::PosY);    // 51.6 deg
   EXPECT_EQ(snap_to_axis({std::cos(0.72), std::sin(0.72), 0}), Axis::PosX);  // 41 deg
   EXPECT_EQ(snap_to_axis({1, -20, 0}), Axis::NegY);
   EXPECT_FALSE(snap_to_axis({0, 0, 5}));

@@ -1,7 +1,7 @@
 // The per-subject pipeline: states, calibration lock checks, head offset and progression
 // policies (live switching), frame sequencing, import/export, no allocation per frame.
-#include "pigstream/core/model.hpp"
 #include "pigstream/core/pipeline.hpp"
+#include "pigstream/core/model.hpp"
 #include "pigstream/core/rotation.hpp"
 #include "pose.hpp"
 
@@ -35,7 +35,8 @@ SubjectConfig config(ProgressionPolicy progression = ProgressionPolicy::Auto,
 }
 
 // Feeds `n` static frames numbered from `first`.
-void feed_static(Pipeline& p, std::int64_t first, int n, const MarkerFrame& pose = testpose::frame()) {
+void feed_static(Pipeline& p, std::int64_t first, int n,
+                 const MarkerFrame& pose = testpose::frame()) {
   Kinematics k;
   for (int i = 0; i < n; ++i) {
     MarkerFrame f = pose;
@@ -103,7 +104,8 @@ TEST(Pipeline, HeadOffsetOffIsReportedButNotApplied) {
 }
 
 TEST(Pipeline, GivenHeadOffsetAppliesWithoutCalibration) {
-  Pipeline p(config(ProgressionPolicy::PosX, {HeadOffsetPolicy::Mode::Given, -std::atan2(20.0, 150.0)}));
+  Pipeline p(
+      config(ProgressionPolicy::PosX, {HeadOffsetPolicy::Mode::Given, -std::atan2(20.0, 150.0)}));
   Kinematics k;
   p.process(testpose::frame(), k);
   ASSERT_TRUE(k.has(Angle::LHead));
@@ -117,7 +119,8 @@ TEST(Pipeline, LockFacingComesFromTheThoraxOfTheStatic) {
   Pipeline p(config());
   EXPECT_EQ(calibrate(p).facing, Axis::PosX);
   EXPECT_EQ(p.progression(), Axis::PosX);
-  const MarkerFrame turned = testpose::moved(testpose::frame(), rotation_z(kPi / 2 - 0.7), Vec3(500, 0, 0));
+  const MarkerFrame turned =
+      testpose::moved(testpose::frame(), rotation_z(kPi / 2 - 0.7), Vec3(500, 0, 0));
   EXPECT_EQ(calibrate(p, 50, turned).facing, Axis::PosY);  // 50 deg from +X: nearer +Y
 }
 
@@ -127,7 +130,8 @@ TEST(Pipeline, LockRefusesTooFewFramesUnlessForced) {
   feed_static(p, 1, 3);
   auto r = p.lock();
   ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("only 3 static frames"), std::string::npos) << r.status().message();
+  EXPECT_NE(r.status().message().find("only 3 static frames"), std::string::npos)
+      << r.status().message();
   EXPECT_EQ(p.state(), State::Calibrating);
   EXPECT_TRUE(p.lock(true).ok());
   EXPECT_EQ(p.state(), State::Tracking);
@@ -212,7 +216,7 @@ TEST(Pipeline, LargeJumpBackAndControlCallsStartNewSequences) {
   p.process(testpose::frame(5000), k);
   EXPECT_EQ(p.counters().sequences, 1u);
   EXPECT_TRUE(p.process(testpose::frame(3999), k).new_sequence);  // back 1001
-  EXPECT_FALSE(p.process(testpose::frame(3000), k).processed);      // late in the new one
+  EXPECT_FALSE(p.process(testpose::frame(3000), k).processed);    // late in the new one
   p.start_calibration();
   EXPECT_TRUE(p.process(testpose::frame(1), k).new_sequence);
   feed_static(p, 2, 20);
@@ -248,7 +252,7 @@ TEST(Pipeline, AutoProgressionSwitchesToTheAxisOfTravelAfter800mm) {
     EXPECT_EQ(k.progression, i <= 80 ? Axis::PosX : Axis::NegX) << "frame " << i;
   }
   EXPECT_EQ(changes, 1);
-  EXPECT_EQ(switched_at, 81);  // 810 mm > 800 mm
+  EXPECT_EQ(switched_at, 81);                                  // 810 mm > 800 mm
   EXPECT_NEAR(std::abs(k.at(Angle::LThorax).z()), 180, 1e-9);  // facing +X, progressing -X
   // A new sequence starts again from the calibration's facing.
   p.start_calibration();
@@ -372,7 +376,8 @@ TEST(ProgressionFromTrial, TravelBeatsFacingAndStaticUsesTheMiddleFrames) {
   for (int i = 0; i < 100; ++i) {
     // Turned to face -Y in the middle 10% only; the rest facing +X.
     const bool middle = i >= 45 && i < 55;
-    frames.push_back(testpose::moved(testpose::frame(i), rotation_z(middle ? -kPi / 2 : 0), Vec3::Zero()));
+    frames.push_back(
+        testpose::moved(testpose::frame(i), rotation_z(middle ? -kPi / 2 : 0), Vec3::Zero()));
   }
   EXPECT_EQ(progression_from_trial(frames), Axis::NegY);
   EXPECT_FALSE(progression_from_trial({}));

@@ -2,9 +2,10 @@
 // cardan_zxy): angles -> matrix -> angles and matrix -> angles -> matrix round trips.
 #include "pigstream/core/rotation.hpp"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
+#include <cmath>
 #include <random>
 
 namespace pigstream::core {
@@ -68,6 +69,25 @@ TEST(Rotation, ElementaryRotationsTurnAxesCounterClockwise) {
   EXPECT_LT((rotation_x(q) * Vec3::UnitY() - Vec3::UnitZ()).norm(), 1e-15);
   EXPECT_LT((rotation_y(q) * Vec3::UnitZ() - Vec3::UnitX()).norm(), 1e-15);
   EXPECT_LT((rotation_z(q) * Vec3::UnitX() - Vec3::UnitY()).norm(), 1e-15);
+}
+
+TEST(Rotation, FastAtan2AgreesWithLibmInEveryQuadrant) {
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::uniform_real_distribution<double> e(-30, 30);
+  double worst = 0;
+  for (int i = 0; i < 2000000; ++i) {
+    const double y = u(rng) * std::pow(10.0, e(rng) / 10), x = u(rng) * std::pow(10.0, e(rng) / 10);
+    worst = std::max(worst, std::abs(fast_atan2(y, x) - std::atan2(y, x)));
+  }
+  EXPECT_LT(worst, 5e-16);
+  for (double y : {0.0, -0.0, 1.0, -1.0}) {
+    for (double x : {0.0, -0.0, 1.0, -1.0}) {
+      EXPECT_EQ(fast_atan2(y, x), std::atan2(y, x)) << y << " " << x;
+      EXPECT_EQ(std::signbit(fast_atan2(y, x)), std::signbit(std::atan2(y, x))) << y << " " << x;
+    }
+  }
+  EXPECT_TRUE(std::isnan(fast_atan2(std::nan(""), 1.0)));
 }
 
 TEST(Rotation, WrapDegMapsIntoHalfOpenInterval) {

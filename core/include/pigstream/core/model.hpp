@@ -39,8 +39,8 @@ struct ModelParams {
 
 // Computes every output it can from one frame into `out` (joints, segments, angles,
 // valid bits); frame/time/state/progression of `out` are set from `in` and `params`.
-void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed,
-                        const ModelParams& params, Kinematics& out);
+void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const ModelParams& params,
+                        Kinematics& out);
 
 // Y rotation (radians) of the head in the YXZ decomposition used for the head offset;
 // nullopt when a head marker is missing.

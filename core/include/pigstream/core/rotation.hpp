@@ -32,20 +32,60 @@ inline Mat3 rotation_z(double a) {
   return R;
 }
 
+inline constexpr double kPi = 3.14159265358979323846;
+inline constexpr double kDegPerRad = 180.0 / kPi;
+
+// atan2 for the hot path: same quadrants and signed zeros as std::atan2, within 2e-16 rad
+// of it (tests/core/rotation_test.cpp), without libm's call and error handling.
+// Rational approximation of atan on [0, 1] (Cephes atan.c coefficients).
+inline double fast_atan2(double y, double x) {
+  constexpr double kPio2 = 1.57079632679489661923, kPio4 = 0.78539816339744830962;
+  constexpr double kMoreBits = 6.123233995736765886130e-17;  // pi/2 - kPio2
+  const double ax = std::abs(x), ay = std::abs(y);
+  if (ax == 0.0 && ay == 0.0) return std::signbit(x) ? std::copysign(kPi, y) : y;
+  const bool swap = ay > ax;
+  const double num = swap ? ax : ay, den = swap ? ay : ax;  // atan(num / den) in [0, pi/4]
+  double t, base = 0.0, more = 0.0;
+  if (num > 0.66 * den) {  // reduce about pi/4: (t - 1) / (t + 1) with t = num / den
+    base = kPio4;
+    more = 0.5 * kMoreBits;
+    t = (num - den) / (num + den);
+  } else {
+    t = num / den;
+  }
+  const double z = t * t;
+  const double p = (((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z -
+                     7.500855792314704667340e1) *
+                        z -
+                    1.228866684490136173410e2) *
+                       z -
+                   6.485021904942025371773e1;
+  const double q = ((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z +
+                     4.328810604912902668951e2) *
+                        z +
+                    4.853903996359136964868e2) *
+                       z +
+                   1.945506571482613964425e2;
+  double r = base + (t * (z * p / q) + t + more);
+  if (swap) r = (kPio2 - r) + kMoreBits;
+  if (std::signbit(x)) r = (kPio2 - r) + kMoreBits + kPio2;
+  return std::copysign(r, y);
+}
+
 // Angles (alpha, beta, gamma) with R = Rx(alpha) * Ry(beta) * Rz(gamma).
 inline Vec3 cardan_xyz(const Mat3& R) {
-  const double beta = std::asin(std::clamp(R(0, 2), -1.0, 1.0));
-  return {std::atan2(-R(1, 2), R(2, 2)), beta, std::atan2(-R(0, 1), R(0, 0))};
+  return {fast_atan2(-R(1, 2), R(2, 2)), std::asin(std::clamp(R(0, 2), -1.0, 1.0)),
+          fast_atan2(-R(0, 1), R(0, 0))};
 }
 // Angles (alpha, beta, gamma) with R = Ry(alpha) * Rx(beta) * Rz(gamma).
 inline Vec3 cardan_yxz(const Mat3& R) {
-  const double beta = std::asin(std::clamp(-R(1, 2), -1.0, 1.0));
-  return {std::atan2(R(0, 2), R(2, 2)), beta, std::atan2(R(1, 0), R(1, 1))};
+  return {fast_atan2(R(0, 2), R(2, 2)), std::asin(std::clamp(-R(1, 2), -1.0, 1.0)),
+          fast_atan2(R(1, 0), R(1, 1))};
 }
 // Angles (alpha, beta, gamma) with R = Rz(alpha) * Rx(beta) * Ry(gamma).
 inline Vec3 cardan_zxy(const Mat3& R) {
-  const double beta = std::asin(std::clamp(R(2, 1), -1.0, 1.0));
-  return {std::atan2(-R(0, 1), R(1, 1)), beta, std::atan2(-R(2, 0), R(2, 2))};
+  return {fast_atan2(-R(0, 1), R(1, 1)), std::asin(std::clamp(R(2, 1), -1.0, 1.0)),
+          fast_atan2(-R(2, 0), R(2, 2))};
 }
 
 inline Mat3 rotation_cardan_xyz(const Vec3& a) {
@@ -57,9 +97,6 @@ inline Mat3 rotation_cardan_yxz(const Vec3& a) {
 inline Mat3 rotation_cardan_zxy(const Vec3& a) {
   return rotation_z(a.x()) * rotation_x(a.y()) * rotation_y(a.z());
 }
-
-inline constexpr double kPi = 3.14159265358979323846;
-inline constexpr double kDegPerRad = 180.0 / kPi;
 
 // Wraps degrees to (-180, 180].
 inline double wrap_deg(double d) {

@@ -31,8 +31,8 @@ class Status {
 template <class T>
 class Result {
  public:
-  Result(T value) : value_(std::move(value)) {}         // NOLINT: implicit by design
-  Result(Status error) : status_(std::move(error)) {}   // NOLINT: must be non-ok
+  Result(T value) : value_(std::move(value)) {}        // NOLINT: implicit by design
+  Result(Status error) : status_(std::move(error)) {}  // NOLINT: must be non-ok
   bool ok() const { return value_.has_value(); }
   explicit operator bool() const { return ok(); }
   const Status& status() const { return status_; }

@@ -22,9 +22,30 @@ using Mat3 = Eigen::Matrix3d;
 // The Plug-in Gait markers the model reads (RBAK is read but unused by the kinematics;
 // the pelvis markers are optional and only feed the Spine angles). The order is fixed.
 enum class Marker : std::uint8_t {
-  LFHD, RFHD, LBHD, RBHD, C7, T10, CLAV, STRN, RBAK,
-  LSHO, RSHO, LELB, RELB, LWRA, LWRB, RWRA, RWRB, LFIN, RFIN,
-  LASI, RASI, SACR, LPSI, RPSI,
+  LFHD,
+  RFHD,
+  LBHD,
+  RBHD,
+  C7,
+  T10,
+  CLAV,
+  STRN,
+  RBAK,
+  LSHO,
+  RSHO,
+  LELB,
+  RELB,
+  LWRA,
+  LWRB,
+  RWRA,
+  RWRB,
+  LFIN,
+  RFIN,
+  LASI,
+  RASI,
+  SACR,
+  LPSI,
+  RPSI,
 };
 inline constexpr std::size_t kMarkerCount = 24;
 
@@ -56,13 +77,35 @@ inline constexpr std::size_t kJointCount = 6;
 
 // Pelvis is an extension of interfaces.md (present only with pelvis markers).
 enum class Segment : std::uint8_t {
-  Head, Thorax, LClavicle, RClavicle, LHumerus, RHumerus, LRadius, RRadius, LHand, RHand, Pelvis,
+  Head,
+  Thorax,
+  LClavicle,
+  RClavicle,
+  LHumerus,
+  RHumerus,
+  LRadius,
+  RRadius,
+  LHand,
+  RHand,
+  Pelvis,
 };
 inline constexpr std::size_t kSegmentCount = 11;
 
 enum class Angle : std::uint8_t {
-  LHead, RHead, LThorax, RThorax, LNeck, RNeck, LSpine, RSpine,
-  LShoulder, RShoulder, LElbow, RElbow, LWrist, RWrist,
+  LHead,
+  RHead,
+  LThorax,
+  RThorax,
+  LNeck,
+  RNeck,
+  LSpine,
+  RSpine,
+  LShoulder,
+  RShoulder,
+  LElbow,
+  RElbow,
+  LWrist,
+  RWrist,
 };
 inline constexpr std::size_t kAngleCount = 14;
 
@@ -114,8 +157,15 @@ struct Kinematics {
 // ---------------------------------------------------------------- subject
 
 enum class Measure : std::uint8_t {
-  LShoulderOffset, RShoulderOffset, LElbowWidth, RElbowWidth,
-  LWristWidth, RWristWidth, LHandThickness, RHandThickness, MarkerDiameter,
+  LShoulderOffset,
+  RShoulderOffset,
+  LElbowWidth,
+  RElbowWidth,
+  LWristWidth,
+  RWristWidth,
+  LHandThickness,
+  RHandThickness,
+  MarkerDiameter,
 };
 inline constexpr std::size_t kMeasureCount = 9;
 inline constexpr double kDefaultMarkerDiameterMm = 14.0;
