@@ -167,6 +167,12 @@ function drawScene(subject, nowMs, dtS) {
   } else if (centre && $('follow').checked) {
     const a = Math.min(1, dtS * 4);
     camera.target = camera.target.map((v, i) => v + (centre[i] - v) * a);
+    // Until the viewer rotates the view, keep turning slowly to face the subject's front.
+    const yaw = view.userMoved ? null : frontYaw(k);
+    if (yaw !== null) {
+      const turn = Math.atan2(Math.sin(yaw - camera.yaw), Math.cos(yaw - camera.yaw));
+      camera.yaw += turn * Math.min(1, dtS * 1.5);
+    }
   }
   camera.update();
   drawLab(ctx, camera);
