@@ -64,7 +64,13 @@ struct Usable {
 };
 
 inline Usable usable_markers(const MarkerFrame& in) {
+  // Fast path: x * 0 is 0 for every finite x and NaN otherwise, so one sum tells whether
+  // all positions are finite.
+  double probe = 0.0;
+  for (const Vec3& p : in.p_lab) probe += (p.x() + p.y() + p.z()) * 0.0;
   Usable u;
+  u.bits = in.present;
+  if (probe == 0.0) return u;
   for (std::size_t i = 0; i < kMarkerCount; ++i) {
     u.bits[i] = in.present.test(i) && finite(in.p_lab[i]);
   }
