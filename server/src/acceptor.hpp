@@ -15,8 +15,9 @@ namespace pigstream::server {
 template <class OnAccept>
 class Acceptor final : public Listener, public std::enable_shared_from_this<Acceptor<OnAccept>> {
  public:
-  Acceptor(asio::io_context& ioc, std::string what, OnAccept on_accept)
-      : ioc_(ioc), acceptor_(asio::make_strand(ioc)), what_(std::move(what)),
+  // Accepts on `ioc`; each accepted socket gets a strand of `session_ioc`.
+  Acceptor(asio::io_context& ioc, asio::io_context& session_ioc, std::string what, OnAccept on_accept)
+      : session_ioc_(session_ioc), acceptor_(asio::make_strand(ioc)), what_(std::move(what)),
         on_accept_(std::move(on_accept)) {}
 
   core::Status open(const tcp::endpoint& at) {
@@ -36,7 +37,7 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
 
  private:
   void accept() {
-    acceptor_.async_accept(asio::make_strand(ioc_), [self = this->shared_from_this()](
+    acceptor_.async_accept(asio::make_strand(session_ioc_), [self = this->shared_from_this()](
                                                         const boost::system::error_code& ec,
                                                         tcp::socket socket) {
       if (ec == asio::error::operation_aborted || !self->acceptor_.is_open()) return;
@@ -49,7 +50,7 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
     });
   }
 
-  asio::io_context& ioc_;
+  asio::io_context& session_ioc_;
   tcp::acceptor acceptor_;
   std::string what_;
   OnAccept on_accept_;
@@ -77,9 +78,9 @@ struct Tracked {
 };
 
 template <class OnAccept>
-ListenerResult start_acceptor(asio::io_context& ioc, const tcp::endpoint& at, std::string what,
-                              OnAccept on_accept) {
-  auto a = std::make_shared<Acceptor<OnAccept>>(ioc, std::move(what), std::move(on_accept));
+ListenerResult start_acceptor(asio::io_context& ioc, asio::io_context& session_ioc,
+                              const tcp::endpoint& at, std::string what, OnAccept on_accept) {
+  auto a = std::make_shared<Acceptor<OnAccept>>(ioc, session_ioc, std::move(what), std::move(on_accept));
   if (auto st = a->open(at); !st.ok()) return st;
   a->start();
   return std::shared_ptr<Listener>(a);

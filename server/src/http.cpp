@@ -51,8 +51,8 @@ class WsSubscriber final : public SubscriberSession {
   }
 
  protected:
-  void do_write(const std::string& msg) override {
-    ws_.async_write(asio::buffer(msg),
+  void do_write(const std::vector<Message>& batch) override {
+    ws_.async_write(asio::buffer(*batch.front()),
                     [self = std::static_pointer_cast<WsSubscriber>(shared_from_this())](
                         const beast::error_code& ec, std::size_t) { self->write_done(ec); });
   }
@@ -153,7 +153,16 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
     if (websocket::is_upgrade(req)) {
       const std::string_view target(req.target().data(), req.target().size());
       if (target == "/ws" || target.starts_with("/ws?")) {
-        tcp::socket socket = stream_.release_socket();
+        // Subscriber sessions run on their own io_context (server.md): move the socket.
+        tcp::socket http_socket = stream_.release_socket();
+        beast::error_code move_ec;
+        const auto protocol = http_socket.local_endpoint(move_ec).protocol();
+        tcp::socket socket(asio::make_strand(*options_.session_context));
+        socket.assign(protocol, http_socket.release(move_ec), move_ec);
+        if (move_ec) {
+          spdlog::warn("ws subscriber: cannot take over the connection: {}", move_ec.message());
+          return;
+        }
         apply_send_buffer(socket, options_.send_buffer_bytes);
         std::string peer = peer_name(socket);
         auto ws = std::make_shared<WsSubscriber>(std::move(socket), hub_, options_.limits,
@@ -230,7 +239,7 @@ struct HttpAccept {
 
 ListenerResult start_http(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
                           SubscriberOptions options) {
-  return start_acceptor(ioc, at, "HTTP", HttpAccept{&hub, options});
+  return start_acceptor(ioc, ioc, at, "HTTP", HttpAccept{&hub, options});
 }
 
 }  // namespace pigstream::server

@@ -174,7 +174,9 @@ class TcpSubscriber final : public SubscriberSession {
                           peer_name(socket)),
         socket_(std::move(socket)),
         hub_(hub),
-        lines_(protocol::kMaxMessageBytes) {}
+        lines_(protocol::kMaxMessageBytes) {
+    buffers_.reserve(2 * kMaxBatch + 2);
+  }
 
   void start() {
     auto self = std::static_pointer_cast<TcpSubscriber>(shared_from_this());
@@ -186,9 +188,15 @@ class TcpSubscriber final : public SubscriberSession {
   }
 
  protected:
-  void do_write(const std::string& msg) override {
-    const std::array<asio::const_buffer, 2> bufs{asio::buffer(msg), asio::buffer("\n", 1)};
-    asio::async_write(socket_, bufs,
+  std::size_t max_batch() const override { return kMaxBatch; }
+  void do_write(const std::vector<Message>& batch) override {
+    // One writev for everything queued (a backlog costs one syscall, not one per frame).
+    buffers_.clear();
+    for (const auto& m : batch) {
+      buffers_.push_back(asio::buffer(*m));
+      buffers_.push_back(asio::buffer("\n", 1));
+    }
+    asio::async_write(socket_, buffers_,
                       [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
                           const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
   }
@@ -234,11 +242,14 @@ class TcpSubscriber final : public SubscriberSession {
     read();
   }
 
+  static constexpr std::size_t kMaxBatch = 32;  // messages per writev (64 iovecs)
+
   tcp::socket socket_;
   Hub& hub_;
   LineSplitter lines_;
   std::shared_ptr<Subscription> subscription_;
   std::array<char, 4096> chunk_;
+  std::vector<asio::const_buffer> buffers_;
 };
 
 struct IngestAccept {
@@ -277,12 +288,13 @@ ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, 
 }
 
 ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub) {
-  return start_acceptor(ioc, at, "TCP ingest", IngestAccept{&hub});
+  return start_acceptor(ioc, ioc, at, "TCP ingest", IngestAccept{&hub});
 }
 
 ListenerResult start_tcp_subscribers(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
                                      SubscriberOptions options) {
-  return start_acceptor(ioc, at, "TCP subscribers", SubscriberAccept{&hub, options});
+  return start_acceptor(ioc, *options.session_context, at, "TCP subscribers",
+                        SubscriberAccept{&hub, options});
 }
 
 }  // namespace pigstream::server

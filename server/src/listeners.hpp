@@ -22,6 +22,7 @@ class Listener {
 };
 
 struct SubscriberOptions {
+  asio::io_context* session_context = nullptr;  // where subscriber sessions run (required)
   SessionLimits limits;
   int send_buffer_bytes = 0;  // SO_SNDBUF of subscriber sockets; 0: the OS default
 };

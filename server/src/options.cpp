@@ -34,7 +34,8 @@ constexpr FlagInfo kFlags[] = {
     {"queue-length", "messages queued per subscriber before the oldest are dropped (default 1024)"},
     {"stall-timeout-ms", "disconnect a subscriber whose writes make no progress this long (default 5000)"},
     {"subscriber-sndbuf", "SO_SNDBUF of subscriber sockets in bytes (default 0: the OS default)"},
-    {"threads", "I/O threads (default 2)"},
+    {"threads", "threads for ingest, subject pipelines and HTTP (default 1)"},
+    {"subscriber-threads", "threads writing to subscribers (default 1)"},
     {"log-level", "trace, debug, info (default), warn, error, critical, off"},
 };
 
@@ -94,6 +95,8 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     return parse_uint<int>(flag, v, 0, 1 << 30, o.subscriber_sndbuf);
   } else if (flag == "threads") {
     return parse_uint<int>(flag, v, 1, 64, o.threads);
+  } else if (flag == "subscriber-threads") {
+    return parse_uint<int>(flag, v, 1, 64, o.subscriber_threads);
   } else if (flag == "log-level") {
     static const char* const kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
     bool known = false;

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 namespace pigstream::server {
@@ -19,13 +20,17 @@ struct Server::Impl {
   explicit Impl(Options o)
       : options(std::move(o)),
         ioc(options.threads),
+        out_ioc(options.subscriber_threads),
+        out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
         hub(ioc,
             HubOptions{options.max_subjects, options.input, std::filesystem::path(options.state_dir)},
             metrics) {}
 
   Options options;
-  asio::io_context ioc;
+  asio::io_context ioc;      // ingest, subject strands, HTTP
+  asio::io_context out_ioc;  // subscriber sessions (their writes never queue ahead of frames)
+  std::optional<asio::executor_work_guard<asio::io_context::executor_type>> out_work;
   asio::signal_set signals;
   Metrics metrics;
   Hub hub;
@@ -44,12 +49,14 @@ struct Server::Impl {
     signals.cancel(ec);
     for (auto& l : listeners) l->close();
     hub.shutdown_sessions();
+    out_work.reset();  // out_ioc returns once the sessions have closed
     // If a peer does not let go, stop the loop after a grace period.
     grace = std::thread([this] {
       std::unique_lock lock(mu);
       if (!cv.wait_for(lock, std::chrono::seconds(3), [this] { return finished; })) {
         spdlog::warn("shutdown: sessions still open after 3 s, stopping the event loop");
         ioc.stop();
+        out_ioc.stop();
       }
     });
   }
@@ -94,6 +101,7 @@ core::Status Server::start() {
   m.hub.load_state();
 
   SubscriberOptions sub;
+  sub.session_context = &m.out_ioc;
   sub.limits.queue_length = m.options.queue_length;
   sub.limits.stall_timeout = std::chrono::milliseconds(m.options.stall_timeout_ms);
   sub.send_buffer_bytes = m.options.subscriber_sndbuf;
@@ -119,10 +127,10 @@ core::Status Server::start() {
   m.ports = Ports{(*udp_l)->port(), (*tcp_l)->port(), (*sub_l)->port(), (*http_l)->port()};
   spdlog::info(
       "pigstream-server listening on {}: ingest udp {} tcp {}, subscribers tcp {}, http {} "
-      "(web display http://{}:{}/, WebSocket /ws); {} thread(s), max {} subjects, queue {}, "
+      "(web display http://{}:{}/, WebSocket /ws); {}+{} thread(s), max {} subjects, queue {}, "
       "stall timeout {} ms",
       m.options.bind, m.ports.ingest_udp, m.ports.ingest_tcp, m.ports.subscribe_tcp, m.ports.http,
-      m.options.bind, m.ports.http, m.options.threads, m.options.max_subjects,
+      m.options.bind, m.ports.http, m.options.threads, m.options.subscriber_threads, m.options.max_subjects,
       m.options.queue_length, m.options.stall_timeout_ms);
   if (!m.options.ports_file.empty()) {
     if (auto st = write_ports_file(m.options.ports_file, m.ports); !st.ok()) return fail(st);
@@ -137,6 +145,9 @@ core::Status Server::start() {
 void Server::run() {
   Impl& m = *impl_;
   std::vector<std::thread> threads;
+  for (int i = 0; i < m.options.subscriber_threads; ++i) {
+    threads.emplace_back([&m] { m.out_ioc.run(); });
+  }
   for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&m] { m.ioc.run(); });
   m.ioc.run();
   for (auto& t : threads) t.join();

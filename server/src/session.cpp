@@ -18,6 +18,7 @@ SubscriberSession::SubscriberSession(asio::any_io_executor strand, Metrics& metr
       id_(g_next_session_id.fetch_add(1)),
       ring_(std::max<std::size_t>(1, limits.queue_length)),
       watchdog_(strand_) {
+  batch_.reserve(64);
   metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_add(1);
   metrics_.connections_total[static_cast<std::size_t>(transport_)].fetch_add(1);
 }
@@ -55,20 +56,23 @@ void SubscriberSession::enqueue(Message msg) {
 void SubscriberSession::write_next() {
   if (closed()) return;
   bool close_now = false;
+  std::uint64_t dropped = 0, total = 0;
+  batch_.clear();
   {
     std::lock_guard lock(mu_);
     if (pending_dropped_ > 0) {
-      dropped_msg_.clear();
-      protocol::encode_dropped(pending_dropped_, dropped_total_, dropped_msg_);
+      dropped = pending_dropped_;
+      total = dropped_total_;
       pending_dropped_ = 0;
-      current_.reset();
-    } else if (size_ > 0) {
-      current_ = std::move(ring_[head_]);
+    }
+    const std::size_t room = max_batch() - (dropped > 0 ? 1 : 0);
+    while (size_ > 0 && batch_.size() < room) {
+      batch_.push_back(std::move(ring_[head_]));
       head_ = (head_ + 1) % ring_.size();
       --size_;
-    } else {
+    }
+    if (batch_.empty() && dropped == 0) {
       writing_ = false;
-      current_.reset();
       close_now = closing_;
       if (!close_now) return;
     }
@@ -78,7 +82,13 @@ void SubscriberSession::write_next() {
     do_close(true);
     return;
   }
-  do_write(current_ ? *current_ : dropped_msg_);
+  if (dropped > 0) {
+    // Rare (only after drops): tell the subscriber before its next message.
+    auto notice = std::make_shared<std::string>();
+    protocol::encode_dropped(dropped, total, *notice);
+    batch_.insert(batch_.begin(), std::move(notice));
+  }
+  do_write(batch_);
 }
 
 void SubscriberSession::write_done(const boost::system::error_code& ec) {

@@ -46,8 +46,11 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::uint64_t id() const { return id_; }
 
  protected:
-  // Strand only. Writes one message; must call write_done(ec) on the strand when done.
-  virtual void do_write(const std::string& msg) = 0;
+  // Strand only. Writes the messages in order (at most max_batch()); must call
+  // write_done(ec) on the strand when done. The batch stays valid until then.
+  virtual void do_write(const std::vector<Message>& batch) = 0;
+  // How many queued messages one do_write may take (TCP: many, one writev).
+  virtual std::size_t max_batch() const { return 1; }
   // Strand only. Closes the transport; graceful: orderly close (flushed), else abort.
   virtual void do_close(bool graceful) = 0;
   // Strand only.
@@ -76,8 +79,7 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::uint64_t pending_dropped_ = 0, dropped_total_ = 0;
   Clock::time_point last_progress_{};
 
-  Message current_;       // strand only: the message being written
-  std::string dropped_msg_;  // strand only
+  std::vector<Message> batch_;  // strand only: the messages being written
   asio::steady_timer watchdog_;
   std::atomic<bool> closed_{false};
 };

@@ -14,7 +14,10 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
+#include <cstdio>
 #include <csignal>
 #include <fstream>
 #include <functional>
@@ -544,6 +547,81 @@ TEST(ServerSubscribers, SubscribeFiltersSubjectsPartsAndRate) {
     EXPECT_EQ(l.find("\"angles\""), std::string::npos);
     EXPECT_EQ(l.find("\"segments\""), std::string::npos);
   }
+}
+
+// Estimated quantile (upper bucket bound) of the latency histogram in /metrics.
+double latency_quantile(const std::string& metrics, double q) {
+  const double total = metric(metrics, "pigstream_latency_seconds_count").value_or(0);
+  for (const char* le : {"1e-05", "2e-05", "5e-05", "0.0001", "0.0002", "0.0005", "0.001", "0.002",
+                         "0.005", "0.01", "0.02", "0.05", "0.1", "0.25", "0.5", "1"}) {
+    const auto n = metric(metrics, std::string("pigstream_latency_seconds_bucket{le=\"") + le + "\"}");
+    if (n && *n >= q * total) return std::strtod(le, nullptr);
+  }
+  return INFINITY;
+}
+
+TEST(ServerLoad, KeepsUpAt1kHzWith64SubscribersWithoutDrops) {
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  const auto& ports = server->ports();
+  constexpr int kSubscribers = 64;
+  constexpr int kFrames = 2000;
+  std::vector<std::unique_ptr<LineClient>> subs;
+  for (int i = 0; i < kSubscribers; ++i) {
+    subs.push_back(LineClient::connect(ports.subscribe_tcp));
+    ASSERT_TRUE(subs.back());
+  }
+  ASSERT_TRUE(eventually([&] {
+    return metric(ports.http, "pigstream_subscribers{transport=\"tcp\"}") == double(kSubscribers);
+  }));
+  // One reader thread per subscriber: counts the kinematics frames, checks their order,
+  // and measures send -> receive (both in this process) for the log.
+  std::vector<int> received(kSubscribers, 0), out_of_order(kSubscribers, 0);
+  std::vector<std::atomic<std::int64_t>> sent_ns(kFrames + 1);
+  std::vector<std::vector<std::int64_t>> e2e_ns(kSubscribers);
+  const auto now_ns = [] {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(
+               std::chrono::steady_clock::now().time_since_epoch()).count();
+  };
+  std::vector<std::thread> readers;
+  for (int i = 0; i < kSubscribers; ++i) {
+    readers.emplace_back([&, i] {
+      while (received[i] < kFrames) {
+        auto l = subs[i]->read_line(5s);
+        if (!l) return;
+        if (!is_type(*l, "kinematics")) continue;
+        ++received[i];
+        if (l->find(frame_key("S01", received[i])) == std::string::npos) ++out_of_order[i];
+        e2e_ns[i].push_back(now_ns() - sent_ns[received[i]].load());
+      }
+    });
+  }
+  UdpSender udp(ports.ingest_udp);
+  const auto start = std::chrono::steady_clock::now();
+  for (int n = 1; n <= kFrames; ++n) {
+    const std::string msg = marker_message("S01", n);
+    sent_ns[n] = now_ns();
+    ASSERT_TRUE(udp.send(msg));
+    std::this_thread::sleep_until(start + std::chrono::microseconds(1000 * n));
+  }
+  for (auto& r : readers) r.join();
+  std::vector<std::int64_t> all;
+  for (auto& v : e2e_ns) all.insert(all.end(), v.begin(), v.end());
+  std::sort(all.begin(), all.end());
+  for (int i = 0; i < kSubscribers; ++i) {
+    EXPECT_EQ(received[i], kFrames) << "subscriber " << i;
+    EXPECT_EQ(out_of_order[i], 0) << "subscriber " << i;
+  }
+  const std::string text = http_get(ports.http, "/metrics").body;
+  EXPECT_EQ(metric(text, "pigstream_subscriber_dropped_total"), 0.0);
+  EXPECT_EQ(metric(text, "pigstream_frames_out_total{subject=\"S01\"}"), double(kFrames));
+  const double sum = metric(text, "pigstream_latency_seconds_sum").value_or(0);
+  std::printf("[ measured ] 1 kHz x %d subscribers: server latency (received -> queued) mean %.1f us, "
+              "p50 <= %g us, p99 <= %g us; end to end (test sends UDP -> each subscriber reads "
+              "the line) p50 %.0f us, p99 %.0f us\n",
+              kSubscribers, 1e6 * sum / kFrames, 1e6 * latency_quantile(text, 0.5),
+              1e6 * latency_quantile(text, 0.99), all.empty() ? 0.0 : all[all.size() / 2] / 1e3,
+              all.empty() ? 0.0 : all[all.size() * 99 / 100] / 1e3);
 }
 
 // ------------------------------------------------------------------ bad input

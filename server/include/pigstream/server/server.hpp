@@ -1,8 +1,8 @@
 // pigstream-server as a library: options (flags and --config JSON, interfaces.md) and the
 // Server that owns the io_context, its threads, the listeners and the subjects.
 // Server: construct, start() (opens every listener, loads --state-dir, writes
-// --ports-file), run() (blocks on the calling thread plus `threads - 1` more until
-// stop()). stop() is thread-safe and async-signal-safe use is not required: the server
+// --ports-file), run() (blocks on the calling thread plus the other worker threads
+// until stop()). stop() is thread-safe and async-signal-safe use is not required: the server
 // installs its own SIGINT/SIGTERM handling through Asio.
 #pragma once
 
@@ -29,7 +29,8 @@ struct Options {
   std::size_t queue_length = 1024;     // per-subscriber queue, messages
   std::uint32_t stall_timeout_ms = 5000;  // no write progress for this long: disconnect
   int subscriber_sndbuf = 0;           // SO_SNDBUF of subscriber sockets; 0: OS default
-  int threads = 2;                     // I/O threads
+  int threads = 1;             // ingest, pipelines and HTTP (one io_context)
+  int subscriber_threads = 1;  // subscriber sessions' writes (a second io_context)
   std::string log_level = "info";
 };
 
