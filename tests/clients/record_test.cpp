@@ -98,6 +98,37 @@ TEST(Record, SecondsEndsTheSessionWithoutFrames) {
   EXPECT_TRUE(lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics").empty());
 }
 
+TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
+  auto s = start_session("reconnect");
+  ASSERT_TRUE(s.server);
+  const auto ports = s.server->ports();
+  Program rec(kRecord, {"--port", std::to_string(ports.subscribe_tcp), "--frames", "1700", "--out",
+                        (s.dir / "rec.jsonl").string()},
+              s.dir, "record");
+  ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
+  ASSERT_TRUE(s.server->stop(SIGTERM).has_value());
+  ASSERT_TRUE(eventually([&] { return rec.err().find("connection lost") != std::string::npos; }, 10s)) << rec.err();
+  // A second server on the same subscriber port (the harness takes port 0 only).
+  fs::create_directories(s.dir / "server2");
+  const auto ports2 = s.dir / "server2" / "ports.json";
+  Program second(bin_dir() / "pigstream-server",
+                 {"--ingest-udp", "0", "--ingest-tcp", "0", "--http", "0", "--subscribe-tcp",
+                  std::to_string(ports.subscribe_tcp), "--ports-file", ports2.string()},
+                 s.dir / "server2", "server");
+  if (!eventually([&] { return fs::exists(ports2); }, 10s)) GTEST_SKIP() << "could not restart: " << second.err();
+  ASSERT_TRUE(eventually([&] { return rec.err().find("reconnected to") != std::string::npos; }, 20s)) << rec.err();
+  std::string err;
+  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--ports-file", ports2.string(), "--speed", "8"}, s.dir, "replay",
+                        60s, &err),
+            0)
+      << err;
+  ASSERT_EQ(rec.wait(30s), 0) << rec.err();
+  EXPECT_EQ(lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics").size(), 1700u);
+  EXPECT_NE(rec.err().find("1 reconnects"), std::string::npos) << rec.err();
+  second.signal(SIGTERM);
+  EXPECT_EQ(second.wait(10s), 0) << second.err();
+}
+
 TEST(Record, BadArgumentsExitNonZeroWithOneErrorLine) {
   const fs::path dir = fresh_dir("record_badargs");
   const std::vector<std::vector<std::string>> cases = {
