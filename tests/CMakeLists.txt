@@ -26,7 +26,7 @@ function(pigstream_test name)
     PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}")
 endfunction()
 
-foreach(unit core protocol server clients bench browser)
+foreach(unit core protocol server clients bench browser docs)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${unit}/CMakeLists.txt)
     add_subdirectory(${unit})
   endif()

@@ -1,0 +1,4 @@
+# The README's commands, run as written against this build.
+add_test(NAME readme_commands
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/readme_test.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR} ${PIGSTREAM_REFDATA})
+set_tests_properties(readme_commands PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
