@@ -15,3 +15,6 @@ pigstream_test(server_test SOURCES server_test.cpp
   LIBS pigstream::server_harness pigstream::clients pigstream::protocol nlohmann_json::nlohmann_json
   TIMEOUT 600)
 add_dependencies(server_test pigstream-server)
+if(TARGET pigstream-process)
+  add_dependencies(server_test pigstream-process)  # compared against in one test
+endif()

@@ -21,6 +21,7 @@
 #include <csignal>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <regex>
 #include <thread>
@@ -344,6 +345,54 @@ TEST(ServerReplay, TestFilesOverUdpMatchesInProcessPipelineOnTcpAndWebSocket) {
 
 TEST(ServerReplay, TestFilesOverTcpMatchesInProcessPipelineOnTcpAndWebSocket) {
   replay_matches_in_process(Via::Tcp);
+}
+
+// The acceptance: once the live progression has switched to the trial's axis of
+// travel, every frame equals pigstream-process's offline output (which uses the
+// whole-trial progression from the first frame).
+TEST(ServerReplay, AfterTheLiveProgressionSwitchFramesEqualPigstreamProcess) {
+  REQUIRE_TEST_FILES(t);
+  const auto process = pigstream::testing::bin_dir() / "pigstream-process";
+  if (!std::filesystem::exists(process)) GTEST_SKIP() << "no " << process << " (build pigstream-process)";
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  const auto out = server->dir() / "process.jsonl";
+  const std::string cmd = process.string() + " --static '" + t_static.string() + "' --trial '" +
+                          t_trial.string() + "' --vsk '" + t_vsk.string() + "' --out '" +
+                          out.string() + "' 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::map<std::string, std::string> offline;  // frame key -> line
+  {
+    std::ifstream in(out);
+    std::string line;
+    while (std::getline(in, line)) {
+      if (!is_type(line, "kinematics")) continue;
+      const auto j = json::parse(line);
+      offline[std::to_string(j["frame"].get<std::int64_t>())] = line;
+    }
+  }
+  ASSERT_EQ(offline.size(), t.trial_frames.size());
+  auto tcp = tcp_collector(server->ports().subscribe_tcp);
+  auto ws = ws_collector(server->ports().http);
+  ASSERT_TRUE(tcp && ws);
+  calibrate(*server, Via::Udp, "Test", t, *tcp);
+  send_frames(*server, Via::Udp, "Test", t.trial_frames);
+  for (const Collector* c : {tcp.get(), ws.get()}) {
+    ASSERT_TRUE(eventually([&] { return tracking_frames(*c, "Test").size() >= t.trial_frames.size(); }, 20s));
+    std::size_t compared = 0, before_switch = 0;
+    for (const auto& line : tracking_frames(*c, "Test")) {
+      const auto j = json::parse(line);
+      if (j["progression"] != "-X") {
+        ++before_switch;
+        EXPECT_EQ(compared, 0u) << "the progression went back after the switch";
+        continue;
+      }
+      ++compared;
+      EXPECT_EQ(line, offline[std::to_string(j["frame"].get<std::int64_t>())]) << j["frame"];
+    }
+    EXPECT_GT(before_switch, 0u);
+    EXPECT_GT(compared, t.trial_frames.size() / 3) << "too few frames after the switch";
+  }
 }
 
 TEST(ServerReplay, TwoSubjectsOnSeparateBridgesEachMatchTheirOwnPipeline) {
