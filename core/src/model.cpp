@@ -79,13 +79,6 @@ inline Usable usable_markers(const MarkerFrame& in) {
 
 inline Vec3 mid(const Vec3& a, const Vec3& b) { return (a + b) * 0.5; }
 
-// R_a_b = R_lab_a^T R_lab_b: the rotation of frame b relative to frame a.
-inline Mat3 relative(const Mat3& R_lab_a, const Mat3& R_lab_b) {
-  Mat3 R;
-  R.noalias() = R_lab_a.transpose().lazyProduct(R_lab_b);
-  return R;
-}
-
 // Head frame without offset: origin Front, X = Front - Back, Y ~ Left - Right.
 inline bool head_frame(const MarkerFrame& in, SegmentPose& head) {
   const Vec3& lf = in.at(Marker::LFHD);
@@ -369,28 +362,28 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   if (params.progression) {
     const Mat3 R_lab_prog = R_lab_progression(*params.progression);
     if (thorax_ok) {
-      const Vec3 c = cardan_yxz(relative(R_lab_prog, thorax.R_lab_segment));
+      const Vec3 c = cardan_yxz(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
       set_pair_yxz_global(out, Angle::LThorax, Angle::RThorax, c, +1.0);
     }
     if (head_ok) {
-      const Vec3 c = cardan_yxz(relative(R_lab_prog, head.R_lab_segment));
+      const Vec3 c = cardan_yxz(RelativeRotation{R_lab_prog, head.R_lab_segment});
       set_pair_yxz_global(out, Angle::LHead, Angle::RHead, c, -1.0);
     }
   }
   if (head_ok && thorax_ok) {
     set_pair_zxy(out, Angle::LNeck, Angle::RNeck,
-                 cardan_zxy(relative(thorax.R_lab_segment, head.R_lab_segment)));
+                 cardan_zxy(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment}));
   }
   if (pelvis_ok && thorax_ok) {
     set_pair_zxy(out, Angle::LSpine, Angle::RSpine,
-                 cardan_zxy(relative(pelvis.R_lab_segment, thorax.R_lab_segment)));
+                 cardan_zxy(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment}));
   }
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
   for (int s = kL; s <= kR; ++s) {
     if (thorax_ok && humerus_ok[s]) {
-      const Vec3 c = cardan_xyz(relative(thorax.R_lab_segment, humerus[s].R_lab_segment));
+      const Vec3 c = cardan_xyz(RelativeRotation{thorax.R_lab_segment, humerus[s].R_lab_segment});
       if (s == kL) {
         set_angle(out, kShoulder[s], -c.y(), c.x(), kPi - c.z());
       } else {
@@ -400,11 +393,11 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (humerus_ok[s] && radius_ok[s]) {
       // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
       // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
-      const Mat3 R = relative(humerus[s].R_lab_segment, radius[s].R_lab_segment);
+      const RelativeRotation R{humerus[s].R_lab_segment, radius[s].R_lab_segment};
       set_angle(out, kElbow[s], fast_atan2(R(0, 2), R(2, 2)), 0.0, 0.0);
     }
     if (radius_ok[s] && hand_ok[s]) {
-      const Vec3 c = cardan_yxz(relative(radius[s].R_lab_segment, hand[s].R_lab_segment));
+      const Vec3 c = cardan_yxz(RelativeRotation{radius[s].R_lab_segment, hand[s].R_lab_segment});
       if (s == kL) {
         set_angle(out, kWrist[s], c.x(), -c.y(), -c.z());
       } else {

@@ -72,21 +72,34 @@ inline double fast_atan2(double y, double x) {
   return std::copysign(r, y);
 }
 
+// The decompositions read R through R(i, j) only, so `M` may be a Mat3 or a lazy view
+// such as RelativeRotation (no full product computed).
+
 // Angles (alpha, beta, gamma) with R = Rx(alpha) * Ry(beta) * Rz(gamma).
-inline Vec3 cardan_xyz(const Mat3& R) {
+template <class M>
+inline Vec3 cardan_xyz(const M& R) {
   return {fast_atan2(-R(1, 2), R(2, 2)), std::asin(std::clamp(R(0, 2), -1.0, 1.0)),
           fast_atan2(-R(0, 1), R(0, 0))};
 }
 // Angles (alpha, beta, gamma) with R = Ry(alpha) * Rx(beta) * Rz(gamma).
-inline Vec3 cardan_yxz(const Mat3& R) {
+template <class M>
+inline Vec3 cardan_yxz(const M& R) {
   return {fast_atan2(R(0, 2), R(2, 2)), std::asin(std::clamp(-R(1, 2), -1.0, 1.0)),
           fast_atan2(R(1, 0), R(1, 1))};
 }
 // Angles (alpha, beta, gamma) with R = Rz(alpha) * Rx(beta) * Ry(gamma).
-inline Vec3 cardan_zxy(const Mat3& R) {
+template <class M>
+inline Vec3 cardan_zxy(const M& R) {
   return {fast_atan2(-R(0, 1), R(1, 1)), std::asin(std::clamp(R(2, 1), -1.0, 1.0)),
           fast_atan2(-R(2, 0), R(2, 2))};
 }
+
+// R_a_b = R_lab_a^T * R_lab_b (frame b relative to frame a), element by element on demand.
+struct RelativeRotation {
+  const Mat3& R_lab_a;
+  const Mat3& R_lab_b;
+  double operator()(int i, int j) const { return R_lab_a.col(i).dot(R_lab_b.col(j)); }
+};
 
 inline Mat3 rotation_cardan_xyz(const Vec3& a) {
   return rotation_x(a.x()) * rotation_y(a.y()) * rotation_z(a.z());
