@@ -1,6 +1,7 @@
 // The synthetic subject as ground truth: core::Pipeline, fed its markers, recovers the
-// skeleton's joint centres (within 0.01 mm), thorax and head frames, elbow flexion, the
-// head offset of the static, and the auto progression's switch from +X to -X.
+// skeleton's joint centres (within 0.01 mm), thorax, head, pelvis, humerus and radius frames,
+// hand origins, elbow flexion (every angle output present), the head offset of the static,
+// and the auto progression's switch from +X to -X.
 #include "pigstream/clients/synthetic.hpp"
 #include "pigstream/core/pipeline.hpp"
 
@@ -10,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <utility>
 #include <vector>
 
 using namespace pigstream;
@@ -64,14 +66,26 @@ void expect_trial_recovered(const SyntheticSubject& s) {
       ASSERT_TRUE(k.joint_valid.test(j)) << core::name(static_cast<Joint>(j)) << " frame " << pose.frame;
       worst_joint = std::max(worst_joint, (k.joints[j] - pose.joints[j]).norm());
     }
-    ASSERT_TRUE(k.has(Segment::Thorax) && k.has(Segment::Head));
-    worst_origin = std::max(worst_origin, (k.at(Segment::Thorax).origin - pose.thorax.origin).norm());
-    worst_origin = std::max(worst_origin, (k.at(Segment::Head).origin - pose.head.origin).norm());
-    for (int c = 0; c < 3; ++c) {
-      worst_axis_deg = std::max(worst_axis_deg, angle_between_deg(k.at(Segment::Thorax).R_lab_segment.col(c),
-                                                                  pose.thorax.R_lab_segment.col(c)));
-      worst_axis_deg = std::max(worst_axis_deg, angle_between_deg(k.at(Segment::Head).R_lab_segment.col(c),
-                                                                  pose.head.R_lab_segment.col(c)));
+    // Segments with a full truth frame: origin and every axis.
+    const std::pair<Segment, const core::SegmentPose*> framed[] = {
+        {Segment::Thorax, &pose.thorax},     {Segment::Head, &pose.head},         {Segment::Pelvis, &pose.pelvis},
+        {Segment::LHumerus, &pose.humerus[0]}, {Segment::RHumerus, &pose.humerus[1]},
+        {Segment::LRadius, &pose.radius[0]},   {Segment::RRadius, &pose.radius[1]}};
+    for (const auto& [seg, truth] : framed) {
+      ASSERT_TRUE(k.has(seg)) << core::name(seg) << " frame " << pose.frame;
+      worst_origin = std::max(worst_origin, (k.at(seg).origin - truth->origin).norm());
+      for (int c = 0; c < 3; ++c) {
+        worst_axis_deg = std::max(worst_axis_deg,
+                                  angle_between_deg(k.at(seg).R_lab_segment.col(c), truth->R_lab_segment.col(c)));
+      }
+    }
+    for (int side = 0; side < 2; ++side) {
+      const auto hand = side == 0 ? Segment::LHand : Segment::RHand;
+      ASSERT_TRUE(k.has(hand));
+      worst_origin = std::max(worst_origin, (k.at(hand).origin - pose.hand_origin[side]).norm());
+    }
+    for (std::size_t a = 0; a < core::kAngleCount; ++a) {
+      EXPECT_TRUE(k.angle_valid.test(a)) << core::name(static_cast<core::Angle>(a)) << " frame " << pose.frame;
     }
     for (int side = 0; side < 2; ++side) {
       const auto a = side == 0 ? core::Angle::LElbow : core::Angle::RElbow;
