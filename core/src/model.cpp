@@ -119,9 +119,9 @@ inline void set_joint(Kinematics& out, Joint j, const Vec3& p) {
   out.joint_valid.set(idx(j));
 }
 
-inline bool finite_pose(const SegmentPose& s) {
-  return finite(s.origin) && std::isfinite(s.R_lab_segment.sum());
-}
+// A frame_from() that succeeded has finite unit axes (its squared lengths were checked
+// finite), so only the origin can still be non-finite (an overflowing midpoint).
+inline bool finite_pose(const SegmentPose& s) { return finite(s.origin); }
 
 inline void set_segment(Kinematics& out, Segment s, const SegmentPose& pose) {
   if (!finite_pose(pose)) return;
@@ -255,7 +255,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   // ---- head
   SegmentPose head;
   bool head_ok = false;
-  const bool head_offset_known = params.head_offset_rad.has_value() || !params.head_needs_offset;
+  const bool head_offset_known =
+      params.head_offset_rad ? std::isfinite(*params.head_offset_rad) : !params.head_needs_offset;
   if (head_offset_known && u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD) &&
       head_frame(in, head)) {
     if (params.head_offset_rad) {

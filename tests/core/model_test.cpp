@@ -505,6 +505,8 @@ TEST(Gaps, HeadOutputsWaitForARequiredOffset) {
   EXPECT_TRUE(k.has(Angle::LThorax));
   p.head_offset_rad = 0.1;
   EXPECT_TRUE(run(testpose::frame(), p).has(Angle::LNeck));
+  p.head_offset_rad = std::nan("");  // never turns into NaN outputs
+  EXPECT_FALSE(run(testpose::frame(), p).has(Segment::Head));
 }
 
 TEST(Gaps, NoProgressionNullsOnlyHeadAndThoraxAngles) {
