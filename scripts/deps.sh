@@ -18,11 +18,6 @@ case "${1:-test}" in
   *) echo "deps.sh: unknown set '$1' (build|test|runtime)" >&2; exit 2 ;;
 esac
 
-# The browser test drives Chromium with Node.js (playwright-core from the npm registry).
-if [ "${1:-test}" = test ] && ! command -v npm >/dev/null 2>&1; then
-  want+=(nodejs npm)
-fi
-
 missing=()
 for p in "${want[@]}"; do
   if ! dpkg-query -W -f='${db:Status-Status}' "$p" 2>/dev/null | grep -q '^installed$'; then
