@@ -1,5 +1,6 @@
 // pigstream-record against the real server: --frames stops exactly, SIGINT writes every
-// line received and exits 0, --seconds ends a quiet session, bad arguments fail in one line.
+// line received and exits 0, --seconds ends a quiet session, reconnects after a server
+// restart, bad arguments fail in one line. Replays go over TCP where counts must be exact.
 #include "harness.hpp"
 #include "programs.hpp"
 #include "refdata.hpp"
@@ -44,7 +45,7 @@ TEST(Record, FramesStopsAfterExactlyNKinematicsFrames) {
   Program rec(kRecord, {"--ports-file", s.ports_file(), "--frames", "250", "--out", (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
-  Program replay(kReplay, {"--synthetic", "--ports-file", s.ports_file(), "--speed", "4"}, s.dir, "replay");
+  Program replay(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "4"}, s.dir, "replay");
   ASSERT_EQ(rec.wait(60s), 0) << rec.err();
   const auto lines = read_lines(s.dir / "rec.jsonl");
   EXPECT_EQ(lines_of_type(lines, "kinematics").size(), 250u);
@@ -59,7 +60,7 @@ TEST(Record, SigintWritesEveryLineReceivedAndExitsZero) {
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
   std::string err;
-  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--ports-file", s.ports_file(), "--speed", "8"}, s.dir, "replay", 60s,
+  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "8"}, s.dir, "replay", 60s,
                         &err),
             0)
       << err;
@@ -118,7 +119,7 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
   if (!eventually([&] { return fs::exists(ports2); }, 10s)) GTEST_SKIP() << "could not restart: " << second.err();
   ASSERT_TRUE(eventually([&] { return rec.err().find("reconnected to") != std::string::npos; }, 20s)) << rec.err();
   std::string err;
-  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--ports-file", ports2.string(), "--speed", "8"}, s.dir, "replay",
+  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", ports2.string(), "--speed", "8"}, s.dir, "replay",
                         60s, &err),
             0)
       << err;

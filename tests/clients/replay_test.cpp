@@ -77,7 +77,7 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
   const int rc = run_program(kReplay,
                              {files->trial_c3d.string(), "--static", files->static_c3d.string(), "--vsk",
                               files->vsk.string(), "--progression", "-X", "--ports-file", ports_file(*server),
-                              "--transport", transport, "--speed", "2"},
+                              "--transport", transport, "--speed", transport == "udp" ? "1" : "4"},
                              dir, "replay", 120s, &replay_err);
   ASSERT_EQ(rc, 0) << replay_err;
   EXPECT_NE(replay_err.find("calibration locked"), std::string::npos) << replay_err;
@@ -119,7 +119,8 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
                dir, "record1");
   ASSERT_TRUE(eventually([&] { return rec1.err().find("subscribed to") != std::string::npos; }, 10s));
   std::string err;
-  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--ports-file", ports_file(*server), "--speed", "4"}, dir, "replay1",
+  // TCP: exact frame counts must not depend on UDP buffers (ASan, loaded machines).
+  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", ports_file(*server), "--speed", "4"}, dir, "replay1",
                         120s, &err),
             0)
       << err;
@@ -141,7 +142,7 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
                         {(dir / "trial.jsonl").string(), "--static", (dir / "static.jsonl").string(), "--subject",
                          "again", "--measure", "ShoulderOffset=45", "--measure", "ElbowWidth=75", "--measure",
                          "WristWidth=55", "--measure", "HandThickness=25", "--ports-file", ports_file(*server),
-                         "--speed", "4"},
+                         "--transport", "tcp", "--speed", "4"},
                         dir, "replay2", 120s, &err),
             0)
       << err;
