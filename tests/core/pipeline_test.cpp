@@ -14,6 +14,9 @@
 
 // Counts heap allocations so that tests can assert that process() makes none.
 static std::atomic<std::size_t> g_allocations{0};
+// Replacing operator new/delete with malloc/free is what the standard intends; GCC's
+// mismatched-new-delete check sees the inlined pair and warns, wrongly.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t n) {
   ++g_allocations;
   if (void* p = std::malloc(n ? n : 1)) return p;
