@@ -138,6 +138,7 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
     }
     if (ec) {
       keep_alive_ = false;
+      linger_ = true;  // the peer may still be sending: drain before closing
       hub_.metrics().control_requests.fetch_add(1);
       HttpResponse r;
       r.status = ec == http::error::body_limit ? 413 : 400;
@@ -199,9 +200,23 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](const beast::error_code& ec, std::size_t) {
                         self->busy_ = false;
+                        if (!ec && self->linger_) return self->linger();
                         if (ec || !res->keep_alive()) return self->shut();
                         self->read();
                       });
+  }
+
+  // Half-close, then read and discard until the peer closes (at most 2 s), so that an
+  // early answer (413, 400) is not lost to a TCP reset from unread request bytes.
+  void linger() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    stream_.expires_after(std::chrono::seconds(2));
+    stream_.async_read_some(asio::buffer(discard_),
+                            [self = shared_from_this()](const beast::error_code& e, std::size_t) {
+                              if (e) return self->shut();
+                              self->linger();
+                            });
   }
 
   void shut() {
@@ -215,7 +230,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
   SubscriberOptions options_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
-  bool keep_alive_ = false, head_ = false, busy_ = false, closing_ = false;
+  bool keep_alive_ = false, head_ = false, busy_ = false, closing_ = false, linger_ = false;
+  std::array<char, 16384> discard_{};
   unsigned version_ = 11;
 };
 

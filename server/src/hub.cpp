@@ -101,7 +101,7 @@ void Hub::process(const std::shared_ptr<Subject>& sp, core::MarkerFrame& frame,
   }
   if (raw) {
     for (auto& e : s.entries) {
-      if (e.sub->req.markers) e.sub->session->enqueue(raw);
+      if (e.sub->req.markers) e.sub->session->enqueue(raw, received);
     }
   }
   if (outcome.new_sequence) s.sequences.fetch_add(1, std::memory_order_relaxed);
@@ -135,7 +135,7 @@ void Hub::process(const std::shared_ptr<Subject>& sp, core::MarkerFrame& frame,
                                                                : received + sub.min_interval;
     }
     if (sub.default_parts) {
-      sub.session->enqueue(main_msg);
+      sub.session->enqueue(main_msg, received);
       continue;
     }
     Message* variant = nullptr;
@@ -148,7 +148,7 @@ void Hub::process(const std::shared_ptr<Subject>& sp, core::MarkerFrame& frame,
       s.variants.emplace_back(&sub.req.parts, std::move(v));
       variant = &s.variants.back().second;
     }
-    sub.session->enqueue(*variant);
+    sub.session->enqueue(*variant, received);
   }
   s.variants.clear();
   s.frames_out.fetch_add(1, std::memory_order_relaxed);
@@ -270,6 +270,7 @@ void Hub::attach(const std::shared_ptr<SubscriberSession>& session,
                session->id());
   track(session);
   current = subscribe(session, protocol::SubscribeRequest{}, nullptr);
+  session->count_connected();
 }
 
 void Hub::subscriber_message(const std::shared_ptr<SubscriberSession>& session,
@@ -558,6 +559,10 @@ void Hub::render_metrics(std::string& out) const {
   help("pigstream_latency_seconds", "histogram",
        "Marker datagram or line received -> its kinematics frame handed to the subscriber queues.");
   metrics_.latency.render("pigstream_latency_seconds", out);
+  help("pigstream_delivery_latency_seconds", "histogram",
+       "Marker datagram or line received -> the write of its kinematics (or raw markers) to one "
+       "subscriber socket started; one observation per subscriber and message.");
+  metrics_.delivery_latency.render("pigstream_delivery_latency_seconds", out);
 }
 
 }  // namespace pigstream::server

@@ -43,7 +43,8 @@ struct Metrics {
   std::atomic<std::int64_t> ingest_connections{0};
   std::atomic<std::uint64_t> control_requests{0};
   std::atomic<std::uint64_t> control_errors{0};
-  LatencyHistogram latency;
+  LatencyHistogram latency;           // received -> frame in every subscriber queue
+  LatencyHistogram delivery_latency;  // received -> write to one subscriber socket started
 
   void count(protocol::ErrorKind k) {
     parse_errors[static_cast<std::size_t>(k)].fetch_add(1, std::memory_order_relaxed);

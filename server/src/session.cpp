@@ -19,15 +19,20 @@ SubscriberSession::SubscriberSession(asio::any_io_executor strand, Metrics& metr
       ring_(std::max<std::size_t>(1, limits.queue_length)),
       watchdog_(strand_) {
   batch_.reserve(64);
-  metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_add(1);
   metrics_.connections_total[static_cast<std::size_t>(transport_)].fetch_add(1);
 }
 
-SubscriberSession::~SubscriberSession() {
-  if (!closed_.exchange(true)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+void SubscriberSession::count_connected() {
+  if (!closed() && !counted_.exchange(true)) {
+    metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_add(1);
+  }
 }
 
-void SubscriberSession::enqueue(Message msg) {
+SubscriberSession::~SubscriberSession() {
+  if (counted_.exchange(false)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+}
+
+void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
   if (closed()) return;
   bool kick = false;
   {
@@ -35,14 +40,14 @@ void SubscriberSession::enqueue(Message msg) {
     if (closing_) return;
     if (size_ == ring_.size()) {
       // Full: drop the oldest, never the newest.
-      ring_[head_].reset();
+      ring_[head_].msg.reset();
       head_ = (head_ + 1) % ring_.size();
       --size_;
       ++pending_dropped_;
       ++dropped_total_;
       metrics_.subscriber_dropped.fetch_add(1, std::memory_order_relaxed);
     }
-    ring_[(head_ + size_) % ring_.size()] = std::move(msg);
+    ring_[(head_ + size_) % ring_.size()] = Slot{std::move(msg), received};
     ++size_;
     if (!writing_) {
       writing_ = true;
@@ -66,8 +71,11 @@ void SubscriberSession::write_next() {
       pending_dropped_ = 0;
     }
     const std::size_t room = max_batch() - (dropped > 0 ? 1 : 0);
+    const auto now = Clock::now();
     while (size_ > 0 && batch_.size() < room) {
-      batch_.push_back(std::move(ring_[head_]));
+      Slot& slot = ring_[head_];
+      if (slot.received != Clock::time_point{}) metrics_.delivery_latency.observe(now - slot.received);
+      batch_.push_back(std::move(slot.msg));
       head_ = (head_ + 1) % ring_.size();
       --size_;
     }
@@ -159,10 +167,10 @@ void SubscriberSession::on_watchdog() {
 
 void SubscriberSession::mark_closed() {
   if (closed_.exchange(true)) return;
-  metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+  if (counted_.exchange(false)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
   watchdog_.cancel();
   std::lock_guard lock(mu_);
-  for (auto& m : ring_) m.reset();
+  for (auto& slot : ring_) slot.msg.reset();
   size_ = 0;
 }
 

@@ -34,8 +34,10 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   SubscriberSession(const SubscriberSession&) = delete;
   SubscriberSession& operator=(const SubscriberSession&) = delete;
 
-  // Thread-safe. Queues one message (a complete JSON object, no newline).
-  void enqueue(Message msg);
+  // Thread-safe. Queues one message (a complete JSON object, no newline). `received`:
+  // when the marker frame behind it arrived (for pigstream_delivery_latency_seconds);
+  // default for messages that do not come from a frame.
+  void enqueue(Message msg, Clock::time_point received = {});
   // Thread-safe. Flushes what is queued, then closes (WebSocket: a close frame).
   void shutdown();
   bool closed() const { return closed_.load(std::memory_order_acquire); }
@@ -44,6 +46,9 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::size_t queue_depth() const;
   std::uint64_t dropped_total() const;
   std::uint64_t id() const { return id_; }
+  // Counts the session in pigstream_subscribers from now until it closes (Hub::attach
+  // calls it once its subscription is registered, so the gauge means "receiving").
+  void count_connected();
 
  protected:
   // Strand only. Writes the messages in order (at most max_batch()); must call
@@ -72,7 +77,11 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   const std::uint64_t id_;
 
   mutable std::mutex mu_;  // guards the ring and the counters below
-  std::vector<Message> ring_;
+  struct Slot {
+    Message msg;
+    Clock::time_point received{};
+  };
+  std::vector<Slot> ring_;
   std::size_t head_ = 0, size_ = 0;
   bool writing_ = false;
   bool closing_ = false;
@@ -82,6 +91,7 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::vector<Message> batch_;  // strand only: the messages being written
   asio::steady_timer watchdog_;
   std::atomic<bool> closed_{false};
+  std::atomic<bool> counted_{false};
 };
 
 }  // namespace pigstream::server

@@ -193,7 +193,9 @@ HttpReply http_request(std::uint16_t port, std::string_view method, std::string_
   req += "\r\n";
   req += body;
   std::string in;
-  if (send_all(fd, req)) {
+  // The server may answer before reading everything (413): read even if sending failed.
+  (void)send_all(fd, req);
+  {
     const auto end = Clock::now() + timeout;
     char buf[65536];
     while (wait_readable(fd, end)) {

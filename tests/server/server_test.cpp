@@ -599,11 +599,12 @@ TEST(ServerSubscribers, SubscribeFiltersSubjectsPartsAndRate) {
 }
 
 // Estimated quantile (upper bucket bound) of the latency histogram in /metrics.
-double latency_quantile(const std::string& metrics, double q) {
-  const double total = metric(metrics, "pigstream_latency_seconds_count").value_or(0);
+double latency_quantile(const std::string& metrics, double q,
+                        const std::string& name = "pigstream_latency_seconds") {
+  const double total = metric(metrics, name + "_count").value_or(0);
   for (const char* le : {"1e-05", "2e-05", "5e-05", "0.0001", "0.0002", "0.0005", "0.001", "0.002",
                          "0.005", "0.01", "0.02", "0.05", "0.1", "0.25", "0.5", "1"}) {
-    const auto n = metric(metrics, std::string("pigstream_latency_seconds_bucket{le=\"") + le + "\"}");
+    const auto n = metric(metrics, name + "_bucket{le=\"" + le + "\"}");
     if (n && *n >= q * total) return std::strtod(le, nullptr);
   }
   return INFINITY;
@@ -664,12 +665,15 @@ TEST(ServerLoad, KeepsUpAt1kHzWith64SubscribersWithoutDrops) {
   const std::string text = http_get(ports.http, "/metrics").body;
   EXPECT_EQ(metric(text, "pigstream_subscriber_dropped_total"), 0.0);
   EXPECT_EQ(metric(text, "pigstream_frames_out_total{subject=\"S01\"}"), double(kFrames));
+  EXPECT_EQ(metric(text, "pigstream_delivery_latency_seconds_count"), double(kFrames) * kSubscribers);
   const double sum = metric(text, "pigstream_latency_seconds_sum").value_or(0);
   std::printf("[ measured ] 1 kHz x %d subscribers: server latency (received -> queued) mean %.1f us, "
-              "p50 <= %g us, p99 <= %g us; end to end (test sends UDP -> each subscriber reads "
-              "the line) p50 %.0f us, p99 %.0f us\n",
+              "p50 <= %g us, p99 <= %g us; received -> socket write started p50 <= %g us, p99 <= %g us; "
+              "end to end (test sends UDP -> each subscriber reads the line) p50 %.0f us, p99 %.0f us\n",
               kSubscribers, 1e6 * sum / kFrames, 1e6 * latency_quantile(text, 0.5),
-              1e6 * latency_quantile(text, 0.99), all.empty() ? 0.0 : all[all.size() / 2] / 1e3,
+              1e6 * latency_quantile(text, 0.99),
+              1e6 * latency_quantile(text, 0.5, "pigstream_delivery_latency_seconds"),
+              1e6 * latency_quantile(text, 0.99, "pigstream_delivery_latency_seconds"), all.empty() ? 0.0 : all[all.size() / 2] / 1e3,
               all.empty() ? 0.0 : all[all.size() * 99 / 100] / 1e3);
 }
 
