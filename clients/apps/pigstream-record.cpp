@@ -7,9 +7,9 @@
 #include "pigstream/clients/pacing.hpp"
 #include "pigstream/clients/subscriber.hpp"
 
+#include <spdlog/spdlog.h>
 #include <boost/program_options.hpp>
 #include <nlohmann/json.hpp>
-#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <chrono>
@@ -46,7 +46,7 @@ struct Stats {
   std::uint64_t kinematics = 0, calibrations = 0, markers = 0, other = 0, lines = 0;
   std::uint64_t server_dropped = 0;  // "total" of the last dropped message
   std::uint64_t reconnects = 0;
-  std::vector<double> latency_us;    // since the last summary
+  std::vector<double> latency_us;  // since the last summary
   std::optional<double> last_p50_us, last_max_us;
   std::uint64_t kinematics_at_last = 0;
   Clock::time_point last_summary = Clock::now();
@@ -69,9 +69,11 @@ struct Stats {
     }
   }
   std::string text() const {
-    std::string s = fmt::format("{} kinematics frames ({:.1f}/s), {} calibration, {} marker lines, dropped by server {}",
-                                kinematics, rate_hz, calibrations, markers, server_dropped);
-    if (last_p50_us) s += fmt::format(", latency p50 {:.0f} us max {:.0f} us", *last_p50_us, *last_max_us);
+    std::string s = fmt::format(
+        "{} kinematics frames ({:.1f}/s), {} calibration, {} marker lines, dropped by server {}",
+        kinematics, rate_hz, calibrations, markers, server_dropped);
+    if (last_p50_us)
+      s += fmt::format(", latency p50 {:.0f} us max {:.0f} us", *last_p50_us, *last_max_us);
     if (reconnects) s += fmt::format(", {} reconnects", reconnects);
     if (!last_state.empty()) s += "; last: " + last_state;
     return s;
@@ -89,29 +91,33 @@ int main(int argc, char** argv) {
   po::options_description desc(
       "Usage: pigstream-record [options]\n"
       "Subscribes to a pigstream server and writes what it receives as JSON Lines.\n\nOptions");
-  desc.add_options()
-      ("help,h", "show this help and exit")
-      ("version", "print the version and exit")
-      ("host", po::value(&host)->default_value(host), "server address (TCP subscribers)")
-      ("port", po::value(&port), "TCP subscriber port (default 9872)")
-      ("ws", po::value(&ws_url), "subscribe over WebSocket instead, e.g. ws://127.0.0.1:9873/ws")
-      ("ports-file", po::value(&ports_file), "read the subscriber port from a server's --ports-file")
-      ("subject", po::value(&subject_list), "subject(s) to record, comma-separated (default: all)")
-      ("parts", po::value(&parts), "parts to receive, comma-separated: joints,segments,angles,markers")
-      ("outputs", po::value(&outputs), "only these named outputs, comma-separated (e.g. LElbowAngles)")
-      ("max-rate", po::value(&max_rate), "maximum kinematics rate per subject (Hz)")
-      ("out", po::value(&out_path), "output file (default: stdout)")
-      ("frames", po::value(&frames), "stop after N kinematics frames")
-      ("seconds", po::value(&seconds), "stop after S seconds")
-      ("connect-timeout", po::value(&connect_timeout)->default_value(connect_timeout),
-       "seconds to keep trying the first connection")
-      ("summary-every", po::value(&summary_every)->default_value(summary_every),
-       "seconds between summary log lines when stderr is not a terminal");
+  desc.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
+      "host", po::value(&host)->default_value(host), "server address (TCP subscribers)")(
+      "port", po::value(&port), "TCP subscriber port (default 9872)")(
+      "ws", po::value(&ws_url), "subscribe over WebSocket instead, e.g. ws://127.0.0.1:9873/ws")(
+      "ports-file", po::value(&ports_file),
+      "read the subscriber port from a server's --ports-file")(
+      "subject", po::value(&subject_list), "subject(s) to record, comma-separated (default: all)")(
+      "parts", po::value(&parts),
+      "parts to receive, comma-separated: joints,segments,angles,markers")(
+      "outputs", po::value(&outputs),
+      "only these named outputs, comma-separated (e.g. LElbowAngles)")(
+      "max-rate", po::value(&max_rate), "maximum kinematics rate per subject (Hz)")(
+      "out", po::value(&out_path), "output file (default: stdout)")(
+      "frames", po::value(&frames), "stop after N kinematics frames")(
+      "seconds", po::value(&seconds), "stop after S seconds")(
+      "connect-timeout", po::value(&connect_timeout)->default_value(connect_timeout),
+      "seconds to keep trying the first connection")(
+      "summary-every", po::value(&summary_every)->default_value(summary_every),
+      "seconds between summary log lines when stderr is not a terminal");
   po::variables_map vm;
   if (auto code = clients::parse_command_line(kProgram, argc, argv, desc, {}, {}, vm)) return *code;
-  if (vm.count("frames") && frames == 0) return clients::fail(kProgram, "--frames must be at least 1");
-  if (vm.count("seconds") && !(seconds > 0)) return clients::fail(kProgram, "--seconds must be positive");
-  if (vm.count("max-rate") && !(max_rate > 0)) return clients::fail(kProgram, "--max-rate must be positive");
+  if (vm.count("frames") && frames == 0)
+    return clients::fail(kProgram, "--frames must be at least 1");
+  if (vm.count("seconds") && !(seconds > 0))
+    return clients::fail(kProgram, "--seconds must be positive");
+  if (vm.count("max-rate") && !(max_rate > 0))
+    return clients::fail(kProgram, "--max-rate must be positive");
   if (!(summary_every > 0)) return clients::fail(kProgram, "--summary-every must be positive");
   if (port < 0 || port > 65535) return clients::fail(kProgram, "--port must be 1..65535");
 
@@ -137,7 +143,8 @@ int main(int argc, char** argv) {
   const auto output_list = split_list(outputs);
   for (const auto& p : part_list) {
     if (p != "joints" && p != "segments" && p != "angles" && p != "markers") {
-      return clients::fail(kProgram, "--parts: unknown part '" + p + "' (joints, segments, angles, markers)");
+      return clients::fail(kProgram,
+                           "--parts: unknown part '" + p + "' (joints, segments, angles, markers)");
     }
   }
   if (!subjects.empty()) subscribe["subjects"] = subjects;
@@ -162,9 +169,13 @@ int main(int argc, char** argv) {
   const bool tty = clients::stderr_is_tty();
   clients::ProgressLine progress(tty);
   Stats stats;
-  auto next_log = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(summary_every));
+  auto next_log = start + std::chrono::duration_cast<Clock::duration>(
+                              std::chrono::duration<double>(summary_every));
   auto next_flush = start + std::chrono::seconds(1);
-  const auto finished = [&] { return stop.load() || (end_at && Clock::now() >= *end_at) || (frames && stats.kinematics >= frames); };
+  const auto finished = [&] {
+    return stop.load() || (end_at && Clock::now() >= *end_at) ||
+           (frames && stats.kinematics >= frames);
+  };
 
   int exit_code = 0;
   bool ever_connected = false;
@@ -183,11 +194,13 @@ int main(int argc, char** argv) {
       const auto delay = backoff.next();
       spdlog::warn("{}; retrying in {} ms", sub.status().message(), delay.count());
       const auto until = Clock::now() + delay;
-      while (!finished() && Clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      while (!finished() && Clock::now() < until)
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
       continue;
     }
     if (ever_connected) ++stats.reconnects;
-    spdlog::info("{} {}", ever_connected ? "reconnected to" : "subscribed to", clients::describe(endpoint));
+    spdlog::info("{} {}", ever_connected ? "reconnected to" : "subscribed to",
+                 clients::describe(endpoint));
     ever_connected = true;
     backoff.reset();
     if (send_subscribe) {
@@ -207,15 +220,20 @@ int main(int argc, char** argv) {
         const std::string& text = **line;
         const auto j = nlohmann::json::parse(text, nullptr, false);
         std::string type;
-        if (j.is_object() && j.contains("type") && j["type"].is_string()) type = j["type"].get<std::string>();
+        if (j.is_object() && j.contains("type") && j["type"].is_string())
+          type = j["type"].get<std::string>();
         if (type == "kinematics") {
           ++stats.kinematics;
-          if (const auto l = j.find("latency_us"); l != j.end() && l->is_number()) stats.latency_us.push_back(l->get<double>());
+          if (const auto l = j.find("latency_us"); l != j.end() && l->is_number())
+            stats.latency_us.push_back(l->get<double>());
           const auto field = [&j](const char* key) {
             const auto it = j.find(key);
-            return it == j.end() ? std::string("?") : it->is_string() ? it->get<std::string>() : it->dump();
+            return it == j.end()     ? std::string("?")
+                   : it->is_string() ? it->get<std::string>()
+                                     : it->dump();
           };
-          stats.last_state = field("subject") + " " + field("state") + " progression " + field("progression");
+          stats.last_state =
+              field("subject") + " " + field("state") + " progression " + field("progression");
           out << text << '\n';
         } else if (type == "calibration") {
           ++stats.calibrations;
@@ -224,7 +242,8 @@ int main(int argc, char** argv) {
           ++stats.markers;
           out << text << '\n';
         } else if (type == "dropped") {
-          if (const auto t = j.find("total"); t != j.end() && t->is_number_unsigned()) stats.server_dropped = t->get<std::uint64_t>();
+          if (const auto t = j.find("total"); t != j.end() && t->is_number_unsigned())
+            stats.server_dropped = t->get<std::uint64_t>();
           spdlog::warn("server dropped frames for this subscriber: {}", text);
         } else if (type == "error") {
           spdlog::error("server: {}", j.value("error", text));
@@ -250,7 +269,8 @@ int main(int argc, char** argv) {
       } else if (!tty && now >= next_log) {
         stats.roll(now);
         spdlog::info("{}", stats.text());
-        next_log = now + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(summary_every));
+        next_log = now + std::chrono::duration_cast<Clock::duration>(
+                             std::chrono::duration<double>(summary_every));
       }
     }
     (*sub)->close();
@@ -261,12 +281,14 @@ int main(int argc, char** argv) {
   if (!ever_connected && exit_code != 0) return exit_code;
   stats.roll(Clock::now());
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-  spdlog::info("recorded {} kinematics frames in {:.2f} s ({:.1f}/s), {} calibration and {} marker lines, "
-               "dropped by server {}{}{}",
-               stats.kinematics, elapsed, elapsed > 0 ? static_cast<double>(stats.kinematics) / elapsed : 0.0,
-               stats.calibrations, stats.markers, stats.server_dropped,
-               stats.reconnects ? fmt::format(", {} reconnects", stats.reconnects) : std::string(),
-               out_path.empty() ? std::string() : " to " + out_path);
+  spdlog::info(
+      "recorded {} kinematics frames in {:.2f} s ({:.1f}/s), {} calibration and {} marker lines, "
+      "dropped by server {}{}{}",
+      stats.kinematics, elapsed,
+      elapsed > 0 ? static_cast<double>(stats.kinematics) / elapsed : 0.0, stats.calibrations,
+      stats.markers, stats.server_dropped,
+      stats.reconnects ? fmt::format(", {} reconnects", stats.reconnects) : std::string(),
+      out_path.empty() ? std::string() : " to " + out_path);
   if (!out) return clients::fail(kProgram, "writing the output failed", 1);
   return exit_code;
 }

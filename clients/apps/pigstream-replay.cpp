@@ -11,9 +11,9 @@
 #include "pigstream/protocol/messages.hpp"
 #include "pigstream/protocol/vsk.hpp"
 
+#include <spdlog/spdlog.h>
 #include <boost/program_options.hpp>
 #include <nlohmann/json.hpp>
-#include <spdlog/spdlog.h>
 
 #include <chrono>
 #include <cmath>
@@ -34,7 +34,8 @@ constexpr const char* kProgram = "pigstream-replay";
 using Clock = std::chrono::steady_clock;
 
 struct Options {
-  std::string file, static_file, host = "127.0.0.1", transport = "udp", subject, vsk, map_file, ports_file;
+  std::string file, static_file, host = "127.0.0.1", transport = "udp", subject, vsk, map_file,
+                                 ports_file;
   std::optional<std::uint16_t> port;
   std::uint16_t http_port = 9873;
   std::vector<std::string> measures;
@@ -63,8 +64,13 @@ struct Streamed {
 
 class Replayer {
  public:
-  Replayer(const Options& o, clients::MarkerSender& sender, const std::atomic<bool>& stop, std::string subject)
-      : o_(o), sender_(sender), stop_(stop), subject_(std::move(subject)), progress_(clients::stderr_is_tty()) {}
+  Replayer(const Options& o, clients::MarkerSender& sender, const std::atomic<bool>& stop,
+           std::string subject)
+      : o_(o),
+        sender_(sender),
+        stop_(stop),
+        subject_(std::move(subject)),
+        progress_(clients::stderr_is_tty()) {}
 
   // Streams the take once (or, with `loop`, until stopped or the loop count); returns
   // false when stopped.
@@ -77,7 +83,8 @@ class Replayer {
     // as late: continue its frame numbers instead.
     const std::int64_t span = take.frames.back().frame - take.frames.front().frame + 1;
     const bool renumber = loop && span <= 1000;
-    if (renumber) spdlog::info("{}: {} frames per loop; frame numbers continue across loops", what, span);
+    if (renumber)
+      spdlog::info("{}: {} frames per loop; frame numbers continue across loops", what, span);
     std::uint64_t sent = 0;
     const std::uint64_t total = loop ? 0 : take.frames.size();
     for (std::uint64_t rep = 0;; ++rep) {
@@ -99,8 +106,10 @@ class Replayer {
         }
         const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
         std::optional<double> remaining;
-        if (!loop && sent > 0 && !o_.max) remaining = std::max(0.0, (duration - (t - *take.frames.front().time)) / o_.speed);
-        progress_.update(sent, total, elapsed > 0 ? static_cast<double>(sent) / elapsed : 0, elapsed, remaining,
+        if (!loop && sent > 0 && !o_.max)
+          remaining = std::max(0.0, (duration - (t - *take.frames.front().time)) / o_.speed);
+        progress_.update(sent, total, elapsed > 0 ? static_cast<double>(sent) / elapsed : 0,
+                         elapsed, remaining,
                          loop ? "loop " + std::to_string(rep + 1) : std::string(what));
       }
       if (!loop || (o_.loops && rep + 1 >= *o_.loops)) break;
@@ -114,10 +123,11 @@ class Replayer {
   bool finish(std::string_view what, std::uint64_t sent, Clock::time_point start, bool complete) {
     progress_.finish();
     const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-    spdlog::info("{}: sent {} frames in {:.2f} s ({:.1f} frames/s){}{}", what, sent, elapsed,
-                 elapsed > 0 ? static_cast<double>(sent) / elapsed : 0.0,
-                 sender_.reconnects() ? fmt::format(", {} reconnects", sender_.reconnects()) : std::string(),
-                 complete ? "" : " (stopped)");
+    spdlog::info(
+        "{}: sent {} frames in {:.2f} s ({:.1f} frames/s){}{}", what, sent, elapsed,
+        elapsed > 0 ? static_cast<double>(sent) / elapsed : 0.0,
+        sender_.reconnects() ? fmt::format(", {} reconnects", sender_.reconnects()) : std::string(),
+        complete ? "" : " (stopped)");
     return complete;
   }
 
@@ -131,7 +141,8 @@ class Replayer {
 };
 
 // The subject's frames_in counter on the server, when it reports one.
-std::optional<std::uint64_t> frames_in(const clients::HttpClient& http, const std::string& subject) {
+std::optional<std::uint64_t> frames_in(const clients::HttpClient& http,
+                                       const std::string& subject) {
   auto body = clients::get_subject(http, subject);
   if (!body) return std::nullopt;
   return find_frames_in(nlohmann::json::parse(*body, nullptr, false));
@@ -139,8 +150,8 @@ std::optional<std::uint64_t> frames_in(const clients::HttpClient& http, const st
 
 // Waits until the server's frames_in for the subject reaches `expected` (so that the
 // lock sees the whole static), for at most 3 s.
-void wait_for_ingest(const clients::HttpClient& http, const std::string& subject, std::uint64_t expected,
-                     const std::atomic<bool>& stop) {
+void wait_for_ingest(const clients::HttpClient& http, const std::string& subject,
+                     std::uint64_t expected, const std::atomic<bool>& stop) {
   const auto deadline = Clock::now() + std::chrono::seconds(3);
   std::optional<std::uint64_t> seen;
   while (!stop.load() && Clock::now() < deadline) {
@@ -181,39 +192,45 @@ int main(int argc, char** argv) {
       "Usage: pigstream-replay FILE|--synthetic [options]\n"
       "Streams a C3D file or a JSON Lines marker recording (or the built-in synthetic subject)\n"
       "to a pigstream server, paced at the file's frame rate.\n\nOptions");
-  desc.add_options()
-      ("help,h", "show this help and exit")
-      ("version", "print the version and exit")
-      ("synthetic", "stream the built-in synthetic subject (calibration, lock, trial)")
-      ("static", po::value(&o.static_file), "static trial (C3D or JSONL): start a calibration, stream it, lock, then FILE")
-      ("host", po::value(&o.host)->default_value(o.host), "server address")
-      ("transport", po::value(&o.transport)->default_value(o.transport), "udp | tcp")
-      ("port", po::value(&port), "ingest port (default 9870 for udp, 9871 for tcp)")
-      ("http-port", po::value(&http_port), "control API port (default 9873)")
-      ("ports-file", po::value(&o.ports_file), "read the ports from a server's --ports-file")
-      ("subject", po::value(&o.subject), "subject name (default: the C3D's subject, else the file's stem)")
-      ("vsk", po::value(&o.vsk), "subject measurements from a Vicon VSK file")
-      ("measure", po::value(&o.measures)->composing(), "NAME=VALUE measurement in mm (repeatable; ShoulderOffset=50 sets both sides)")
-      ("marker-diameter", po::value<double>(), "marker diameter in mm (default: the file's, else 14)")
-      ("head-offset", po::value(&o.head_offset)->default_value(o.head_offset), "off | auto | RADIANS")
-      ("progression", po::value(&o.progression)->default_value(o.progression), "auto | facing | travel | +X | -X | +Y | -Y")
-      ("speed", po::value(&o.speed)->default_value(o.speed), "playback speed factor")
-      ("max", "as fast as possible (no pacing)")
-      ("loop", "repeat the trial until interrupted")
-      ("loops", po::value(&loops), "with --loop: stop after N repetitions")
-      ("from", po::value(&from), "first frame number to send (C3D frame numbers)")
-      ("to", po::value(&to), "last frame number to send")
-      ("map", po::value(&o.map_file), "label map file: 'LABEL PIGNAME' per line")
-      ("rate", po::value(&o.default_rate)->default_value(o.default_rate), "frame rate for JSON Lines without times (Hz)")
-      ("no-control", "do not use the control API (measurements, calibration)")
-      ("force-lock", "lock the calibration even if the server finds it untrustworthy")
-      ("connect-timeout", po::value(&o.connect_timeout)->default_value(o.connect_timeout), "seconds to keep trying the first TCP connection");
+  desc.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
+      "synthetic", "stream the built-in synthetic subject (calibration, lock, trial)")(
+      "static", po::value(&o.static_file),
+      "static trial (C3D or JSONL): start a calibration, stream it, lock, then FILE")(
+      "host", po::value(&o.host)->default_value(o.host), "server address")(
+      "transport", po::value(&o.transport)->default_value(o.transport), "udp | tcp")(
+      "port", po::value(&port), "ingest port (default 9870 for udp, 9871 for tcp)")(
+      "http-port", po::value(&http_port), "control API port (default 9873)")(
+      "ports-file", po::value(&o.ports_file), "read the ports from a server's --ports-file")(
+      "subject", po::value(&o.subject),
+      "subject name (default: the C3D's subject, else the file's stem)")(
+      "vsk", po::value(&o.vsk), "subject measurements from a Vicon VSK file")(
+      "measure", po::value(&o.measures)->composing(),
+      "NAME=VALUE measurement in mm (repeatable; ShoulderOffset=50 sets both sides)")(
+      "marker-diameter", po::value<double>(),
+      "marker diameter in mm (default: the file's, else 14)")(
+      "head-offset", po::value(&o.head_offset)->default_value(o.head_offset),
+      "off | auto | RADIANS")("progression",
+                              po::value(&o.progression)->default_value(o.progression),
+                              "auto | facing | travel | +X | -X | +Y | -Y")(
+      "speed", po::value(&o.speed)->default_value(o.speed), "playback speed factor")(
+      "max", "as fast as possible (no pacing)")("loop", "repeat the trial until interrupted")(
+      "loops", po::value(&loops), "with --loop: stop after N repetitions")(
+      "from", po::value(&from), "first frame number to send (C3D frame numbers)")(
+      "to", po::value(&to), "last frame number to send")(
+      "map", po::value(&o.map_file), "label map file: 'LABEL PIGNAME' per line")(
+      "rate", po::value(&o.default_rate)->default_value(o.default_rate),
+      "frame rate for JSON Lines without times (Hz)")(
+      "no-control", "do not use the control API (measurements, calibration)")(
+      "force-lock", "lock the calibration even if the server finds it untrustworthy")(
+      "connect-timeout", po::value(&o.connect_timeout)->default_value(o.connect_timeout),
+      "seconds to keep trying the first TCP connection");
   po::options_description hidden;
   hidden.add_options()("file", po::value(&o.file));
   po::positional_options_description pos;
   pos.add("file", 1);
   po::variables_map vm;
-  if (auto code = clients::parse_command_line(kProgram, argc, argv, desc, hidden, pos, vm)) return *code;
+  if (auto code = clients::parse_command_line(kProgram, argc, argv, desc, hidden, pos, vm))
+    return *code;
   o.synthetic = vm.count("synthetic") > 0;
   o.max = vm.count("max") > 0;
   o.loop = vm.count("loop") > 0;
@@ -225,37 +242,50 @@ int main(int argc, char** argv) {
   if (vm.count("marker-diameter")) o.marker_diameter = vm["marker-diameter"].as<double>();
 
   // ------------------------------------------------------------ argument checks
-  if (o.synthetic == !o.file.empty()) return clients::fail(kProgram, "give exactly one of FILE or --synthetic (see --help)");
-  if (o.synthetic && !o.static_file.empty()) return clients::fail(kProgram, "--static does not apply to --synthetic (it has its own)");
-  if (o.transport != "udp" && o.transport != "tcp") return clients::fail(kProgram, "--transport must be udp or tcp, not '" + o.transport + "'");
-  if (!(o.speed > 0) || !std::isfinite(o.speed)) return clients::fail(kProgram, "--speed must be a positive number");
-  if (o.max && !vm["speed"].defaulted()) return clients::fail(kProgram, "--speed and --max exclude each other");
+  if (o.synthetic == !o.file.empty())
+    return clients::fail(kProgram, "give exactly one of FILE or --synthetic (see --help)");
+  if (o.synthetic && !o.static_file.empty())
+    return clients::fail(kProgram, "--static does not apply to --synthetic (it has its own)");
+  if (o.transport != "udp" && o.transport != "tcp")
+    return clients::fail(kProgram, "--transport must be udp or tcp, not '" + o.transport + "'");
+  if (!(o.speed > 0) || !std::isfinite(o.speed))
+    return clients::fail(kProgram, "--speed must be a positive number");
+  if (o.max && !vm["speed"].defaulted())
+    return clients::fail(kProgram, "--speed and --max exclude each other");
   if (!(o.default_rate > 0)) return clients::fail(kProgram, "--rate must be positive");
   if (o.from && o.to && *o.from > *o.to) return clients::fail(kProgram, "--from is after --to");
-  if (o.marker_diameter && !(*o.marker_diameter > 0)) return clients::fail(kProgram, "--marker-diameter must be positive");
-  if (port < 0 || port > 65535 || http_port < 0 || http_port > 65535) return clients::fail(kProgram, "ports are 1..65535");
+  if (o.marker_diameter && !(*o.marker_diameter > 0))
+    return clients::fail(kProgram, "--marker-diameter must be positive");
+  if (port < 0 || port > 65535 || http_port < 0 || http_port > 65535)
+    return clients::fail(kProgram, "ports are 1..65535");
   if (!core::head_offset_policy_from_text(o.head_offset)) {
-    return clients::fail(kProgram, "--head-offset must be off, auto or a number in radians, not '" + o.head_offset + "'");
+    return clients::fail(kProgram, "--head-offset must be off, auto or a number in radians, not '" +
+                                       o.head_offset + "'");
   }
   if (!core::progression_policy_from_name(o.progression)) {
-    return clients::fail(kProgram, "--progression must be auto, facing, travel, +X, -X, +Y or -Y, not '" + o.progression + "'");
+    return clients::fail(kProgram,
+                         "--progression must be auto, facing, travel, +X, -X, +Y or -Y, not '" +
+                             o.progression + "'");
   }
-  const clients::Transport transport = o.transport == "tcp" ? clients::Transport::Tcp : clients::Transport::Udp;
+  const clients::Transport transport =
+      o.transport == "tcp" ? clients::Transport::Tcp : clients::Transport::Udp;
   clients::ServerPorts ports;
   if (!o.ports_file.empty()) {
     auto p = clients::read_ports_file(o.ports_file);
     if (!p) return clients::fail(kProgram, p.status().message());
     ports = *p;
   }
-  const std::uint16_t ingest_port = port ? static_cast<std::uint16_t>(port)
-                                         : (transport == clients::Transport::Tcp ? ports.ingest_tcp : ports.ingest_udp);
+  const std::uint16_t ingest_port =
+      port ? static_cast<std::uint16_t>(port)
+           : (transport == clients::Transport::Tcp ? ports.ingest_tcp : ports.ingest_udp);
   o.http_port = http_port ? static_cast<std::uint16_t>(http_port) : ports.http;
 
   // Measurements given on the command line.
   core::Measurements cli_measures;
   std::bitset<core::kMeasureCount> cli_given;
   for (const auto& m : o.measures) {
-    if (auto st = clients::apply_measure_arg(m, cli_measures, cli_given); !st.ok()) return clients::fail(kProgram, st.message());
+    if (auto st = clients::apply_measure_arg(m, cli_measures, cli_given); !st.ok())
+      return clients::fail(kProgram, st.message());
   }
   if (o.marker_diameter) {
     cli_measures.set(core::Measure::MarkerDiameter, *o.marker_diameter);
@@ -283,11 +313,14 @@ int main(int argc, char** argv) {
     clients::SyntheticOptions so;
     for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
       const auto k = static_cast<core::Measure>(i);
-      if (cli_given.test(i)) so.measurements.set(k, cli_measures.get(k));
-      else if (vsk && vsk->measurements.has(k)) so.measurements.set(k, vsk->measurements.get(k));
+      if (cli_given.test(i))
+        so.measurements.set(k, cli_measures.get(k));
+      else if (vsk && vsk->measurements.has(k))
+        so.measurements.set(k, vsk->measurements.get(k));
     }
     if (const auto missing = so.measurements.first_missing()) {
-      return clients::fail(kProgram, "--synthetic needs every measurement; " + std::string(core::name(*missing)) + " is zero");
+      return clients::fail(kProgram, "--synthetic needs every measurement; " +
+                                         std::string(core::name(*missing)) + " is zero");
     }
     const clients::SyntheticSubject subject(so);
     static_take = clients::synthetic_static_take(subject);
@@ -302,55 +335,72 @@ int main(int argc, char** argv) {
       static_take = std::move(*s);
     }
   }
-  if (auto st = clients::clip_take(trial, o.from, o.to); !st.ok()) return clients::fail(kProgram, st.message());
+  if (auto st = clients::clip_take(trial, o.from, o.to); !st.ok())
+    return clients::fail(kProgram, st.message());
 
   std::string subject = o.subject;
-  if (subject.empty()) subject = !trial.subject.empty() ? trial.subject : fs::path(o.file).stem().string();
+  if (subject.empty())
+    subject = !trial.subject.empty() ? trial.subject : fs::path(o.file).stem().string();
   if (!protocol::valid_subject_name(subject)) {
-    return clients::fail(kProgram, "subject name '" + subject + "' is not [A-Za-z0-9_.-]{1,64}; give --subject");
+    return clients::fail(
+        kProgram, "subject name '" + subject + "' is not [A-Za-z0-9_.-]{1,64}; give --subject");
   }
 
   // Measurements: --measure, --vsk, the static's PROCESSING, the trial's PROCESSING.
   core::Measurements measures;
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
     const auto k = static_cast<core::Measure>(i);
-    if (cli_given.test(i)) measures.set(k, cli_measures.get(k));
-    else if (vsk && vsk->measurements.has(k)) measures.set(k, vsk->measurements.get(k));
-    else if (static_take && static_take->measurements.has(k)) measures.set(k, static_take->measurements.get(k));
-    else if (trial.measurements.has(k)) measures.set(k, trial.measurements.get(k));
+    if (cli_given.test(i))
+      measures.set(k, cli_measures.get(k));
+    else if (vsk && vsk->measurements.has(k))
+      measures.set(k, vsk->measurements.get(k));
+    else if (static_take && static_take->measurements.has(k))
+      measures.set(k, static_take->measurements.get(k));
+    else if (trial.measurements.has(k))
+      measures.set(k, trial.measurements.get(k));
   }
   if (const auto missing = measures.first_missing(); missing && !o.no_control) {
-    spdlog::warn("measurement {} not given (--measure, --vsk or the C3D's PROCESSING group): the outputs that need it stay null",
-                 core::name(*missing));
+    spdlog::warn(
+        "measurement {} not given (--measure, --vsk or the C3D's PROCESSING group): the outputs "
+        "that need it stay null",
+        core::name(*missing));
   }
 
   // ------------------------------------------------------------ streaming
   const auto& stop = clients::install_stop_handler();
-  auto sender = clients::MarkerSender::open(transport, o.host, ingest_port, o.connect_timeout, &stop);
+  auto sender =
+      clients::MarkerSender::open(transport, o.host, ingest_port, o.connect_timeout, &stop);
   if (!sender) return clients::fail(kProgram, sender.status().message(), 1);
   const clients::HttpClient http(o.host, o.http_port);
-  spdlog::info("replaying {} ({} frames at {} Hz) as subject '{}' to {}:{} over {}", trial.source, trial.frames.size(),
-               trial.rate_hz, subject, o.host, ingest_port, o.transport);
+  spdlog::info("replaying {} ({} frames at {} Hz) as subject '{}' to {}:{} over {}", trial.source,
+               trial.frames.size(), trial.rate_hz, subject, o.host, ingest_port, o.transport);
 
   if (!o.no_control) {
     const auto body = clients::measurements_body(measures, o.head_offset, o.progression);
-    if (auto r = clients::put_measurements(http, subject, body); !r) return clients::fail(kProgram, r.status().message(), 1);
-    spdlog::info("measurements and policies set (head offset {}, progression {})", o.head_offset, o.progression);
+    if (auto r = clients::put_measurements(http, subject, body); !r)
+      return clients::fail(kProgram, r.status().message(), 1);
+    spdlog::info("measurements and policies set (head offset {}, progression {})", o.head_offset,
+                 o.progression);
   }
   Replayer replayer(o, **sender, stop, subject);
   if (static_take) {
-    if (o.no_control) return clients::fail(kProgram, "--static needs the control API (drop --no-control)");
-    if (auto r = clients::start_calibration(http, subject); !r) return clients::fail(kProgram, r.status().message(), 1);
-    spdlog::info("calibration started; streaming the static ({} frames)", static_take->frames.size());
+    if (o.no_control)
+      return clients::fail(kProgram, "--static needs the control API (drop --no-control)");
+    if (auto r = clients::start_calibration(http, subject); !r)
+      return clients::fail(kProgram, r.status().message(), 1);
+    spdlog::info("calibration started; streaming the static ({} frames)",
+                 static_take->frames.size());
     const std::uint64_t before = frames_in(http, subject).value_or(0);
     if (!replayer.stream(*static_take, false, "static")) return 0;
     wait_for_ingest(http, subject, before + replayer.totals().frames, stop);
     auto locked = clients::lock_calibration(http, subject, o.force_lock);
-    if (!locked) return clients::fail(kProgram, "calibration not locked: " + locked.status().message(), 1);
+    if (!locked)
+      return clients::fail(kProgram, "calibration not locked: " + locked.status().message(), 1);
     spdlog::info("calibration locked: {}", calibration_summary(*locked));
   }
   replayer.stream(trial, o.loop, "trial");
   spdlog::info("done: {} frames sent to '{}'{}", replayer.totals().frames, subject,
-               replayer.totals().errors ? fmt::format(", {} send errors", replayer.totals().errors) : std::string());
+               replayer.totals().errors ? fmt::format(", {} send errors", replayer.totals().errors)
+                                        : std::string());
   return 0;
 }

@@ -2,9 +2,9 @@
 
 #include "pigstream/clients/version.hpp"
 
-#include <nlohmann/json.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include <unistd.h>
 
@@ -52,7 +52,8 @@ core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
   if (!in) return core::Status::Error("cannot open ports file '" + path.string() + "'");
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const auto j = nlohmann::json::parse(text, nullptr, false);
-  if (!j.is_object()) return core::Status::Error("ports file '" + path.string() + "' is not a JSON object");
+  if (!j.is_object())
+    return core::Status::Error("ports file '" + path.string() + "' is not a JSON object");
   ServerPorts p;
   const auto get = [&](const char* key, std::uint16_t& out) -> core::Status {
     const auto it = j.find(key);
@@ -63,8 +64,9 @@ core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
     out = static_cast<std::uint16_t>(it->get<unsigned>());
     return {};
   };
-  for (auto [key, field] : {std::pair{"ingest_udp", &p.ingest_udp}, std::pair{"ingest_tcp", &p.ingest_tcp},
-                            std::pair{"subscribe_tcp", &p.subscribe_tcp}, std::pair{"http", &p.http}}) {
+  for (auto [key, field] :
+       {std::pair{"ingest_udp", &p.ingest_udp}, std::pair{"ingest_tcp", &p.ingest_tcp},
+        std::pair{"subscribe_tcp", &p.subscribe_tcp}, std::pair{"http", &p.http}}) {
     if (auto st = get(key, *field); !st.ok()) return st;
   }
   return p;
@@ -72,11 +74,12 @@ core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
 
 bool stderr_is_tty() { return ::isatty(STDERR_FILENO) == 1; }
 
-std::optional<int> parse_command_line(std::string_view program, int argc, const char* const argv[],
-                                      const boost::program_options::options_description& visible,
-                                      const boost::program_options::options_description& hidden,
-                                      const boost::program_options::positional_options_description& positional,
-                                      boost::program_options::variables_map& vm) {
+std::optional<int> parse_command_line(
+    std::string_view program, int argc, const char* const argv[],
+    const boost::program_options::options_description& visible,
+    const boost::program_options::options_description& hidden,
+    const boost::program_options::positional_options_description& positional,
+    boost::program_options::variables_map& vm) {
   namespace po = boost::program_options;
   po::options_description all;
   all.add(visible).add(hidden);
@@ -102,7 +105,8 @@ std::string format_duration(double seconds) {
   const auto total = static_cast<long long>(seconds + 0.5);
   char buf[32];
   if (total >= 3600) {
-    std::snprintf(buf, sizeof buf, "%lld:%02lld:%02lld", total / 3600, (total / 60) % 60, total % 60);
+    std::snprintf(buf, sizeof buf, "%lld:%02lld:%02lld", total / 3600, (total / 60) % 60,
+                  total % 60);
   } else {
     std::snprintf(buf, sizeof buf, "%02lld:%02lld", total / 60, total % 60);
   }
@@ -129,7 +133,8 @@ void ProgressLine::update(std::uint64_t done, std::uint64_t total, double rate_h
     line = std::to_string(done);
   }
   char buf[96];
-  std::snprintf(buf, sizeof buf, " frames  %.1f/s  %s", rate_hz, format_duration(elapsed_s).c_str());
+  std::snprintf(buf, sizeof buf, " frames  %.1f/s  %s", rate_hz,
+                format_duration(elapsed_s).c_str());
   line += buf;
   if (remaining_s) {
     line.append(" / -");

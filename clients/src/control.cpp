@@ -10,15 +10,17 @@ std::string subject_path(std::string_view subject, std::string_view rest) {
   return "/api/subjects/" + std::string(subject) + std::string(rest);
 }
 
-core::Result<std::string> call(const HttpClient& c, std::string_view method, const std::string& target,
-                               std::string_view body) {
+core::Result<std::string> call(const HttpClient& c, std::string_view method,
+                               const std::string& target, std::string_view body) {
   auto res = c.request(method, target, body);
   if (!res) return res.status();
   if (res->status < 200 || res->status >= 300) {
     std::string reason = res->body;
     const auto j = nlohmann::json::parse(res->body, nullptr, false);
-    if (j.is_object() && j.contains("error") && j["error"].is_string()) reason = j["error"].get<std::string>();
-    return core::Status::Error(std::string(method) + " " + target + ": HTTP " + std::to_string(res->status) +
+    if (j.is_object() && j.contains("error") && j["error"].is_string())
+      reason = j["error"].get<std::string>();
+    return core::Status::Error(std::string(method) + " " + target + ": HTTP " +
+                               std::to_string(res->status) +
                                (reason.empty() ? std::string() : ": " + reason));
   }
   return std::move(res->body);
@@ -44,14 +46,17 @@ std::string measurements_body(const core::Measurements& m, std::string_view head
   return j.dump();
 }
 
-core::Result<std::string> put_measurements(const HttpClient& c, std::string_view subject, std::string_view body) {
+core::Result<std::string> put_measurements(const HttpClient& c, std::string_view subject,
+                                           std::string_view body) {
   return call(c, "PUT", subject_path(subject, "/measurements"), body);
 }
 core::Result<std::string> start_calibration(const HttpClient& c, std::string_view subject) {
   return call(c, "POST", subject_path(subject, "/calibration/start"), "{}");
 }
-core::Result<std::string> lock_calibration(const HttpClient& c, std::string_view subject, bool force) {
-  return call(c, "POST", subject_path(subject, "/calibration/lock"), force ? R"({"force":true})" : "{}");
+core::Result<std::string> lock_calibration(const HttpClient& c, std::string_view subject,
+                                           bool force) {
+  return call(c, "POST", subject_path(subject, "/calibration/lock"),
+              force ? R"({"force":true})" : "{}");
 }
 core::Result<std::string> get_subject(const HttpClient& c, std::string_view subject) {
   return call(c, "GET", subject_path(subject, ""), {});

@@ -51,7 +51,9 @@ struct PendingRead {
         done = true;
       });
     }
-    if (!run_until(ioc, [this] { return done; }, deadline)) return false;
+    if (!run_until(
+            ioc, [this] { return done; }, deadline))
+      return false;
     pending = false;
     return true;
   }
@@ -60,7 +62,8 @@ struct PendingRead {
 beast::string_view sv(std::string_view s) { return {s.data(), s.size()}; }
 
 std::chrono::steady_clock::duration seconds(double s) {
-  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(s));
+  return std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(s));
 }
 
 }  // namespace
@@ -140,7 +143,8 @@ core::Result<SubscriberEndpoint> parse_ws_url(std::string_view url) {
     unsigned port = 0;
     const auto [ptr, ec] = std::from_chars(p.data(), p.data() + p.size(), port);
     if (ec != std::errc() || ptr != p.data() + p.size() || port == 0 || port > 65535) {
-      return core::Status::Error("--ws '" + std::string(url) + "': bad port '" + std::string(p) + "'");
+      return core::Status::Error("--ws '" + std::string(url) + "': bad port '" + std::string(p) +
+                                 "'");
     }
     e.port = static_cast<std::uint16_t>(port);
     rest = rest.substr(0, colon);
@@ -151,7 +155,8 @@ core::Result<SubscriberEndpoint> parse_ws_url(std::string_view url) {
 }
 
 std::string describe(const SubscriberEndpoint& e) {
-  return (e.websocket ? "ws://" : "tcp://") + e.host + ":" + std::to_string(e.port) + (e.websocket ? e.path : "");
+  return (e.websocket ? "ws://" : "tcp://") + e.host + ":" + std::to_string(e.port) +
+         (e.websocket ? e.path : "");
 }
 
 namespace {
@@ -168,9 +173,11 @@ class TcpSubscriber final : public Subscriber {
       ec = e2;
       done = true;
     });
-    if (!run_until(ioc_, [&] { return done; }, deadline)) {
+    if (!run_until(
+            ioc_, [&] { return done; }, deadline)) {
       socket_.close(ec);
-      run_until(ioc_, [&] { return done; }, Clock::now() + std::chrono::seconds(1));
+      run_until(
+          ioc_, [&] { return done; }, Clock::now() + std::chrono::seconds(1));
       return core::Status::Error("cannot connect to " + describe(e) + ": timed out");
     }
     if (ec) return core::Status::Error("cannot connect to " + describe(e) + ": " + ec.message());
@@ -189,11 +196,14 @@ class TcpSubscriber final : public Subscriber {
 
   core::Result<std::optional<std::string>> read(Clock::time_point deadline) override {
     while (true) {
-      const auto start = [this](auto handler) { asio::async_read_until(socket_, buffer_, '\n', handler); };
+      const auto start = [this](auto handler) {
+        asio::async_read_until(socket_, buffer_, '\n', handler);
+      };
       if (!read_.await(ioc_, start, deadline)) return std::optional<std::string>{};
       if (read_.ec) {
-        return core::Status::Error(read_.ec == asio::error::eof ? std::string("connection closed by the server")
-                                                                 : read_.ec.message());
+        return core::Status::Error(read_.ec == asio::error::eof
+                                       ? std::string("connection closed by the server")
+                                       : read_.ec.message());
       }
       const auto begin = asio::buffers_begin(buffer_.data());
       std::string line(begin, begin + static_cast<std::ptrdiff_t>(read_.n));
@@ -256,7 +266,8 @@ class WsSubscriber final : public Subscriber {
       ec = e;
       done = true;
     });
-    if (!run_until(ioc_, [&] { return done; }, Clock::now() + std::chrono::seconds(5))) {
+    if (!run_until(
+            ioc_, [&] { return done; }, Clock::now() + std::chrono::seconds(5))) {
       return core::Status::Error("send timed out");
     }
     if (ec) return core::Status::Error("send failed: " + ec.message());
@@ -268,8 +279,9 @@ class WsSubscriber final : public Subscriber {
       const auto start = [this](auto handler) { ws_.async_read(buffer_, handler); };
       if (!read_.await(ioc_, start, deadline)) return std::optional<std::string>{};
       if (read_.ec) {
-        return core::Status::Error(read_.ec == websocket::error::closed ? std::string("WebSocket closed by the server")
-                                                                         : read_.ec.message());
+        return core::Status::Error(read_.ec == websocket::error::closed
+                                       ? std::string("WebSocket closed by the server")
+                                       : read_.ec.message());
       }
       // One message is normally one JSON object; split defensively on newlines.
       const std::string message = beast::buffers_to_string(buffer_.data());
@@ -292,7 +304,9 @@ class WsSubscriber final : public Subscriber {
   void close() override {
     bool done = false;
     ws_.async_close(websocket::close_code::normal, [&](error_code) { done = true; });
-    run_until(ioc_, [&] { return done && !(read_.pending && !read_.done); }, Clock::now() + std::chrono::seconds(1));
+    run_until(
+        ioc_, [&] { return done && !(read_.pending && !read_.done); },
+        Clock::now() + std::chrono::seconds(1));
   }
 
  private:
@@ -305,7 +319,8 @@ class WsSubscriber final : public Subscriber {
 
 }  // namespace
 
-core::Result<std::unique_ptr<Subscriber>> Subscriber::connect(const SubscriberEndpoint& e, Clock::time_point deadline) {
+core::Result<std::unique_ptr<Subscriber>> Subscriber::connect(const SubscriberEndpoint& e,
+                                                              Clock::time_point deadline) {
   if (e.websocket) {
     auto s = std::make_unique<WsSubscriber>();
     if (auto st = s->connect(e, deadline); !st.ok()) return st;

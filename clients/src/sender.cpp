@@ -32,19 +32,24 @@ struct MarkerSender::Impl {
     boost::system::error_code ec;
     tcp_socket.close(ec);
     asio::connect(tcp_socket, tcp_targets, ec);
-    if (ec) return core::Status::Error("cannot connect to " + host + ":" + std::to_string(port) + ": " + ec.message());
+    if (ec)
+      return core::Status::Error("cannot connect to " + host + ":" + std::to_string(port) + ": " +
+                                 ec.message());
     tcp_socket.set_option(tcp::no_delay(true), ec);
     return {};
   }
 
   // Retries the connection with backoff until it succeeds, `deadline` passes or stop.
-  core::Status connect_with_backoff(std::optional<std::chrono::steady_clock::time_point> deadline, bool reconnect) {
+  core::Status connect_with_backoff(std::optional<std::chrono::steady_clock::time_point> deadline,
+                                    bool reconnect) {
     Backoff backoff;
     core::Status last;
     while (!stopped()) {
       last = connect_tcp();
       if (last.ok()) {
-        if (reconnect) spdlog::info("reconnected to {}:{} (tcp) after {} retries", host, port, backoff.attempts());
+        if (reconnect)
+          spdlog::info("reconnected to {}:{} (tcp) after {} retries", host, port,
+                       backoff.attempts());
         return last;
       }
       const auto delay = backoff.next();
@@ -63,8 +68,10 @@ struct MarkerSender::Impl {
 MarkerSender::MarkerSender(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 MarkerSender::~MarkerSender() = default;
 
-core::Result<std::unique_ptr<MarkerSender>> MarkerSender::open(Transport transport, const std::string& host,
-                                                               std::uint16_t port, double connect_timeout_s,
+core::Result<std::unique_ptr<MarkerSender>> MarkerSender::open(Transport transport,
+                                                               const std::string& host,
+                                                               std::uint16_t port,
+                                                               double connect_timeout_s,
                                                                const std::atomic<bool>* stop) {
   auto impl = std::make_unique<Impl>();
   impl->transport = transport;
@@ -75,7 +82,8 @@ core::Result<std::unique_ptr<MarkerSender>> MarkerSender::open(Transport transpo
   if (transport == Transport::Udp) {
     udp::resolver resolver(impl->ioc);
     auto results = resolver.resolve(udp::v4(), host, std::to_string(port), ec);
-    if (ec || results.empty()) return core::Status::Error("cannot resolve " + host + ": " + ec.message());
+    if (ec || results.empty())
+      return core::Status::Error("cannot resolve " + host + ": " + ec.message());
     impl->udp_target = *results.begin();
     impl->udp_socket.open(udp::v4(), ec);
     if (ec) return core::Status::Error("cannot open a UDP socket: " + ec.message());
@@ -101,7 +109,8 @@ core::Status MarkerSender::send(std::string_view message) {
     m.udp_socket.send_to(asio::buffer(message.data(), message.size()), m.udp_target, 0, ec);
     if (ec) {
       ++m.send_errors;
-      return core::Status::Error("UDP send to " + m.host + ":" + std::to_string(m.port) + ": " + ec.message());
+      return core::Status::Error("UDP send to " + m.host + ":" + std::to_string(m.port) + ": " +
+                                 ec.message());
     }
     return {};
   }

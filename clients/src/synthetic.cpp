@@ -198,8 +198,8 @@ SyntheticPose SyntheticSubject::pose_at(double t, std::int64_t frame, double tim
     const double side = side_sign(s);
     const ArmAngles& a = arm[s];
     const double e = rad(b.clavicle_elevation_deg + a.clavicle);
-    const Vec3 p_lab_SJC =
-        p_lab_thorax + R_lab_thorax * (b.clavicle_length * Vec3(0, side * std::cos(e), std::sin(e)));
+    const Vec3 p_lab_SJC = p_lab_thorax + R_lab_thorax * (b.clavicle_length *
+                                                          Vec3(0, side * std::cos(e), std::sin(e)));
     // Humerus in PiG's frame: Z up the arm (EJC -> SJC), X the part of EJC - WJC
     // perpendicular to Z, Y = X x ... ; neutral (arm down, forearm forward) is Rz(180).
     const Mat3 R_lab_humerus = R_lab_thorax * rot_x(side * rad(a.abduction)) *
@@ -221,9 +221,12 @@ SyntheticPose SyntheticSubject::pose_at(double t, std::int64_t frame, double tim
     const double w = rad(a.wrist);
     const Vec3 Z_hand = std::cos(w) * Z_r + std::sin(w) * dorsal;
 
-    pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LSJC : core::Joint::RSJC)] = p_lab_SJC;
-    pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LEJC : core::Joint::REJC)] = p_lab_EJC;
-    pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LWJC : core::Joint::RWJC)] = p_lab_WJC;
+    pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LSJC : core::Joint::RSJC)] =
+        p_lab_SJC;
+    pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LEJC : core::Joint::REJC)] =
+        p_lab_EJC;
+    pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LWJC : core::Joint::RWJC)] =
+        p_lab_WJC;
     pose.humerus[s] = {p_lab_EJC, R_lab_humerus};
     pose.radius[s] = {p_lab_WJC, R_lab_radius};
     pose.hand_origin[s] = p_lab_WJC - b.hand_length * Z_hand;
@@ -244,19 +247,27 @@ core::MarkerFrame SyntheticSubject::markers(const SyntheticPose& pose) const {
   const Mat3& R_lab_thorax = pose.thorax.R_lab_segment;
   const Vec3& O = pose.thorax.origin;
   const ThoraxLayout tl = thorax_layout(off.md);
-  const auto place = [&f](const core::SegmentPose& seg, std::initializer_list<std::pair<Marker, Vec3>> local) {
+  const auto place = [&f](const core::SegmentPose& seg,
+                          std::initializer_list<std::pair<Marker, Vec3>> local) {
     for (const auto& [m, p_seg] : local) f.set(m, seg.origin + seg.R_lab_segment * p_seg);
   };
-  place(pose.thorax, {{Marker::CLAV, tl.CLAV}, {Marker::C7, tl.C7}, {Marker::STRN, tl.STRN},
-                      {Marker::T10, tl.T10}, {Marker::RBAK, tl.RBAK}});
+  place(pose.thorax, {{Marker::CLAV, tl.CLAV},
+                      {Marker::C7, tl.C7},
+                      {Marker::STRN, tl.STRN},
+                      {Marker::T10, tl.T10},
+                      {Marker::RBAK, tl.RBAK}});
 
   // Head: front markers at the origin's sides, back markers behind on the head's X axis.
-  place(pose.head, {{Marker::LFHD, Vec3(0, 55, 0)}, {Marker::RFHD, Vec3(0, -55, 0)},
-                    {Marker::LBHD, Vec3(-170, 60, 0)}, {Marker::RBHD, Vec3(-170, -60, 0)}});
+  place(pose.head, {{Marker::LFHD, Vec3(0, 55, 0)},
+                    {Marker::RFHD, Vec3(0, -55, 0)},
+                    {Marker::LBHD, Vec3(-170, 60, 0)},
+                    {Marker::RBHD, Vec3(-170, -60, 0)}});
   // Pelvis: ASIS across the origin, PSIS (and SACR between them) behind on the X axis.
   if (options_.pelvis) {
-    place(pose.pelvis, {{Marker::LASI, Vec3(0, 120, 0)}, {Marker::RASI, Vec3(0, -120, 0)},
-                        {Marker::LPSI, Vec3(-160, 45, 0)}, {Marker::RPSI, Vec3(-160, -45, 0)},
+    place(pose.pelvis, {{Marker::LASI, Vec3(0, 120, 0)},
+                        {Marker::RASI, Vec3(0, -120, 0)},
+                        {Marker::LPSI, Vec3(-160, 45, 0)},
+                        {Marker::RPSI, Vec3(-160, -45, 0)},
                         {Marker::SACR, Vec3(-160, 0, 0)}});
   }
 
@@ -268,9 +279,12 @@ core::MarkerFrame SyntheticSubject::markers(const SyntheticPose& pose) const {
   constexpr Marker kFIN[2] = {Marker::LFIN, Marker::RFIN};
   for (int s = 0; s < 2; ++s) {
     const double side = side_sign(s);
-    const Vec3& SJC = pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LSJC : core::Joint::RSJC)];
-    const Vec3& EJC = pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LEJC : core::Joint::REJC)];
-    const Vec3& WJC = pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LWJC : core::Joint::RWJC)];
+    const Vec3& SJC =
+        pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LSJC : core::Joint::RSJC)];
+    const Vec3& EJC =
+        pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LEJC : core::Joint::REJC)];
+    const Vec3& WJC =
+        pose.joints[static_cast<std::size_t>(s == 0 ? core::Joint::LWJC : core::Joint::RWJC)];
 
     // SHO: SJC = chord(SHO, O, wand, +so). SJC - O is perpendicular to the thorax X, so SHO
     // = SJC + so * t with t perpendicular to SJC - O in that plane; of the two directions,
@@ -282,7 +296,8 @@ core::MarkerFrame SyntheticSubject::markers(const SyntheticPose& pose) const {
       Vec3 SHO = SJC + so * t0;
       for (const double sign : {1.0, -1.0}) {
         const Vec3 cand = SJC + sign * so * t0;
-        const Vec3 wand = (s == 0 ? X_thorax.cross(cand - O) : (cand - O).cross(X_thorax)).normalized();
+        const Vec3 wand =
+            (s == 0 ? X_thorax.cross(cand - O) : (cand - O).cross(X_thorax)).normalized();
         if ((SJC - cand).dot(wand) < 0) {
           SHO = cand;
           break;
@@ -297,7 +312,8 @@ core::MarkerFrame SyntheticSubject::markers(const SyntheticPose& pose) const {
     const double L_r = (EJC - WJC).norm();
     const Vec3 Z_r = (EJC - WJC) / L_r;
     const Vec3& dorsal = pose.wrist_dorsal[s];
-    const Vec3 WRI = WJC + wo * ((wo / L_r) * Z_r + std::sqrt(1 - (wo / L_r) * (wo / L_r)) * dorsal);
+    const Vec3 WRI =
+        WJC + wo * ((wo / L_r) * Z_r + std::sqrt(1 - (wo / L_r) * (wo / L_r)) * dorsal);
     const Vec3 bar = side * (EJC - WRI).cross(WJC - WRI).normalized();
     f.set(kWRA[s], WRI + b.wrist_bar_half * bar);
     f.set(kWRB[s], WRI - b.wrist_bar_half * bar);

@@ -29,7 +29,8 @@ core::Result<std::string> read_file(const std::filesystem::path& path) {
 
 core::Result<Take> load_c3d(const std::filesystem::path& path, const std::string& bytes,
                             const protocol::LabelMap& map) {
-  auto file = protocol::parse_c3d(std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
+  auto file = protocol::parse_c3d(
+      std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
   if (!file) return core::Status::Error(path.string() + ": " + file.status().message());
   Take take;
   take.source = path.string();
@@ -57,15 +58,18 @@ core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::stri
     if (trim(line).empty()) continue;
     nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
     if (j.is_discarded() || !j.is_object()) {
-      return core::Status::Error(path.string() + ":" + std::to_string(line_no) + ": not a JSON object");
+      return core::Status::Error(path.string() + ":" + std::to_string(line_no) +
+                                 ": not a JSON object");
     }
     const auto type = j.find("type");
     if (type == j.end() || !type->is_string() || type->get<std::string>() != "markers") continue;
     const auto frame = j.find("frame");
     const auto markers = j.find("markers");
-    if (frame == j.end() || !frame->is_number_integer() || markers == j.end() || !markers->is_object()) {
-      return core::Status::Error(path.string() + ":" + std::to_string(line_no) +
-                                 ": a markers line needs an integer \"frame\" and a \"markers\" object");
+    if (frame == j.end() || !frame->is_number_integer() || markers == j.end() ||
+        !markers->is_object()) {
+      return core::Status::Error(
+          path.string() + ":" + std::to_string(line_no) +
+          ": a markers line needs an integer \"frame\" and a \"markers\" object");
     }
     core::MarkerFrame f;
     f.frame = frame->get<std::int64_t>();
@@ -82,15 +86,18 @@ core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::stri
       if (p.allFinite()) f.set(*m, p);
     }
     if (take.subject.empty()) {
-      if (const auto s = j.find("subject"); s != j.end() && s->is_string()) take.subject = s->get<std::string>();
+      if (const auto s = j.find("subject"); s != j.end() && s->is_string())
+        take.subject = s->get<std::string>();
     }
     take.frames.push_back(f);
   }
-  if (take.frames.empty()) return core::Status::Error(path.string() + ": no marker frames (lines of type \"markers\")");
+  if (take.frames.empty())
+    return core::Status::Error(path.string() + ": no marker frames (lines of type \"markers\")");
   if (!all_timed) {
     // Times from frame numbers at the given rate.
     take.rate_hz = default_rate_hz;
-    for (auto& f : take.frames) f.time = static_cast<double>(f.frame - take.frames.front().frame) / default_rate_hz;
+    for (auto& f : take.frames)
+      f.time = static_cast<double>(f.frame - take.frames.front().frame) / default_rate_hz;
   } else if (take.frames.size() > 1) {
     const double span = *take.frames.back().time - *take.frames.front().time;
     const auto frames = take.frames.back().frame - take.frames.front().frame;
@@ -132,9 +139,12 @@ core::Result<protocol::LabelMap> load_label_map(const std::filesystem::path& pat
 
 std::optional<core::Marker> map_label(std::string_view label, const protocol::LabelMap& map) {
   const auto colon = label.rfind(':');
-  const std::string_view stripped = colon == std::string_view::npos ? label : label.substr(colon + 1);
-  if (auto e = map.extra.find(std::string(label)); e != map.extra.end()) return core::marker_from_name(e->second);
-  if (auto e = map.extra.find(std::string(stripped)); e != map.extra.end()) return core::marker_from_name(e->second);
+  const std::string_view stripped =
+      colon == std::string_view::npos ? label : label.substr(colon + 1);
+  if (auto e = map.extra.find(std::string(label)); e != map.extra.end())
+    return core::marker_from_name(e->second);
+  if (auto e = map.extra.find(std::string(stripped)); e != map.extra.end())
+    return core::marker_from_name(e->second);
   return core::marker_from_name(stripped);
 }
 
@@ -148,7 +158,8 @@ core::Result<Take> load_take(const std::filesystem::path& path, const protocol::
   return load_jsonl(path, *bytes, map, default_rate_hz);
 }
 
-core::Status clip_take(Take& take, std::optional<std::int64_t> from, std::optional<std::int64_t> to) {
+core::Status clip_take(Take& take, std::optional<std::int64_t> from,
+                       std::optional<std::int64_t> to) {
   std::erase_if(take.frames, [&](const core::MarkerFrame& f) {
     return (from && f.frame < *from) || (to && f.frame > *to);
   });
@@ -195,7 +206,8 @@ core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
     used = 0;
   }
   if (used == 0 || used != text.size() || !std::isfinite(value) || value < 0) {
-    return core::Status::Error("--measure " + name + ": '" + text + "' is not a non-negative number (mm)");
+    return core::Status::Error("--measure " + name + ": '" + text +
+                               "' is not a non-negative number (mm)");
   }
   std::vector<core::Measure> targets;
   if (auto one = core::measure_from_name(name)) {
@@ -204,8 +216,9 @@ core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
     targets.push_back(*left);
     targets.push_back(*core::measure_from_name("R" + name));
   } else {
-    return core::Status::Error("--measure: unknown measurement '" + name +
-                               "' (LShoulderOffset, RElbowWidth, ShoulderOffset, MarkerDiameter, ...)");
+    return core::Status::Error(
+        "--measure: unknown measurement '" + name +
+        "' (LShoulderOffset, RElbowWidth, ShoulderOffset, MarkerDiameter, ...)");
   }
   for (const auto t : targets) {
     m.set(t, value);

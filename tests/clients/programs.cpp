@@ -68,8 +68,8 @@ std::string Program::err() const { return read_text(err_); }
 std::string Program::out() const { return read_text(out_); }
 
 int run_program(const std::filesystem::path& exe, const std::vector<std::string>& args,
-                const std::filesystem::path& dir, const std::string& tag, std::chrono::milliseconds timeout,
-                std::string* err) {
+                const std::filesystem::path& dir, const std::string& tag,
+                std::chrono::milliseconds timeout, std::string* err) {
   Program p(exe, args, dir, tag);
   const auto code = p.wait(timeout);
   if (err) *err = p.err();
@@ -105,7 +105,8 @@ std::vector<std::string> read_lines(const std::filesystem::path& p) {
   return lines;
 }
 
-std::vector<std::string> lines_of_type(const std::vector<std::string>& lines, const std::string& type) {
+std::vector<std::string> lines_of_type(const std::vector<std::string>& lines,
+                                       const std::string& type) {
   std::vector<std::string> out;
   const std::string key = "\"type\":\"" + type + "\"";
   for (const auto& l : lines) {
@@ -124,9 +125,10 @@ std::optional<std::filesystem::path> shared_tool(const std::string& name) {
 
 std::string pigcheck_command(const std::filesystem::path& tool, const std::filesystem::path& ref,
                              const std::filesystem::path& out, const std::filesystem::path& log) {
-  return "/usr/bin/python3 '" + tool.string() + "' --ref '" + ref.string() + "' --out '" + out.string() +
-         "' --tol-mm 0.001 --tol-deg 0.001 --require joints,segments,angles --max-missing 0 > '" + log.string() +
-         "' 2>&1";
+  return "/usr/bin/python3 '" + tool.string() + "' --ref '" + ref.string() + "' --out '" +
+         out.string() +
+         "' --tol-mm 0.001 --tol-deg 0.001 --require joints,segments,angles --max-missing 0 > '" +
+         log.string() + "' 2>&1";
 }
 
 }  // namespace pigstream::testing

@@ -14,8 +14,9 @@ class Program {
  public:
   // Starts `exe` (a path) with `args`; stdout goes to `stdout_file` when given (else a
   // file next to the stderr log), stderr to a log file in `dir`.
-  Program(const std::filesystem::path& exe, const std::vector<std::string>& args, const std::filesystem::path& dir,
-          const std::string& tag, std::optional<std::filesystem::path> stdout_file = std::nullopt);
+  Program(const std::filesystem::path& exe, const std::vector<std::string>& args,
+          const std::filesystem::path& dir, const std::string& tag,
+          std::optional<std::filesystem::path> stdout_file = std::nullopt);
   ~Program();  // SIGKILL if still running
   Program(const Program&) = delete;
   Program& operator=(const Program&) = delete;
@@ -36,7 +37,8 @@ class Program {
 // Runs to completion (or kills after timeout: exit code -1); returns the exit code.
 int run_program(const std::filesystem::path& exe, const std::vector<std::string>& args,
                 const std::filesystem::path& dir, const std::string& tag,
-                std::chrono::milliseconds timeout = std::chrono::seconds(120), std::string* err = nullptr);
+                std::chrono::milliseconds timeout = std::chrono::seconds(120),
+                std::string* err = nullptr);
 
 // "a b c" for messages.
 std::string join_args(const std::vector<std::string>& args);
@@ -46,7 +48,8 @@ std::filesystem::path fresh_dir(const std::string& name);
 std::string read_text(const std::filesystem::path& p);
 std::vector<std::string> read_lines(const std::filesystem::path& p);
 // Lines whose "type" is `type` (by a plain substring match of "type":"<type>").
-std::vector<std::string> lines_of_type(const std::vector<std::string>& lines, const std::string& type);
+std::vector<std::string> lines_of_type(const std::vector<std::string>& lines,
+                                       const std::string& type);
 
 // /work/shared/tools/pigcheck.py (beside the refdata folder), if present; and a
 // command line running it on a Nexus C3D and a JSON Lines output at the acceptance

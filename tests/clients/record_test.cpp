@@ -42,32 +42,43 @@ bool subscribed(const Program& p) { return p.err().find("subscribed to") != std:
 TEST(Record, FramesStopsAfterExactlyNKinematicsFrames) {
   auto s = start_session("frames");
   ASSERT_TRUE(s.server);
-  Program rec(kRecord, {"--ports-file", s.ports_file(), "--frames", "250", "--out", (s.dir / "rec.jsonl").string()},
-              s.dir, "record");
+  Program rec(
+      kRecord,
+      {"--ports-file", s.ports_file(), "--frames", "250", "--out", (s.dir / "rec.jsonl").string()},
+      s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
-  Program replay(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "4"}, s.dir, "replay");
+  Program replay(
+      kReplay,
+      {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "4"}, s.dir,
+      "replay");
   ASSERT_EQ(rec.wait(60s), 0) << rec.err();
   const auto lines = read_lines(s.dir / "rec.jsonl");
   EXPECT_EQ(lines_of_type(lines, "kinematics").size(), 250u);
-  EXPECT_EQ(lines.size(), lines_of_type(lines, "kinematics").size() + lines_of_type(lines, "calibration").size());
+  EXPECT_EQ(lines.size(),
+            lines_of_type(lines, "kinematics").size() + lines_of_type(lines, "calibration").size());
   EXPECT_EQ(replay.wait(60s), 0) << replay.err();
 }
 
 TEST(Record, SigintWritesEveryLineReceivedAndExitsZero) {
   auto s = start_session("sigint");
   ASSERT_TRUE(s.server);
-  Program rec(kRecord, {"--ports-file", s.ports_file(), "--parts", "angles", "--out", (s.dir / "rec.jsonl").string()},
+  Program rec(kRecord,
+              {"--ports-file", s.ports_file(), "--parts", "angles", "--out",
+               (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
   std::string err;
-  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "8"}, s.dir, "replay", 60s,
-                        &err),
+  ASSERT_EQ(run_program(kReplay,
+                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
+                         "--speed", "8"},
+                        s.dir, "replay", 60s, &err),
             0)
       << err;
   // Every frame has been handed to the subscriber sockets; then stop the recorder at once
   // (its periodic flush has not necessarily run).
   ASSERT_TRUE(eventually([&] {
-    const auto v = metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
+    const auto v =
+        metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
     return v && *v >= 1700;
   }));
   pigstream::testing::sleep_for_ms(200);
@@ -77,7 +88,8 @@ TEST(Record, SigintWritesEveryLineReceivedAndExitsZero) {
   ASSERT_FALSE(text.empty());
   EXPECT_EQ(text.back(), '\n');
   const auto lines = read_lines(s.dir / "rec.jsonl");
-  for (const auto& l : lines) EXPECT_FALSE(nlohmann::json::parse(l, nullptr, false).is_discarded()) << l;
+  for (const auto& l : lines)
+    EXPECT_FALSE(nlohmann::json::parse(l, nullptr, false).is_discarded()) << l;
   const auto kin = lines_of_type(lines, "kinematics");
   ASSERT_EQ(kin.size(), 1700u);
   EXPECT_EQ(nlohmann::json::parse(kin.back())["frame"], 1400);  // the trial's last frame
@@ -89,10 +101,12 @@ TEST(Record, SecondsEndsTheSessionWithoutFrames) {
   ASSERT_TRUE(s.server);
   const auto start = std::chrono::steady_clock::now();
   std::string err;
-  const int rc = run_program(kRecord, {"--ports-file", s.ports_file(), "--seconds", "1", "--out",
-                                       (s.dir / "rec.jsonl").string()},
-                             s.dir, "record", 20s, &err);
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const int rc = run_program(
+      kRecord,
+      {"--ports-file", s.ports_file(), "--seconds", "1", "--out", (s.dir / "rec.jsonl").string()},
+      s.dir, "record", 20s, &err);
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   EXPECT_EQ(rc, 0) << err;
   EXPECT_GE(elapsed, 0.9);
   EXPECT_LT(elapsed, 5.0);
@@ -103,12 +117,15 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
   auto s = start_session("reconnect");
   ASSERT_TRUE(s.server);
   const auto ports = s.server->ports();
-  Program rec(kRecord, {"--port", std::to_string(ports.subscribe_tcp), "--frames", "1700", "--out",
-                        (s.dir / "rec.jsonl").string()},
+  Program rec(kRecord,
+              {"--port", std::to_string(ports.subscribe_tcp), "--frames", "1700", "--out",
+               (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
   ASSERT_TRUE(s.server->stop(SIGTERM).has_value());
-  ASSERT_TRUE(eventually([&] { return rec.err().find("connection lost") != std::string::npos; }, 10s)) << rec.err();
+  ASSERT_TRUE(
+      eventually([&] { return rec.err().find("connection lost") != std::string::npos; }, 10s))
+      << rec.err();
   // A second server on the same subscriber port (the harness takes port 0 only).
   fs::create_directories(s.dir / "server2");
   const auto ports2 = s.dir / "server2" / "ports.json";
@@ -116,11 +133,16 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
                  {"--ingest-udp", "0", "--ingest-tcp", "0", "--http", "0", "--subscribe-tcp",
                   std::to_string(ports.subscribe_tcp), "--ports-file", ports2.string()},
                  s.dir / "server2", "server");
-  if (!eventually([&] { return fs::exists(ports2); }, 10s)) GTEST_SKIP() << "could not restart: " << second.err();
-  ASSERT_TRUE(eventually([&] { return rec.err().find("reconnected to") != std::string::npos; }, 20s)) << rec.err();
+  if (!eventually([&] { return fs::exists(ports2); }, 10s))
+    GTEST_SKIP() << "could not restart: " << second.err();
+  ASSERT_TRUE(
+      eventually([&] { return rec.err().find("reconnected to") != std::string::npos; }, 20s))
+      << rec.err();
   std::string err;
-  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", ports2.string(), "--speed", "8"}, s.dir, "replay",
-                        60s, &err),
+  ASSERT_EQ(run_program(kReplay,
+                        {"--synthetic", "--transport", "tcp", "--ports-file", ports2.string(),
+                         "--speed", "8"},
+                        s.dir, "replay", 60s, &err),
             0)
       << err;
   ASSERT_EQ(rec.wait(30s), 0) << rec.err();

@@ -42,9 +42,10 @@ std::optional<TestFiles> blanked_test_files(const fs::path& dir, const fs::path&
   const auto blank = shared_tool("c3d_blank.py");
   if (!pigcheck || !blank) return std::nullopt;
   TestFiles t{dir / "Static_trial.c3d", dir / "Movement_trial.c3d", vsk, trial_ref, *pigcheck};
-  for (const auto& [in, out] : {std::pair{static_ref, t.static_c3d}, std::pair{trial_ref, t.trial_c3d}}) {
-    const std::string cmd = "/usr/bin/python3 '" + blank->string() + "' --markers-only -q '" + in.string() + "' '" +
-                            out.string() + "'";
+  for (const auto& [in, out] :
+       {std::pair{static_ref, t.static_c3d}, std::pair{trial_ref, t.trial_c3d}}) {
+    const std::string cmd = "/usr/bin/python3 '" + blank->string() + "' --markers-only -q '" +
+                            in.string() + "' '" + out.string() + "'";
     if (std::system(cmd.c_str()) != 0) return std::nullopt;
   }
   return t;
@@ -62,31 +63,36 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
   ASSERT_TRUE(server);
   const auto& ports = server->ports();
   // 498 static + 323 trial frames yield 821 kinematics frames.
-  std::vector<std::string> rec_args = {"--subject", "Test", "--frames", "821", "--out", (dir / "rec.jsonl").string()};
+  std::vector<std::string> rec_args = {"--subject", "Test",  "--frames",
+                                       "821",       "--out", (dir / "rec.jsonl").string()};
   if (websocket) {
-    rec_args.insert(rec_args.end(), {"--ws", "ws://127.0.0.1:" + std::to_string(ports.http) + "/ws"});
+    rec_args.insert(rec_args.end(),
+                    {"--ws", "ws://127.0.0.1:" + std::to_string(ports.http) + "/ws"});
   } else {
     rec_args.insert(rec_args.end(), {"--ports-file", ports_file(*server)});
   }
   Program recorder(kRecord, rec_args, dir, "record");
-  ASSERT_TRUE(eventually([&] { return recorder.err().find("subscribed to") != std::string::npos; }, 10s))
+  ASSERT_TRUE(
+      eventually([&] { return recorder.err().find("subscribed to") != std::string::npos; }, 10s))
       << recorder.err();
   std::string replay_err;
   // Progression -X: the live auto rule would use the static's +X until C7 has travelled
   // 800 mm; Nexus decides -X from the whole trial (docs/clients.md).
-  const int rc = run_program(kReplay,
-                             {files->trial_c3d.string(), "--static", files->static_c3d.string(), "--vsk",
-                              files->vsk.string(), "--progression", "-X", "--ports-file", ports_file(*server),
-                              "--transport", transport, "--speed", transport == "udp" ? "1" : "4"},
-                             dir, "replay", 120s, &replay_err);
+  const int rc =
+      run_program(kReplay,
+                  {files->trial_c3d.string(), "--static", files->static_c3d.string(), "--vsk",
+                   files->vsk.string(), "--progression", "-X", "--ports-file", ports_file(*server),
+                   "--transport", transport, "--speed", transport == "udp" ? "1" : "4"},
+                  dir, "replay", 120s, &replay_err);
   ASSERT_EQ(rc, 0) << replay_err;
   EXPECT_NE(replay_err.find("calibration locked"), std::string::npos) << replay_err;
   const auto rec_rc = recorder.wait(30s);
   ASSERT_EQ(rec_rc, 0) << recorder.err();
   const auto lines = read_lines(dir / "rec.jsonl");
   EXPECT_EQ(lines_of_type(lines, "kinematics").size(), 821u);
-  const int check = std::system(pigcheck_command(files->pigcheck, files->reference, dir / "rec.jsonl",
-                                                 dir / "pigcheck.txt").c_str());
+  const int check = std::system(
+      pigcheck_command(files->pigcheck, files->reference, dir / "rec.jsonl", dir / "pigcheck.txt")
+          .c_str());
   EXPECT_EQ(check, 0) << read_text(dir / "pigcheck.txt");
   EXPECT_NE(read_text(dir / "pigcheck.txt").find("PASS: 40 outputs"), std::string::npos);
 }
@@ -105,23 +111,32 @@ std::vector<nlohmann::json> comparable_kinematics(const std::vector<std::string>
 
 }  // namespace
 
-TEST(Replay, TestFilesOverUdpRecordedOverTcpPassesPigcheck) { replay_and_check("udp_tcp", "udp", false); }
+TEST(Replay, TestFilesOverUdpRecordedOverTcpPassesPigcheck) {
+  replay_and_check("udp_tcp", "udp", false);
+}
 
-TEST(Replay, TestFilesOverTcpRecordedOverWebSocketPassesPigcheck) { replay_and_check("tcp_ws", "tcp", true); }
+TEST(Replay, TestFilesOverTcpRecordedOverWebSocketPassesPigcheck) {
+  replay_and_check("tcp_ws", "tcp", true);
+}
 
 TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
   const fs::path dir = fresh_dir("jsonl");
   auto server = start_server(dir);
   ASSERT_TRUE(server);
   // Session 1: the synthetic subject, recorded with its raw marker frames.
-  Program rec1(kRecord, {"--ports-file", ports_file(*server), "--subject", "synthetic", "--parts",
-                         "joints,segments,angles,markers", "--frames", "1700", "--out", (dir / "rec1.jsonl").string()},
+  Program rec1(kRecord,
+               {"--ports-file", ports_file(*server), "--subject", "synthetic", "--parts",
+                "joints,segments,angles,markers", "--frames", "1700", "--out",
+                (dir / "rec1.jsonl").string()},
                dir, "record1");
-  ASSERT_TRUE(eventually([&] { return rec1.err().find("subscribed to") != std::string::npos; }, 10s));
+  ASSERT_TRUE(
+      eventually([&] { return rec1.err().find("subscribed to") != std::string::npos; }, 10s));
   std::string err;
   // TCP: exact frame counts must not depend on UDP buffers (ASan, loaded machines).
-  ASSERT_EQ(run_program(kReplay, {"--synthetic", "--transport", "tcp", "--ports-file", ports_file(*server), "--speed", "4"}, dir, "replay1",
-                        120s, &err),
+  ASSERT_EQ(run_program(kReplay,
+                        {"--synthetic", "--transport", "tcp", "--ports-file", ports_file(*server),
+                         "--speed", "4"},
+                        dir, "replay1", 120s, &err),
             0)
       << err;
   ASSERT_EQ(rec1.wait(30s), 0) << rec1.err();
@@ -134,17 +149,20 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
     for (std::size_t i = 0; i < markers.size(); ++i) (i < 300 ? st : tr) << markers[i] << '\n';
   }
   // Session 2: replay the recording as another subject with the same measurements.
-  Program rec2(kRecord, {"--ports-file", ports_file(*server), "--subject", "again", "--frames", "1700", "--out",
-                         (dir / "rec2.jsonl").string()},
+  Program rec2(kRecord,
+               {"--ports-file", ports_file(*server), "--subject", "again", "--frames", "1700",
+                "--out", (dir / "rec2.jsonl").string()},
                dir, "record2");
-  ASSERT_TRUE(eventually([&] { return rec2.err().find("subscribed to") != std::string::npos; }, 10s));
-  ASSERT_EQ(run_program(kReplay,
-                        {(dir / "trial.jsonl").string(), "--static", (dir / "static.jsonl").string(), "--subject",
-                         "again", "--measure", "ShoulderOffset=45", "--measure", "ElbowWidth=75", "--measure",
-                         "WristWidth=55", "--measure", "HandThickness=25", "--ports-file", ports_file(*server),
-                         "--transport", "tcp", "--speed", "4"},
-                        dir, "replay2", 120s, &err),
-            0)
+  ASSERT_TRUE(
+      eventually([&] { return rec2.err().find("subscribed to") != std::string::npos; }, 10s));
+  ASSERT_EQ(
+      run_program(kReplay,
+                  {(dir / "trial.jsonl").string(), "--static", (dir / "static.jsonl").string(),
+                   "--subject", "again", "--measure", "ShoulderOffset=45", "--measure",
+                   "ElbowWidth=75", "--measure", "WristWidth=55", "--measure", "HandThickness=25",
+                   "--ports-file", ports_file(*server), "--transport", "tcp", "--speed", "4"},
+                  dir, "replay2", 120s, &err),
+      0)
       << err;
   ASSERT_EQ(rec2.wait(30s), 0) << rec2.err();
   const auto k1 = comparable_kinematics(lines1);
@@ -159,24 +177,31 @@ TEST(Replay, TcpReplayReconnectsAfterTheServerRestarts) {
   auto first = start_server(dir);
   ASSERT_TRUE(first);
   const auto ports = first->ports();
-  Program replay(kReplay, {"--synthetic", "--transport", "tcp", "--host", "127.0.0.1", "--port",
-                           std::to_string(ports.ingest_tcp), "--http-port", std::to_string(ports.http), "--loop"},
-                 dir, "replay");
-  ASSERT_TRUE(eventually([&] { return replay.err().find("calibration locked") != std::string::npos; }, 20s))
+  Program replay(
+      kReplay,
+      {"--synthetic", "--transport", "tcp", "--host", "127.0.0.1", "--port",
+       std::to_string(ports.ingest_tcp), "--http-port", std::to_string(ports.http), "--loop"},
+      dir, "replay");
+  ASSERT_TRUE(
+      eventually([&] { return replay.err().find("calibration locked") != std::string::npos; }, 20s))
       << replay.err();
   ASSERT_TRUE(first->stop(SIGTERM).has_value());
   // The same ports again, on a second server process (the harness takes port 0 only).
   fs::create_directories(dir / "server2");
   Program second(bin_dir() / "pigstream-server",
-                 {"--ingest-udp", "0", "--subscribe-tcp", "0", "--ingest-tcp", std::to_string(ports.ingest_tcp),
-                  "--http", std::to_string(ports.http), "--ports-file", (dir / "server2" / "ports.json").string()},
+                 {"--ingest-udp", "0", "--subscribe-tcp", "0", "--ingest-tcp",
+                  std::to_string(ports.ingest_tcp), "--http", std::to_string(ports.http),
+                  "--ports-file", (dir / "server2" / "ports.json").string()},
                  dir / "server2", "server");
   if (!eventually([&] { return fs::exists(dir / "server2" / "ports.json"); }, 10s)) {
     GTEST_SKIP() << "could not restart on the same ports: " << second.err();
   }
-  ASSERT_TRUE(eventually([&] { return replay.err().find("reconnected") != std::string::npos; }, 20s)) << replay.err();
+  ASSERT_TRUE(
+      eventually([&] { return replay.err().find("reconnected") != std::string::npos; }, 20s))
+      << replay.err();
   EXPECT_TRUE(eventually([&] {
-    const auto v = metric(ports.http, "pigstream_frames_in_total{subject=\"synthetic\",transport=\"tcp\"}");
+    const auto v =
+        metric(ports.http, "pigstream_frames_in_total{subject=\"synthetic\",transport=\"tcp\"}");
     return v && *v > 10;
   }));
   second.signal(SIGTERM);

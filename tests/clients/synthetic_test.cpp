@@ -5,8 +5,8 @@
 #include "pigstream/clients/synthetic.hpp"
 #include "pigstream/core/pipeline.hpp"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <cmath>
 #include <cstdio>
@@ -33,11 +33,13 @@ core::SubjectConfig config_of(const SyntheticSubject& s, core::HeadOffsetPolicy:
 }
 
 // Calibrates on the static take and returns the locked pipeline.
-core::Pipeline calibrated(const SyntheticSubject& s, core::HeadOffsetPolicy::Mode head = core::HeadOffsetPolicy::Mode::Off) {
+core::Pipeline calibrated(const SyntheticSubject& s,
+                          core::HeadOffsetPolicy::Mode head = core::HeadOffsetPolicy::Mode::Off) {
   core::Pipeline p(config_of(s, head));
   p.start_calibration();
   core::Kinematics k;
-  for (std::size_t i = 0; i < s.static_frame_count(); ++i) p.process(s.markers(s.static_pose(i)), k);
+  for (std::size_t i = 0; i < s.static_frame_count(); ++i)
+    p.process(s.markers(s.static_pose(i)), k);
   auto locked = p.lock();
   EXPECT_TRUE(locked.ok()) << locked.status().message();
   return p;
@@ -63,20 +65,22 @@ void expect_trial_recovered(const SyntheticSubject& s) {
     ASSERT_EQ(markers.present.count(), core::kMarkerCount) << "frame " << pose.frame;
     ASSERT_TRUE(p.process(markers, k).processed) << "frame " << pose.frame;
     for (std::size_t j = 0; j < core::kJointCount; ++j) {
-      ASSERT_TRUE(k.joint_valid.test(j)) << core::name(static_cast<Joint>(j)) << " frame " << pose.frame;
+      ASSERT_TRUE(k.joint_valid.test(j))
+          << core::name(static_cast<Joint>(j)) << " frame " << pose.frame;
       worst_joint = std::max(worst_joint, (k.joints[j] - pose.joints[j]).norm());
     }
     // Segments with a full truth frame: origin and every axis.
     const std::pair<Segment, const core::SegmentPose*> framed[] = {
-        {Segment::Thorax, &pose.thorax},     {Segment::Head, &pose.head},         {Segment::Pelvis, &pose.pelvis},
-        {Segment::LHumerus, &pose.humerus[0]}, {Segment::RHumerus, &pose.humerus[1]},
-        {Segment::LRadius, &pose.radius[0]},   {Segment::RRadius, &pose.radius[1]}};
+        {Segment::Thorax, &pose.thorax},       {Segment::Head, &pose.head},
+        {Segment::Pelvis, &pose.pelvis},       {Segment::LHumerus, &pose.humerus[0]},
+        {Segment::RHumerus, &pose.humerus[1]}, {Segment::LRadius, &pose.radius[0]},
+        {Segment::RRadius, &pose.radius[1]}};
     for (const auto& [seg, truth] : framed) {
       ASSERT_TRUE(k.has(seg)) << core::name(seg) << " frame " << pose.frame;
       worst_origin = std::max(worst_origin, (k.at(seg).origin - truth->origin).norm());
       for (int c = 0; c < 3; ++c) {
-        worst_axis_deg = std::max(worst_axis_deg,
-                                  angle_between_deg(k.at(seg).R_lab_segment.col(c), truth->R_lab_segment.col(c)));
+        worst_axis_deg = std::max(worst_axis_deg, angle_between_deg(k.at(seg).R_lab_segment.col(c),
+                                                                    truth->R_lab_segment.col(c)));
       }
     }
     for (int side = 0; side < 2; ++side) {
@@ -85,7 +89,8 @@ void expect_trial_recovered(const SyntheticSubject& s) {
       worst_origin = std::max(worst_origin, (k.at(hand).origin - pose.hand_origin[side]).norm());
     }
     for (std::size_t a = 0; a < core::kAngleCount; ++a) {
-      EXPECT_TRUE(k.angle_valid.test(a)) << core::name(static_cast<core::Angle>(a)) << " frame " << pose.frame;
+      EXPECT_TRUE(k.angle_valid.test(a))
+          << core::name(static_cast<core::Angle>(a)) << " frame " << pose.frame;
     }
     for (int side = 0; side < 2; ++side) {
       const auto a = side == 0 ? core::Angle::LElbow : core::Angle::RElbow;
@@ -106,7 +111,8 @@ void expect_trial_recovered(const SyntheticSubject& s) {
 TEST(SyntheticSubject, EveryMarkerPresentInEveryFrame) {
   SyntheticSubject s;
   for (std::size_t i = 0; i < s.trial_frame_count(); ++i) {
-    EXPECT_EQ(s.markers(s.trial_pose(i)).present.count(), core::kMarkerCount) << "trial frame " << i + 1;
+    EXPECT_EQ(s.markers(s.trial_pose(i)).present.count(), core::kMarkerCount)
+        << "trial frame " << i + 1;
   }
   EXPECT_EQ(s.static_frame_count(), 300u);
   EXPECT_EQ(s.trial_frame_count(), 1400u);
@@ -147,7 +153,8 @@ TEST(SyntheticSubject, CalibrationFindsTheStaticHeadOffsetFacingPlusX) {
   core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
   p.start_calibration();
   core::Kinematics k;
-  for (std::size_t i = 0; i < s.static_frame_count(); ++i) p.process(s.markers(s.static_pose(i)), k);
+  for (std::size_t i = 0; i < s.static_frame_count(); ++i)
+    p.process(s.markers(s.static_pose(i)), k);
   auto c = p.lock();
   ASSERT_TRUE(c.ok()) << c.status().message();
   EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);

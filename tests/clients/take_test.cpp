@@ -1,7 +1,7 @@
 // Takes to replay: JSON Lines marker recordings, label maps, clipping, --measure.
+#include "pigstream/clients/take.hpp"
 #include "pigstream/clients/cli.hpp"
 #include "pigstream/clients/subscriber.hpp"
-#include "pigstream/clients/take.hpp"
 #include "pigstream/protocol/messages.hpp"
 #include "refdata.hpp"
 
@@ -17,14 +17,16 @@ using pigstream::clients::load_take;
 
 namespace {
 fs::path write_temp(const std::string& name, const std::string& text) {
-  const fs::path p = fs::temp_directory_path() / ("pigstream_take_test_" + std::to_string(::getpid()) + "_" + name);
+  const fs::path p = fs::temp_directory_path() /
+                     ("pigstream_take_test_" + std::to_string(::getpid()) + "_" + name);
   std::ofstream(p) << text;
   return p;
 }
 }  // namespace
 
 TEST(LabelMap, ReadsBothSpellingsAndComments) {
-  const auto p = write_temp("map.txt", "# comment\nHeadFrontLeft LFHD\nSternum=STRN  # trailing\n\n");
+  const auto p =
+      write_temp("map.txt", "# comment\nHeadFrontLeft LFHD\nSternum=STRN  # trailing\n\n");
   auto map = load_label_map(p);
   ASSERT_TRUE(map.ok()) << map.status().message();
   EXPECT_EQ(map->extra.at("HeadFrontLeft"), "LFHD");
@@ -49,9 +51,8 @@ TEST(JsonlTake, ReadsMarkerLinesAndSkipsOtherTypes) {
   f.set(core::Marker::C7, core::Vec3(0.1, 1e-7, 1234.5678901234567));
   std::string line;
   protocol::encode_markers("S01", f, line);
-  const auto p = write_temp("rec.jsonl",
-                            "{\"type\":\"calibration\",\"subject\":\"S01\"}\n" + line +
-                                "\n{\"type\":\"kinematics\",\"frame\":7}\n");
+  const auto p = write_temp("rec.jsonl", "{\"type\":\"calibration\",\"subject\":\"S01\"}\n" + line +
+                                             "\n{\"type\":\"kinematics\",\"frame\":7}\n");
   auto take = load_take(p, {});
   ASSERT_TRUE(take.ok()) << take.status().message();
   ASSERT_EQ(take->frames.size(), 1u);
@@ -70,9 +71,10 @@ TEST(JsonlTake, AppliesTheMapAndStripsSubjectPrefixes) {
   const auto map_path = write_temp("m2.txt", "Neck C7\n");
   auto map = load_label_map(map_path);
   ASSERT_TRUE(map.ok());
-  const auto p = write_temp("rec2.jsonl",
-                            R"({"type":"markers","subject":"X","frame":1,"markers":{"X:Neck":[1,2,3],"X:T10":[4,5,6]}})"
-                            "\n");
+  const auto p = write_temp(
+      "rec2.jsonl",
+      R"({"type":"markers","subject":"X","frame":1,"markers":{"X:Neck":[1,2,3],"X:T10":[4,5,6]}})"
+      "\n");
   auto take = load_take(p, *map, 50.0);
   ASSERT_TRUE(take.ok()) << take.status().message();
   ASSERT_EQ(take->frames.size(), 1u);
@@ -83,7 +85,8 @@ TEST(JsonlTake, AppliesTheMapAndStripsSubjectPrefixes) {
 }
 
 TEST(JsonlTake, GarbageIsAnErrorNamingTheLine) {
-  const auto p = write_temp("bad.jsonl", "{\"type\":\"markers\",\"frame\":1,\"markers\":{}}\nnot json\n");
+  const auto p =
+      write_temp("bad.jsonl", "{\"type\":\"markers\",\"frame\":1,\"markers\":{}}\nnot json\n");
   auto take = load_take(p, {});
   ASSERT_FALSE(take.ok());
   EXPECT_NE(take.status().message().find(":2:"), std::string::npos) << take.status().message();
@@ -155,7 +158,8 @@ TEST(WsUrl, ParsesHostPortAndPath) {
 }
 
 TEST(PortsFile, ReadsTheServersPorts) {
-  const auto p = write_temp("ports.json", R"({"ingest_udp":1,"ingest_tcp":2,"subscribe_tcp":3,"http":4})");
+  const auto p =
+      write_temp("ports.json", R"({"ingest_udp":1,"ingest_tcp":2,"subscribe_tcp":3,"http":4})");
   auto ports = clients::read_ports_file(p);
   ASSERT_TRUE(ports.ok()) << ports.status().message();
   EXPECT_EQ(ports->ingest_udp, 1);

@@ -39,11 +39,12 @@ bool stderr_is_tty();
 // and "version") plus `hidden` options and `positional` arguments. Returns the exit
 // code when the program should stop now: 0 after --help/--version (printed on stdout),
 // 2 after a one-line error; nullopt to go on.
-std::optional<int> parse_command_line(std::string_view program, int argc, const char* const argv[],
-                                      const boost::program_options::options_description& visible,
-                                      const boost::program_options::options_description& hidden,
-                                      const boost::program_options::positional_options_description& positional,
-                                      boost::program_options::variables_map& vm);
+std::optional<int> parse_command_line(
+    std::string_view program, int argc, const char* const argv[],
+    const boost::program_options::options_description& visible,
+    const boost::program_options::options_description& hidden,
+    const boost::program_options::positional_options_description& positional,
+    boost::program_options::variables_map& vm);
 
 // A progress line on stderr: redrawn in place (at most 10 times a second) on a terminal,
 // silent otherwise (callers log a one-line summary at the end). Not thread-safe.

@@ -40,9 +40,11 @@ std::string measurements_body(const core::Measurements& m, std::string_view head
 
 // Control calls; a non-2xx answer is an error carrying the server's {"error":...} text.
 // On success they return the answer's body.
-core::Result<std::string> put_measurements(const HttpClient& c, std::string_view subject, std::string_view body);
+core::Result<std::string> put_measurements(const HttpClient& c, std::string_view subject,
+                                           std::string_view body);
 core::Result<std::string> start_calibration(const HttpClient& c, std::string_view subject);
-core::Result<std::string> lock_calibration(const HttpClient& c, std::string_view subject, bool force);
+core::Result<std::string> lock_calibration(const HttpClient& c, std::string_view subject,
+                                           bool force);
 core::Result<std::string> get_subject(const HttpClient& c, std::string_view subject);
 
 }  // namespace pigstream::clients

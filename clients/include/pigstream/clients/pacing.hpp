@@ -35,7 +35,10 @@ class Backoff {
       : initial_(initial), max_(max), next_(initial) {}
   // The delay to wait before the next attempt (and doubles the one after).
   std::chrono::milliseconds next();
-  void reset() { next_ = initial_; attempts_ = 0; }
+  void reset() {
+    next_ = initial_;
+    attempts_ = 0;
+  }
   int attempts() const { return attempts_; }
 
  private:

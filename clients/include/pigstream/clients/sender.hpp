@@ -19,8 +19,10 @@ class MarkerSender {
  public:
   // Resolves the host and (TCP) connects, retrying for up to `connect_timeout_s`.
   // `stop` (optional, may be null) aborts waits when set (e.g. by SIGINT).
-  static core::Result<std::unique_ptr<MarkerSender>> open(Transport transport, const std::string& host,
-                                                          std::uint16_t port, double connect_timeout_s,
+  static core::Result<std::unique_ptr<MarkerSender>> open(Transport transport,
+                                                          const std::string& host,
+                                                          std::uint16_t port,
+                                                          double connect_timeout_s,
                                                           const std::atomic<bool>* stop);
   ~MarkerSender();
   MarkerSender(const MarkerSender&) = delete;

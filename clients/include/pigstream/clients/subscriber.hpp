@@ -29,7 +29,8 @@ class Subscriber {
  public:
   using Clock = std::chrono::steady_clock;
   // Connects (and for WebSocket, handshakes) before `deadline`.
-  static core::Result<std::unique_ptr<Subscriber>> connect(const SubscriberEndpoint& e, Clock::time_point deadline);
+  static core::Result<std::unique_ptr<Subscriber>> connect(const SubscriberEndpoint& e,
+                                                           Clock::time_point deadline);
   virtual ~Subscriber() = default;
   // Sends one JSON message (a line on TCP, a text message on WebSocket).
   virtual core::Status send(std::string_view message) = 0;

@@ -22,13 +22,13 @@ namespace pigstream::clients {
 
 // Body dimensions of the skeleton (mm) beyond the PiG measurements.
 struct SyntheticBody {
-  double clavicle_length = 175;        // thorax origin -> SJC
-  double clavicle_elevation_deg = -12; // SJC below the thorax origin's level at rest
-  double humerus_length = 290;         // SJC -> EJC
-  double radius_length = 250;          // EJC -> WJC
-  double hand_length = 75;             // WJC -> hand origin
-  double wrist_bar_half = 30;          // WRI -> WRA and WRI -> WRB
-  double thorax_height = 1400;         // thorax origin above the floor, standing
+  double clavicle_length = 175;         // thorax origin -> SJC
+  double clavicle_elevation_deg = -12;  // SJC below the thorax origin's level at rest
+  double humerus_length = 290;          // SJC -> EJC
+  double radius_length = 250;           // EJC -> WJC
+  double hand_length = 75;              // WJC -> hand origin
+  double wrist_bar_half = 30;           // WRI -> WRA and WRI -> WRB
+  double thorax_height = 1400;          // thorax origin above the floor, standing
 };
 
 struct SyntheticOptions {
@@ -50,8 +50,8 @@ struct SyntheticOptions {
 
 // The skeleton at one instant: the truth the model must recover. [0] left, [1] right.
 struct SyntheticPose {
-  std::int64_t frame = 0;  // 1-based within its take
-  double time = 0;         // (frame - 1) / rate, seconds
+  std::int64_t frame = 0;                              // 1-based within its take
+  double time = 0;                                     // (frame - 1) / rate, seconds
   std::array<core::Vec3, core::kJointCount> joints{};  // indexed by core::Joint
   core::SegmentPose thorax, head, pelvis;
   std::array<core::SegmentPose, 2> humerus, radius;  // PiG frames (pig-upper-body.md)

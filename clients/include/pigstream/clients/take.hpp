@@ -19,11 +19,11 @@
 namespace pigstream::clients {
 
 struct Take {
-  std::string source;                // path, or "synthetic"
-  std::string subject;               // the subject named in the file (empty if none)
-  double rate_hz = 0;                // 0 when unknown (JSON Lines without times)
+  std::string source;                     // path, or "synthetic"
+  std::string subject;                    // the subject named in the file (empty if none)
+  double rate_hz = 0;                     // 0 when unknown (JSON Lines without times)
   std::vector<core::MarkerFrame> frames;  // time set on every frame (seconds)
-  core::Measurements measurements;   // from the C3D's PROCESSING group (absent = 0)
+  core::Measurements measurements;        // from the C3D's PROCESSING group (absent = 0)
   std::optional<double> head_offset_rad;  // PROCESSING HeadOffset, if any
 };
 
@@ -42,7 +42,8 @@ core::Result<Take> load_take(const std::filesystem::path& path, const protocol::
                              double default_rate_hz = 100.0);
 
 // Keeps frames with from <= frame <= to (either bound optional). Error if none remain.
-core::Status clip_take(Take& take, std::optional<std::int64_t> from, std::optional<std::int64_t> to);
+core::Status clip_take(Take& take, std::optional<std::int64_t> from,
+                       std::optional<std::int64_t> to);
 
 // The synthetic subject's static and trial takes.
 Take synthetic_static_take(const SyntheticSubject& s);
