@@ -123,12 +123,6 @@ inline void set_joint(Kinematics& out, Joint j, const Vec3& p) {
 // finite), so only the origin can still be non-finite (an overflowing midpoint).
 inline bool finite_pose(const SegmentPose& s) { return finite(s.origin); }
 
-inline void set_segment(Kinematics& out, Segment s, const SegmentPose& pose) {
-  if (!finite_pose(pose)) return;
-  out.segments[idx(s)] = pose;
-  out.segment_valid.set(idx(s));
-}
-
 inline void set_angle(Kinematics& out, Angle a, double x, double y, double z) {
   const Vec3 deg(wrap_deg(x * kDegPerRad), wrap_deg(y * kDegPerRad), wrap_deg(z * kDegPerRad));
   if (!finite(deg)) return;
@@ -253,7 +247,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   const Usable u = usable_markers(in);
 
   // ---- head
-  SegmentPose head;
+  // Segments are built in place in `out` (an invalid one's value is unspecified).
+  SegmentPose& head = out.segments[idx(Segment::Head)];
   bool head_ok = false;
   const bool head_offset_known =
       params.head_offset_rad ? std::isfinite(*params.head_offset_rad) : !params.head_needs_offset;
@@ -263,11 +258,11 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
       head.R_lab_segment = head.R_lab_segment * rotation_y(*params.head_offset_rad);
     }
     head_ok = finite_pose(head);
-    if (head_ok) set_segment(out, Segment::Head, head);
+    out.segment_valid[idx(Segment::Head)] = head_ok;
   }
 
   // ---- thorax
-  SegmentPose thorax;
+  SegmentPose& thorax = out.segments[idx(Segment::Thorax)];
   bool thorax_ok = false;
   if (u.all(Marker::C7, Marker::T10, Marker::CLAV, Marker::STRN)) {
     const Vec3& c7 = in.at(Marker::C7);
@@ -278,12 +273,12 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
                          thorax.R_lab_segment)) {
       thorax.origin = clav - (fixed.marker_diameter / 2.0) * thorax.R_lab_segment.col(X);
       thorax_ok = finite_pose(thorax);
-      if (thorax_ok) set_segment(out, Segment::Thorax, thorax);
+      out.segment_valid[idx(Segment::Thorax)] = thorax_ok;
     }
   }
 
   // ---- pelvis (optional, Spine angles only)
-  SegmentPose pelvis;
+  SegmentPose& pelvis = out.segments[idx(Segment::Pelvis)];
   bool pelvis_ok = false;
   if (u.all(Marker::LASI, Marker::RASI) && (u(Marker::SACR) || u.all(Marker::LPSI, Marker::RPSI))) {
     const Vec3 sacrum =
@@ -292,12 +287,16 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (frame_from<Y, X>(in.at(Marker::LASI) - in.at(Marker::RASI), pelvis.origin - sacrum,
                          pelvis.R_lab_segment)) {
       pelvis_ok = finite_pose(pelvis);
-      if (pelvis_ok) set_segment(out, Segment::Pelvis, pelvis);
+      out.segment_valid[idx(Segment::Pelvis)] = pelvis_ok;
     }
   }
 
   // ---- arms
-  SegmentPose humerus[2], radius[2], hand[2];
+  SegmentPose* humerus[2] = {&out.segments[idx(Segment::LHumerus)],
+                             &out.segments[idx(Segment::RHumerus)]};
+  SegmentPose* radius[2] = {&out.segments[idx(Segment::LRadius)],
+                            &out.segments[idx(Segment::RRadius)]};
+  SegmentPose* hand[2] = {&out.segments[idx(Segment::LHand)], &out.segments[idx(Segment::RHand)]};
   bool humerus_ok[2] = {false, false}, radius_ok[2] = {false, false}, hand_ok[2] = {false, false};
   for (int s = kL; s <= kR; ++s) {
     const Arm& arm = kArms[s];
@@ -312,10 +311,10 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (!sjc) continue;
     set_joint(out, arm.sjc, *sjc);
 
-    SegmentPose clavicle;
+    SegmentPose& clavicle = out.segments[idx(arm.clavicle)];
     clavicle.origin = *sjc;
     if (frame_from<Z, Y>(O - *sjc, arm.wand_sign * wand_dir, clavicle.R_lab_segment)) {
-      set_segment(out, arm.clavicle, clavicle);
+      out.segment_valid[idx(arm.clavicle)] = finite_pose(clavicle);
     }
 
     // Elbow and wrist joint centres.
@@ -335,28 +334,28 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     set_joint(out, arm.ejc, *ejc);
     set_joint(out, arm.wjc, wjc);
 
-    humerus[s].origin = *ejc;
-    if (!frame_from<Z, X>(*sjc - *ejc, *ejc - wjc, humerus[s].R_lab_segment)) continue;
-    humerus_ok[s] = finite_pose(humerus[s]);
+    humerus[s]->origin = *ejc;
+    if (!frame_from<Z, X>(*sjc - *ejc, *ejc - wjc, humerus[s]->R_lab_segment)) continue;
+    humerus_ok[s] = finite_pose(*humerus[s]);
     if (!humerus_ok[s]) continue;
-    set_segment(out, arm.humerus, humerus[s]);
+    out.segment_valid[idx(arm.humerus)] = true;
 
-    radius[s].origin = wjc;
-    if (!frame_from<Z, Y>(*ejc - wjc, humerus[s].R_lab_segment.col(Y), radius[s].R_lab_segment)) {
+    radius[s]->origin = wjc;
+    if (!frame_from<Z, Y>(*ejc - wjc, humerus[s]->R_lab_segment.col(Y), radius[s]->R_lab_segment)) {
       continue;
     }
-    radius_ok[s] = finite_pose(radius[s]);
+    radius_ok[s] = finite_pose(*radius[s]);
     if (!radius_ok[s]) continue;
-    set_segment(out, arm.radius, radius[s]);
+    out.segment_valid[idx(arm.radius)] = true;
 
     // Hand.
     if (!fixed.hand_ok[s] || !u(arm.fin)) continue;
     const auto ho = chord(in.at(arm.fin), wjc, wri, fixed.hand_offset[s]);
     if (!ho) continue;
-    hand[s].origin = *ho;
-    if (!frame_from<Z, Y>(wjc - *ho, arm.hand_sign * (wri - wra), hand[s].R_lab_segment)) continue;
-    hand_ok[s] = finite_pose(hand[s]);
-    if (hand_ok[s]) set_segment(out, arm.hand, hand[s]);
+    hand[s]->origin = *ho;
+    if (!frame_from<Z, Y>(wjc - *ho, arm.hand_sign * (wri - wra), hand[s]->R_lab_segment)) continue;
+    hand_ok[s] = finite_pose(*hand[s]);
+    out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
 
   // ---- angles (Nexus conventions, pig-upper-body.md)
@@ -384,7 +383,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
   for (int s = kL; s <= kR; ++s) {
     if (thorax_ok && humerus_ok[s]) {
-      const Vec3 c = cardan_xyz(RelativeRotation{thorax.R_lab_segment, humerus[s].R_lab_segment});
+      const Vec3 c = cardan_xyz(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment});
       if (s == kL) {
         set_angle(out, kShoulder[s], -c.y(), c.x(), kPi - c.z());
       } else {
@@ -394,11 +393,11 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (humerus_ok[s] && radius_ok[s]) {
       // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
       // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
-      const RelativeRotation R{humerus[s].R_lab_segment, radius[s].R_lab_segment};
+      const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
       set_angle(out, kElbow[s], fast_atan2(R(0, 2), R(2, 2)), 0.0, 0.0);
     }
     if (radius_ok[s] && hand_ok[s]) {
-      const Vec3 c = cardan_yxz(RelativeRotation{radius[s].R_lab_segment, hand[s].R_lab_segment});
+      const Vec3 c = cardan_yxz(RelativeRotation{radius[s]->R_lab_segment, hand[s]->R_lab_segment});
       if (s == kL) {
         set_angle(out, kWrist[s], c.x(), -c.y(), -c.z());
       } else {
