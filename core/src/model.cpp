@@ -149,21 +149,26 @@ inline void set_pair_zxy(Kinematics& out, Angle left, Angle right, const Vec3& c
 
 std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
   // J = M + d (cos t u + sin t w), u = v/|v|, w = n x u, n = unit((R - M) x v),
-  // cos t = d/|v|, sin t = sqrt(|v|^2 - d^2)/|v|; written so that the square roots and
-  // the division are independent of each other.
-  const Vec3 v = P - M;
-  const double L2 = v.squaredNorm();
+  // cos t = d/|v|, sin t = sqrt(|v|^2 - d^2)/|v|, i.e.
+  // J = M + (d/|v|^2) (d v + sqrt(|v|^2 - d^2)/|c| (c x v)) with c = (R - M) x v:
+  // the square roots and the division do not wait on each other. Scalar on purpose
+  // (two cross products of 3-vectors are cheaper unvectorised).
+  const double vx = P.x() - M.x(), vy = P.y() - M.y(), vz = P.z() - M.z();
+  const double L2 = vx * vx + vy * vy + vz * vz;
   if (!(L2 > kMinLength * kMinLength) || !std::isfinite(L2) || !std::isfinite(d)) {
     return std::nullopt;
   }
   const double h2 = L2 - d * d;
   if (h2 < 0.0) return std::nullopt;  // |d| > |PM|
-  const Vec3 c = (R - M).cross(v);
-  const double c2 = c.squaredNorm();
-  if (!(c2 > kMinLength * kMinLength) || !std::isfinite(c2)) return std::nullopt;
-  const double inv_L2 = 1.0 / L2;
+  const double ax = R.x() - M.x(), ay = R.y() - M.y(), az = R.z() - M.z();
+  const double cx = ay * vz - az * vy, cy = az * vx - ax * vz, cz = ax * vy - ay * vx;
+  const double c2 = cx * cx + cy * cy + cz * cz;
+  if (!(c2 > kMinLength * kMinLength) || !std::isfinite(c2)) return std::nullopt;  // R on PM
+  const double ex = cy * vz - cz * vy, ey = cz * vx - cx * vz, ez = cx * vy - cy * vx;
+  const double k = d / L2;
   const double h_over_c = std::sqrt(h2) / std::sqrt(c2);
-  const Vec3 J = M + (d * inv_L2) * (d * v + h_over_c * c.cross(v));
+  const Vec3 J(M.x() + k * (d * vx + h_over_c * ex), M.y() + k * (d * vy + h_over_c * ey),
+               M.z() + k * (d * vz + h_over_c * ez));
   if (!finite(J)) return std::nullopt;
   return J;
 }
