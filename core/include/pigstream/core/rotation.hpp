@@ -38,7 +38,7 @@ inline constexpr double kDegPerRad = 180.0 / kPi;
 // atan2 for the hot path: same quadrants and signed zeros as std::atan2, within 2e-16 rad
 // of it (tests/core/rotation_test.cpp), without libm's call and error handling.
 // Rational approximation of atan on [0, 1] (Cephes atan.c coefficients).
-inline double fast_atan2(double y, double x) {
+[[gnu::always_inline]] inline double fast_atan2(double y, double x) {
   constexpr double kPio2 = 1.57079632679489661923, kPio4 = 0.78539816339744830962;
   constexpr double kMoreBits = 6.123233995736765886130e-17;  // pi/2 - kPio2
   const double ax = std::abs(x), ay = std::abs(y);
