@@ -15,6 +15,8 @@ done
 have_release=0
 for o in "${opts[@]+"${opts[@]}"}"; do case "$o" in -DCMAKE_BUILD_TYPE=*) have_release=1 ;; esac; done
 [ $have_release = 1 ] || opts+=(-DCMAKE_BUILD_TYPE=Release)
+# ccache (when installed) shares results between checkouts in different folders.
+export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$PWD}" CCACHE_NOHASHDIR="${CCACHE_NOHASHDIR:-1}"
 cmake -S . -B "$dir" -G Ninja "${opts[@]}" >/dev/null
 if [ ${#targets[@]} -gt 0 ]; then
   cmake --build "$dir" -j "${PIGSTREAM_JOBS:-$(nproc)}" --target "${targets[@]}"
