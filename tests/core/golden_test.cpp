@@ -225,13 +225,23 @@ SubjectConfig config_with(const Measurements& m,
   return c;
 }
 
-TEST(Golden, TestFilesWalkingTrialMatchesNexus) {
-  PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
-  PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
-  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
-  const auto stat = load_c3d(stat_path);
-  const auto trial = load_c3d(trial_path);
-  const PipelineRun r = run_pipeline(stat, trial, config_with(vsk_measurements(vsk_path)));
+// Test_Files: Static_trial (facing +X) and Movement_trial (walking towards -X), Test.vsk.
+class GoldenTestFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+    PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+    PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
+    stat = load_c3d(stat_path);
+    trial = load_c3d(trial_path);
+    measurements = vsk_measurements(vsk_path);
+  }
+  protocol::C3dFile stat, trial;
+  Measurements measurements;
+};
+
+TEST_F(GoldenTestFiles, WalkingTrialMatchesNexus) {
+  const PipelineRun r = run_pipeline(stat, trial, config_with(measurements));
   EXPECT_EQ(progression_from_trial(protocol::marker_frames(trial)), Axis::NegX);
   EXPECT_EQ(r.calibration.facing, Axis::PosX);
   expect_matches_nexus(trial, r.frames);
@@ -284,14 +294,8 @@ TEST(Golden, Sample2HeadOffsetMatchesTheVsk) {
   EXPECT_FALSE(r.calibration.head_offset_applied);  // policy off reports it only
 }
 
-TEST(Golden, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
-  PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
-  PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
-  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
-  const auto stat = load_c3d(stat_path);
-  const auto trial = load_c3d(trial_path);
-  const PipelineRun r =
-      run_pipeline(stat, trial, config_with(vsk_measurements(vsk_path)), /*live=*/true);
+TEST_F(GoldenTestFiles, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
+  const PipelineRun r = run_pipeline(stat, trial, config_with(measurements), /*live=*/true);
   ASSERT_EQ(r.frames.size(), trial.frame_count);
   // Where C7 first moved more than 800 mm horizontally from its first valid position.
   const auto frames = protocol::marker_frames(trial);
@@ -317,13 +321,8 @@ TEST(Golden, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
   expect_matches_nexus(trial, r.frames, expected_switch);
 }
 
-TEST(Golden, RealMarkerGapsNullOnlyTheirDependents) {
-  PIGSTREAM_REQUIRE_REFDATA(stat_path, "cadop-pyCGM/Test_Files/Static_trial.c3d");
-  PIGSTREAM_REQUIRE_REFDATA(trial_path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
-  PIGSTREAM_REQUIRE_REFDATA(vsk_path, "cadop-pyCGM/Test_Files/Test.vsk");
-  const auto stat = load_c3d(stat_path);
-  const auto trial = load_c3d(trial_path);
-  const SubjectConfig cfg = config_with(vsk_measurements(vsk_path));
+TEST_F(GoldenTestFiles, RealMarkerGapsNullOnlyTheirDependents) {
+  const SubjectConfig cfg = config_with(measurements);
   FixedValues fixed = fixed_values(cfg.measurements);
   ModelParams params;
   params.progression = Axis::NegX;
