@@ -133,7 +133,7 @@ struct Pipeline::Impl {
 
   void clear_collection() {
     cal_frames = 0;
-    cal_facing.clear();
+    std::vector<FacingSample>().swap(cal_facing);  // no calibration storage kept when idle
     cal_present.fill(0);
     cal_scatter.fill(Scatter{});
     head_sum = 0.0;
