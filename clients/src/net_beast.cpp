@@ -161,12 +161,17 @@ std::string describe(const SubscriberEndpoint& e) {
 
 namespace {
 
+tcp::resolver::results_type resolve(asio::io_context& ioc, const SubscriberEndpoint& e,
+                                    error_code& ec) {
+  tcp::resolver resolver(ioc);
+  return resolver.resolve(e.host, std::to_string(e.port), ec);
+}
+
 class TcpSubscriber final : public Subscriber {
  public:
   core::Status connect(const SubscriberEndpoint& e, Clock::time_point deadline) {
-    tcp::resolver resolver(ioc_);
     error_code ec;
-    auto endpoints = resolver.resolve(e.host, std::to_string(e.port), ec);
+    const auto endpoints = resolve(ioc_, e, ec);
     if (ec) return core::Status::Error("cannot resolve " + e.host + ": " + ec.message());
     bool done = false;
     asio::async_connect(socket_, endpoints, [&](error_code e2, const tcp::endpoint&) {
@@ -229,9 +234,8 @@ class TcpSubscriber final : public Subscriber {
 class WsSubscriber final : public Subscriber {
  public:
   core::Status connect(const SubscriberEndpoint& e, Clock::time_point deadline) {
-    tcp::resolver resolver(ioc_);
     error_code ec;
-    auto endpoints = resolver.resolve(e.host, std::to_string(e.port), ec);
+    const auto endpoints = resolve(ioc_, e, ec);
     if (ec) return core::Status::Error("cannot resolve " + e.host + ": " + ec.message());
     bool done = false;
     const char* stage = "connect to";

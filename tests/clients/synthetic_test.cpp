@@ -32,15 +32,20 @@ core::SubjectConfig config_of(const SyntheticSubject& s, core::HeadOffsetPolicy:
   return c;
 }
 
-// Calibrates on the static take and returns the locked pipeline.
-core::Pipeline calibrated(const SyntheticSubject& s,
-                          core::HeadOffsetPolicy::Mode head = core::HeadOffsetPolicy::Mode::Off) {
-  core::Pipeline p(config_of(s, head));
+// Streams the static take into a calibration and locks it.
+core::Result<core::Calibration> calibrate(core::Pipeline& p, const SyntheticSubject& s) {
   p.start_calibration();
   core::Kinematics k;
   for (std::size_t i = 0; i < s.static_frame_count(); ++i)
     p.process(s.markers(s.static_pose(i)), k);
-  auto locked = p.lock();
+  return p.lock();
+}
+
+// A pipeline calibrated on the static take.
+core::Pipeline calibrated(const SyntheticSubject& s,
+                          core::HeadOffsetPolicy::Mode head = core::HeadOffsetPolicy::Mode::Off) {
+  core::Pipeline p(config_of(s, head));
+  const auto locked = calibrate(p, s);
   EXPECT_TRUE(locked.ok()) << locked.status().message();
   return p;
 }
@@ -151,11 +156,7 @@ TEST(SyntheticSubject, RecoveryHoldsForOtherMeasurementsAndA16mmMarker) {
 TEST(SyntheticSubject, CalibrationFindsTheStaticHeadOffsetFacingPlusX) {
   SyntheticSubject s;
   core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
-  p.start_calibration();
-  core::Kinematics k;
-  for (std::size_t i = 0; i < s.static_frame_count(); ++i)
-    p.process(s.markers(s.static_pose(i)), k);
-  auto c = p.lock();
+  auto c = calibrate(p, s);
   ASSERT_TRUE(c.ok()) << c.status().message();
   EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);
   EXPECT_TRUE(c->head_offset_applied);
