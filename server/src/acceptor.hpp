@@ -39,7 +39,7 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
   void accept() {
     acceptor_.async_accept(asio::make_strand(session_ioc_), [self = this->shared_from_this()](
                                                         const boost::system::error_code& ec,
-                                                        tcp::socket socket) {
+                                                        StrandSocket socket) {
       if (ec == asio::error::operation_aborted || !self->acceptor_.is_open()) return;
       if (ec) {
         spdlog::warn("{}: accept failed: {}", self->what_, ec.message());
@@ -51,7 +51,7 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
   }
 
   asio::io_context& session_ioc_;
-  tcp::acceptor acceptor_;
+  StrandAcceptor acceptor_;
   std::string what_;
   OnAccept on_accept_;
   std::uint16_t port_ = 0;

@@ -18,13 +18,14 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 
 constexpr std::size_t kMaxHttpBody = 1 << 20;
+using Stream = beast::basic_stream<tcp, Strand, beast::unlimited_rate_policy>;
 constexpr auto kHttpIdle = std::chrono::seconds(60);
 
 // ------------------------------------------------------------------ WebSocket subscriber
 
 class WsSubscriber final : public SubscriberSession {
  public:
-  WsSubscriber(tcp::socket&& socket, Hub& hub, SessionLimits limits, std::string peer)
+  WsSubscriber(StrandSocket&& socket, Hub& hub, SessionLimits limits, std::string peer)
       : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Ws, limits,
                           std::move(peer)),
         ws_(std::move(socket)),
@@ -94,7 +95,7 @@ class WsSubscriber final : public SubscriberSession {
     read();
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Stream> ws_;
   Hub& hub_;
   http::request<http::string_body> req_;
   beast::flat_buffer buffer_;
@@ -105,7 +106,7 @@ class WsSubscriber final : public SubscriberSession {
 
 class HttpSession final : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(tcp::socket&& socket, Hub& hub, SubscriberOptions options)
+  HttpSession(StrandSocket&& socket, Hub& hub, SubscriberOptions options)
       : stream_(std::move(socket)), hub_(hub), options_(options) {}
 
   void start() {
@@ -155,10 +156,10 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
       const std::string_view target(req.target().data(), req.target().size());
       if (target == "/ws" || target.starts_with("/ws?")) {
         // Subscriber sessions run on their own io_context (server.md): move the socket.
-        tcp::socket http_socket = stream_.release_socket();
+        StrandSocket http_socket = stream_.release_socket();
         beast::error_code move_ec;
         const auto protocol = http_socket.local_endpoint(move_ec).protocol();
-        tcp::socket socket(asio::make_strand(*options_.session_context));
+        StrandSocket socket(asio::make_strand(*options_.session_context));
         socket.assign(protocol, http_socket.release(move_ec), move_ec);
         if (move_ec) {
           spdlog::warn("ws subscriber: cannot take over the connection: {}", move_ec.message());
@@ -225,7 +226,7 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
     stream_.close();
   }
 
-  beast::tcp_stream stream_;
+  Stream stream_;
   Hub& hub_;
   SubscriberOptions options_;
   beast::flat_buffer buffer_;
@@ -239,7 +240,7 @@ struct HttpAccept {
   Hub* hub;
   SubscriberOptions options;
   std::shared_ptr<Tracked<HttpSession>> sessions = std::make_shared<Tracked<HttpSession>>();
-  void operator()(tcp::socket socket) {
+  void operator()(StrandSocket socket) {
     boost::system::error_code ec;
     socket.set_option(tcp::no_delay(true), ec);
     auto s = std::make_shared<HttpSession>(std::move(socket), *hub, options);

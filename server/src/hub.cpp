@@ -32,7 +32,7 @@ bool Subscription::wants(std::string_view subject) const {
   return std::find(req.subjects.begin(), req.subjects.end(), subject) != req.subjects.end();
 }
 
-Subject::Subject(std::string subject_name, asio::any_io_executor strand_executor)
+Subject::Subject(std::string subject_name, Strand strand_executor)
     : name(std::move(subject_name)), strand(std::move(strand_executor)) {}
 
 Hub::Hub(asio::io_context& ioc, HubOptions options, Metrics& metrics)

@@ -47,10 +47,10 @@ struct Subscription {
 
 class Subject {
  public:
-  Subject(std::string subject_name, asio::any_io_executor strand_executor);
+  Subject(std::string subject_name, Strand strand_executor);
 
   const std::string name;
-  const asio::any_io_executor strand;
+  const Strand strand;
 
   // ---- strand only
   core::Pipeline pipeline;

@@ -11,7 +11,7 @@
 
 namespace pigstream::server {
 
-core::Status open_acceptor(tcp::acceptor& acceptor, const tcp::endpoint& at, std::string_view what) {
+core::Status open_acceptor(StrandAcceptor& acceptor, const tcp::endpoint& at, std::string_view what) {
   boost::system::error_code ec;
   acceptor.open(at.protocol(), ec);
   if (!ec) acceptor.set_option(asio::socket_base::reuse_address(true), ec);
@@ -25,13 +25,13 @@ core::Status open_acceptor(tcp::acceptor& acceptor, const tcp::endpoint& at, std
   return core::Status::Ok();
 }
 
-void apply_send_buffer(tcp::socket& socket, int bytes) {
+void apply_send_buffer(StrandSocket& socket, int bytes) {
   boost::system::error_code ec;
   socket.set_option(tcp::no_delay(true), ec);
   if (bytes > 0) socket.set_option(asio::socket_base::send_buffer_size(bytes), ec);
 }
 
-std::string peer_name(const tcp::socket& socket) {
+std::string peer_name(const StrandSocket& socket) {
   boost::system::error_code ec;
   const auto ep = socket.remote_endpoint(ec);
   if (ec) return "?";
@@ -94,7 +94,7 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
     receive();
   }
 
-  udp::socket socket_;
+  StrandUdpSocket socket_;
   Hub& hub_;
   std::vector<char> buffer_;
   udp::endpoint from_;
@@ -105,7 +105,7 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
 
 class IngestConnection final : public std::enable_shared_from_this<IngestConnection> {
  public:
-  IngestConnection(tcp::socket socket, Hub& hub)
+  IngestConnection(StrandSocket socket, Hub& hub)
       : socket_(std::move(socket)), hub_(hub), lines_(protocol::kMaxMessageBytes),
         peer_(peer_name(socket_)) {}
 
@@ -157,7 +157,7 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
     read();
   }
 
-  tcp::socket socket_;
+  StrandSocket socket_;
   Hub& hub_;
   LineSplitter lines_;
   std::string peer_;
@@ -169,7 +169,7 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
 
 class TcpSubscriber final : public SubscriberSession {
  public:
-  TcpSubscriber(tcp::socket socket, Hub& hub, SessionLimits limits)
+  TcpSubscriber(StrandSocket socket, Hub& hub, SessionLimits limits)
       : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Tcp, limits,
                           peer_name(socket)),
         socket_(std::move(socket)),
@@ -244,7 +244,7 @@ class TcpSubscriber final : public SubscriberSession {
 
   static constexpr std::size_t kMaxBatch = 32;  // messages per writev (64 iovecs)
 
-  tcp::socket socket_;
+  StrandSocket socket_;
   Hub& hub_;
   LineSplitter lines_;
   std::shared_ptr<Subscription> subscription_;
@@ -255,7 +255,7 @@ class TcpSubscriber final : public SubscriberSession {
 struct IngestAccept {
   Hub* hub;
   std::shared_ptr<Tracked<IngestConnection>> conns = std::make_shared<Tracked<IngestConnection>>();
-  void operator()(tcp::socket socket) {
+  void operator()(StrandSocket socket) {
     boost::system::error_code ec;
     socket.set_option(asio::socket_base::receive_buffer_size(1 << 20), ec);
     auto c = std::make_shared<IngestConnection>(std::move(socket), *hub);
@@ -270,7 +270,7 @@ struct IngestAccept {
 struct SubscriberAccept {
   Hub* hub;
   SubscriberOptions options;
-  void operator()(tcp::socket socket) {
+  void operator()(StrandSocket socket) {
     apply_send_buffer(socket, options.send_buffer_bytes);
     auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, options.limits);
     s->start();

@@ -8,7 +8,7 @@ namespace {
 std::atomic<std::uint64_t> g_next_session_id{1};
 }
 
-SubscriberSession::SubscriberSession(asio::any_io_executor strand, Metrics& metrics,
+SubscriberSession::SubscriberSession(Strand strand, Metrics& metrics,
                                      Transport transport, SessionLimits limits, std::string peer)
     : strand_(std::move(strand)),
       metrics_(metrics),
@@ -55,7 +55,7 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
       kick = true;
     }
   }
-  if (kick) asio::post(strand_, [self = shared_from_this()] { self->write_next(); });
+  if (kick) asio::post(strand_, Kick{shared_from_this()});
 }
 
 void SubscriberSession::write_next() {

@@ -26,9 +26,50 @@ struct SessionLimits {
   std::chrono::milliseconds stall_timeout{5000};
 };
 
+// Storage for the one "start writing" handler a session has outstanding at a time, so that
+// handing a frame to an idle subscriber allocates nothing (Asio takes handler memory
+// through the handler's associated allocator). Falls back to the heap if ever busy.
+class HandlerMemory {
+ public:
+  void* allocate(std::size_t n) {
+    bool expected = false;
+    if (n <= sizeof storage_ && in_use_.compare_exchange_strong(expected, true)) return storage_;
+    return ::operator new(n);
+  }
+  void deallocate(void* p) {
+    if (p == storage_) {
+      in_use_.store(false);
+    } else {
+      ::operator delete(p);
+    }
+  }
+
+ private:
+  alignas(std::max_align_t) unsigned char storage_[512];
+  std::atomic<bool> in_use_{false};
+};
+
+template <class T>
+class HandlerAllocator {
+ public:
+  using value_type = T;
+  explicit HandlerAllocator(HandlerMemory& m) : memory_(&m) {}
+  template <class U>
+  HandlerAllocator(const HandlerAllocator<U>& other) noexcept : memory_(other.memory_) {}
+  T* allocate(std::size_t n) const { return static_cast<T*>(memory_->allocate(sizeof(T) * n)); }
+  void deallocate(T* p, std::size_t) const { memory_->deallocate(p); }
+  bool operator==(const HandlerAllocator& o) const noexcept { return memory_ == o.memory_; }
+  bool operator!=(const HandlerAllocator& o) const noexcept { return memory_ != o.memory_; }
+
+ private:
+  template <class>
+  friend class HandlerAllocator;
+  HandlerMemory* memory_;
+};
+
 class SubscriberSession : public std::enable_shared_from_this<SubscriberSession> {
  public:
-  SubscriberSession(asio::any_io_executor strand, Metrics& metrics, Transport transport,
+  SubscriberSession(Strand strand, Metrics& metrics, Transport transport,
                     SessionLimits limits, std::string peer);
   virtual ~SubscriberSession();
   SubscriberSession(const SubscriberSession&) = delete;
@@ -64,11 +105,19 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   void start_watchdog();
   // Strand only: marks the session closed (subject pipelines forget it) and counts it.
   void mark_closed();
-  asio::any_io_executor strand_;
+  Strand strand_;
 
  private:
   void write_next();
   void on_watchdog();
+
+  struct Kick {  // the "start writing" handler, allocated in kick_memory_
+    std::shared_ptr<SubscriberSession> self;
+    using allocator_type = HandlerAllocator<Kick>;
+    allocator_type get_allocator() const noexcept { return allocator_type(self->kick_memory_); }
+    void operator()() const { self->write_next(); }
+  };
+  HandlerMemory kick_memory_;
 
   Metrics& metrics_;
   const Transport transport_;
@@ -89,7 +138,7 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   Clock::time_point last_progress_{};
 
   std::vector<Message> batch_;  // strand only: the messages being written
-  asio::steady_timer watchdog_;
+  StrandTimer watchdog_;
   std::atomic<bool> closed_{false};
   std::atomic<bool> counted_{false};
 };
