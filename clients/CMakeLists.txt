@@ -4,7 +4,7 @@ file(GLOB PIGSTREAM_CLIENTS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR
 add_library(pigstream_clients STATIC ${PIGSTREAM_CLIENTS_SOURCES})
 add_library(pigstream::clients ALIAS pigstream_clients)
 target_include_directories(pigstream_clients PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(pigstream_clients PUBLIC pigstream::protocol spdlog::spdlog Boost::headers
+target_link_libraries(pigstream_clients PUBLIC pigstream::protocol nlohmann_json::nlohmann_json spdlog::spdlog Boost::headers
   Boost::program_options Threads::Threads)
 pigstream_warnings(pigstream_clients)
 
