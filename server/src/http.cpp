@@ -99,7 +99,6 @@ class WsSubscriber final : public SubscriberSession {
   Hub& hub_;
   http::request<http::string_body> req_;
   beast::flat_buffer buffer_;
-  std::shared_ptr<Subscription> subscription_;
 };
 
 // ------------------------------------------------------------------ HTTP session

@@ -266,6 +266,7 @@ std::shared_ptr<Subscription> Hub::subscribe(std::shared_ptr<SubscriberSession> 
 
 void Hub::attach(const std::shared_ptr<SubscriberSession>& session,
                  std::shared_ptr<Subscription>& current) {
+  if (session->closed()) return;
   spdlog::info("{} subscriber {} #{} connected", name(session->transport()), session->peer(),
                session->id());
   track(session);
@@ -275,6 +276,7 @@ void Hub::attach(const std::shared_ptr<SubscriberSession>& session,
 
 void Hub::subscriber_message(const std::shared_ptr<SubscriberSession>& session,
                              std::string_view bytes, std::shared_ptr<Subscription>& current) {
+  if (session->closed()) return;  // (a subscription would hold a closed session alive)
   protocol::SubscribeRequest req;
   auto reply = std::make_shared<std::string>();
   if (auto err = protocol::decode_subscribe(bytes, req)) {

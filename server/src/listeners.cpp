@@ -247,7 +247,6 @@ class TcpSubscriber final : public SubscriberSession {
   StrandSocket socket_;
   Hub& hub_;
   LineSplitter lines_;
-  std::shared_ptr<Subscription> subscription_;
   std::array<char, 4096> chunk_;
   std::vector<asio::const_buffer> buffers_;
 };

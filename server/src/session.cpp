@@ -1,5 +1,7 @@
 #include "session.hpp"
 
+#include "hub.hpp"  // Subscription, complete for subscription_.reset()
+
 #include <spdlog/spdlog.h>
 
 namespace pigstream::server {
@@ -169,6 +171,7 @@ void SubscriberSession::mark_closed() {
   if (closed_.exchange(true)) return;
   if (counted_.exchange(false)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
   watchdog_.cancel();
+  subscription_.reset();
   std::lock_guard lock(mu_);
   for (auto& slot : ring_) slot.msg.reset();
   size_ = 0;

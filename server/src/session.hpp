@@ -20,6 +20,7 @@
 namespace pigstream::server {
 
 using Message = std::shared_ptr<const std::string>;
+struct Subscription;  // hub.hpp
 
 struct SessionLimits {
   std::size_t queue_length = 1024;
@@ -106,6 +107,9 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   // Strand only: marks the session closed (subject pipelines forget it) and counts it.
   void mark_closed();
   Strand strand_;
+  // Strand only: what this subscriber receives (it points back at the session: released
+  // by mark_closed() to break the cycle).
+  std::shared_ptr<Subscription> subscription_;
 
  private:
   void write_next();

@@ -23,7 +23,6 @@
 #include <functional>
 #include <map>
 #include <mutex>
-#include <regex>
 #include <thread>
 
 namespace {
@@ -51,9 +50,15 @@ std::unique_ptr<ServerProcess> start_server(const std::vector<std::string>& args
   return s;
 }
 
+// The line without its `"latency_us":N,` field (the only part that differs run to run).
 std::string strip_latency(const std::string& line) {
-  static const std::regex kLatency(R"("latency_us":[0-9]+,)");
-  return std::regex_replace(line, kLatency, "");
+  static constexpr std::string_view kKey = "\"latency_us\":";
+  const auto at = line.find(kKey);
+  if (at == std::string::npos) return line;
+  auto end = at + kKey.size();
+  while (end < line.size() && line[end] >= '0' && line[end] <= '9') ++end;
+  if (end < line.size() && line[end] == ',') ++end;
+  return line.substr(0, at) + line.substr(end);
 }
 
 bool is_type(const std::string& line, std::string_view type) {
@@ -142,6 +147,16 @@ std::unique_ptr<Collector> ws_collector(std::uint16_t port, std::shared_ptr<clie
     }
     return *r;
   });
+}
+
+// Waits until the server counts this many registered subscribers per transport (a
+// subscriber receives frames from then on).
+void wait_subscribers(const ServerProcess& server, int tcp, int ws) {
+  const auto http = server.ports().http;
+  ASSERT_TRUE(eventually([&] {
+    return metric(http, "pigstream_subscribers{transport=\"tcp\"}") == double(tcp) &&
+           metric(http, "pigstream_subscribers{transport=\"ws\"}") == double(ws);
+  })) << "subscribers not registered";
 }
 
 // ------------------------------------------------------------------ Test_Files
@@ -311,6 +326,7 @@ void replay_matches_in_process(Via via) {
   auto tcp = tcp_collector(server->ports().subscribe_tcp);
   auto ws = ws_collector(server->ports().http);
   ASSERT_TRUE(tcp && ws);
+  wait_subscribers(*server, 1, 1);
   calibrate(*server, via, "Test", t, *tcp);
   send_frames(*server, via, "Test", t.trial_frames);
   const std::string last = "\"frame\":" + std::to_string(t.trial_frames.back().frame) + ",";
@@ -375,6 +391,7 @@ TEST(ServerReplay, AfterTheLiveProgressionSwitchFramesEqualPigstreamProcess) {
   auto tcp = tcp_collector(server->ports().subscribe_tcp);
   auto ws = ws_collector(server->ports().http);
   ASSERT_TRUE(tcp && ws);
+  wait_subscribers(*server, 1, 1);
   calibrate(*server, Via::Udp, "Test", t, *tcp);
   send_frames(*server, Via::Udp, "Test", t.trial_frames);
   for (const Collector* c : {tcp.get(), ws.get()}) {
@@ -412,6 +429,7 @@ TEST(ServerReplay, TwoSubjectsOnSeparateBridgesEachMatchTheirOwnPipeline) {
   ASSERT_TRUE(server);
   auto tcp = tcp_collector(server->ports().subscribe_tcp);
   ASSERT_TRUE(tcp);
+  wait_subscribers(*server, 1, 0);
   auto bridge1 = LineClient::connect(server->ports().ingest_tcp);
   auto bridge2 = LineClient::connect(server->ports().ingest_tcp);
   ASSERT_TRUE(bridge1 && bridge2);
@@ -447,6 +465,7 @@ TEST(ServerReplay, RestartBetweenCalibrationAndTrialResumesFromStateDir) {
     ASSERT_TRUE(first);
     auto tcp = tcp_collector(first->ports().subscribe_tcp);
     ASSERT_TRUE(tcp);
+    wait_subscribers(*first, 1, 0);
     calibrate(*first, Via::Udp, "S01", t, *tcp);
     EXPECT_TRUE(std::filesystem::exists(state / "S01.calibration.json"));
     EXPECT_FALSE(std::filesystem::exists(state / "S01.calibration.json.tmp"));
@@ -513,7 +532,7 @@ TEST(ServerSubscribers, StalledSubscriberLosesOldestFramesIsToldAndDisconnectedW
   auto slow = LineClient::connect(ports.subscribe_tcp, 4096);
   auto stalled = LineClient::connect(ports.subscribe_tcp, 4096);
   ASSERT_TRUE(slow && stalled);
-  ASSERT_TRUE(eventually([&] { return metric(ports.http, "pigstream_subscribers{transport=\"tcp\"}") == 3.0; }));
+  wait_subscribers(*server, 3, 1);
 
   constexpr int kFrames = 1000;
   UdpSender udp(ports.ingest_udp);
@@ -924,6 +943,7 @@ TEST(ServerControl, MetresAndYUpStreamsGiveTheSameKinematicsAsMillimetresZUp) {
   const auto& ports = server->ports();
   auto c = tcp_collector(ports.subscribe_tcp);
   ASSERT_TRUE(c);
+  wait_subscribers(*server, 1, 0);
   ASSERT_EQ(http_request(ports.http, "PUT", "/api/subjects/YUp/measurements",
                          R"({"units":"m","up_axis":"Y"})").status, 200);
   // The same frame: mm Z-up for "ZUp", metres Y-up for "YUp" ((x, y, z) -> (x, z, -y)).
