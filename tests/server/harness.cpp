@@ -5,6 +5,7 @@
 #include <arpa/inet.h>
 #include <cerrno>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fcntl.h>
@@ -100,6 +101,7 @@ std::unique_ptr<ServerProcess> ServerProcess::start(const std::vector<std::strin
     if (error) *error = std::move(why);
     return nullptr;
   };
+  const bool own_dir = work_dir.empty();
   if (work_dir.empty()) {
     std::string tmpl = (std::filesystem::temp_directory_path() / "pigstream-server-test-XXXXXX").string();
     if (!::mkdtemp(tmpl.data())) return fail("mkdtemp failed");
@@ -133,6 +135,7 @@ std::unique_ptr<ServerProcess> ServerProcess::start(const std::vector<std::strin
   std::unique_ptr<ServerProcess> p(new ServerProcess());
   p->pid_ = pid;
   p->dir_ = work_dir;
+  p->own_dir_ = own_dir;
   const auto end = Clock::now() + timeout;
   while (Clock::now() < end) {
     if (std::filesystem::exists(ports_file)) {
@@ -155,6 +158,14 @@ ServerProcess::~ServerProcess() {
     ::kill(pid_, SIGKILL);
     int status = 0;
     ::waitpid(pid_, &status, 0);
+  }
+  if (own_dir_) {
+    if (::testing::Test::HasFailure()) {
+      std::fprintf(stderr, "pigstream-server log kept in %s\n", (dir_ / "server.log").c_str());
+    } else {
+      std::error_code ec;
+      std::filesystem::remove_all(dir_, ec);
+    }
   }
 }
 

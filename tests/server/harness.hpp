@@ -30,7 +30,9 @@ class ServerProcess {
                                               std::string* error,
                                               std::filesystem::path work_dir = {},
                                               std::chrono::milliseconds timeout = std::chrono::seconds(30));
-  ~ServerProcess();  // SIGTERM, then SIGKILL if it has not exited after 10 s
+  // SIGTERM, then SIGKILL if it has not exited after 10 s. A temporary directory made by
+  // start() is removed, unless the current test has failed (its server.log is kept).
+  ~ServerProcess();
   ServerProcess(const ServerProcess&) = delete;
   ServerProcess& operator=(const ServerProcess&) = delete;
 
@@ -49,6 +51,7 @@ class ServerProcess {
   std::optional<int> exit_code_;
   ServerPorts ports_;
   std::filesystem::path dir_;
+  bool own_dir_ = false;
 };
 
 struct HttpReply {
