@@ -11,10 +11,11 @@ target_compile_definitions(pigstream_testsupport PRIVATE
   PIGSTREAM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 pigstream_warnings(pigstream_testsupport)
 
-# pigstream_test(NAME SOURCES a.cpp... LIBS lib... [LABELS l...])
-# One GoogleTest executable; each test case becomes a ctest test.
+# pigstream_test(NAME SOURCES a.cpp... LIBS lib... [LABELS l...] [TIMEOUT s] [SERIAL])
+# One GoogleTest executable; each test case becomes a ctest test. SERIAL: its cases never
+# run beside another test (load-sensitive loopback tests).
 function(pigstream_test name)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "SERIAL" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} pigstream::testsupport GTest::gtest GTest::gmock GTest::gtest_main)
   pigstream_warnings(${name})
@@ -22,8 +23,12 @@ function(pigstream_test name)
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
+  set(_serial FALSE)
+  if(T_SERIAL)
+    set(_serial TRUE)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST
-    PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}")
+    PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}" RUN_SERIAL ${_serial})
 endfunction()
 
 foreach(unit core protocol server clients bench browser docs)

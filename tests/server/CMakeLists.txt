@@ -13,7 +13,7 @@ target_include_directories(server_unit_test PRIVATE ${CMAKE_SOURCE_DIR}/server/s
 # Loopback integration tests against the real binary.
 pigstream_test(server_test SOURCES server_test.cpp
   LIBS pigstream::server_harness pigstream::clients pigstream::protocol nlohmann_json::nlohmann_json
-  TIMEOUT 600)
+  TIMEOUT 600 SERIAL)
 add_dependencies(server_test pigstream-server)
 if(TARGET pigstream-process)
   add_dependencies(server_test pigstream-process)  # compared against in one test
