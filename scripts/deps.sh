@@ -8,7 +8,7 @@ set -euo pipefail
 build_pkgs=(g++ cmake ninja-build ccache pkg-config git ca-certificates
   libboost-dev libboost-program-options-dev libeigen3-dev nlohmann-json3-dev
   libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev)
-test_pkgs=(python3 python3-numpy chromium curl procps)
+test_pkgs=(python3 python3-numpy chromium curl procps clang-format)
 runtime_pkgs=(libspdlog1.10 libfmt9 libboost-program-options1.74.0 ca-certificates)
 
 case "${1:-test}" in

@@ -190,7 +190,8 @@ class MarkerDecoder {
   bool markers(char c) {
     have_markers_ = true;
     if (c != '{') {
-      return wrong_type(ErrorKind::BadType, "\"markers\" must be an object of label: [x,y,z] or null");
+      return wrong_type(ErrorKind::BadType,
+                        "\"markers\" must be an object of label: [x,y,z] or null");
     }
     return for_each_member(sc_, [&](std::string_view label, bool escaped) {
       const auto m = escaped ? marker_of(detail::unescape_json(label)) : marker_of(label);

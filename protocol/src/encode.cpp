@@ -39,11 +39,21 @@ void append_string(std::string_view s, std::string& out) {
   for (char ch : s) {
     const auto c = static_cast<unsigned char>(ch);
     switch (c) {
-      case '"': out.append("\\\""); break;
-      case '\\': out.append("\\\\"); break;
-      case '\n': out.append("\\n"); break;
-      case '\r': out.append("\\r"); break;
-      case '\t': out.append("\\t"); break;
+      case '"':
+        out.append("\\\"");
+        break;
+      case '\\':
+        out.append("\\\\");
+        break;
+      case '\n':
+        out.append("\\n");
+        break;
+      case '\r':
+        out.append("\\r");
+        break;
+      case '\t':
+        out.append("\\t");
+        break;
       default:
         if (c < 0x20) {
           out.append("\\u00");
@@ -94,9 +104,15 @@ void append_optional_axis(std::optional<core::Axis> a, std::string& out) {
 
 void append_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out) {
   switch (p.mode) {
-    case core::HeadOffsetPolicy::Mode::Off: out.append("\"off\""); break;
-    case core::HeadOffsetPolicy::Mode::Auto: out.append("\"auto\""); break;
-    case core::HeadOffsetPolicy::Mode::Given: append_double(p.given_rad, out); break;
+    case core::HeadOffsetPolicy::Mode::Off:
+      out.append("\"off\"");
+      break;
+    case core::HeadOffsetPolicy::Mode::Auto:
+      out.append("\"auto\"");
+      break;
+    case core::HeadOffsetPolicy::Mode::Given:
+      append_double(p.given_rad, out);
+      break;
   }
 }
 
@@ -189,20 +205,19 @@ void encode_kinematics(std::string_view subject, const core::Kinematics& k,
                              [&](std::size_t i) { append_vec3(k.joints[i], out); });
   }
   if (part_wanted(parts.segments, parts.named_only, parts.segment_only)) {
-    append_part<core::Segment>(
-        "segments", k.segment_valid, parts.named_only, parts.segment_only, out,
-        [&](std::size_t i) {
-          const core::SegmentPose& pose = k.segments[i];
-          out.append("{\"origin\":");
-          append_vec3(pose.origin, out);
-          out.append(",\"axes\":[");
-          append_vec3(pose.R_lab_segment.col(0), out);
-          out.push_back(',');
-          append_vec3(pose.R_lab_segment.col(1), out);
-          out.push_back(',');
-          append_vec3(pose.R_lab_segment.col(2), out);
-          out.append("]}");
-        });
+    append_part<core::Segment>("segments", k.segment_valid, parts.named_only, parts.segment_only,
+                               out, [&](std::size_t i) {
+                                 const core::SegmentPose& pose = k.segments[i];
+                                 out.append("{\"origin\":");
+                                 append_vec3(pose.origin, out);
+                                 out.append(",\"axes\":[");
+                                 append_vec3(pose.R_lab_segment.col(0), out);
+                                 out.push_back(',');
+                                 append_vec3(pose.R_lab_segment.col(1), out);
+                                 out.push_back(',');
+                                 append_vec3(pose.R_lab_segment.col(2), out);
+                                 out.append("]}");
+                               });
   }
   if (part_wanted(parts.angles, parts.named_only, parts.angle_only)) {
     append_part<core::Angle>("angles", k.angle_valid, parts.named_only, parts.angle_only, out,

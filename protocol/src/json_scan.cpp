@@ -235,9 +235,12 @@ bool JsonScanner::skip_value(int depth) {
       bool esc = false;
       return string(raw, esc);
     }
-    case 't': return literal("true");
-    case 'f': return literal("false");
-    case 'n': return literal("null");
+    case 't':
+      return literal("true");
+    case 'f':
+      return literal("false");
+    case 'n':
+      return literal("null");
     default: {
       JsonNumber n;
       return number(n);
@@ -247,10 +250,13 @@ bool JsonScanner::skip_value(int depth) {
 
 std::string JsonScanner::error_text() const {
   switch (fail_) {
-    case Fail::Truncated: return "truncated JSON at byte " + std::to_string(i_);
-    case Fail::Depth: return "JSON nested deeper than " + std::to_string(kMaxDepth) + " levels";
+    case Fail::Truncated:
+      return "truncated JSON at byte " + std::to_string(i_);
+    case Fail::Depth:
+      return "JSON nested deeper than " + std::to_string(kMaxDepth) + " levels";
     case Fail::Syntax:
-    case Fail::None: break;
+    case Fail::None:
+      break;
   }
   return "bad JSON at byte " + std::to_string(i_);
 }
@@ -265,11 +271,21 @@ std::string unescape_json(std::string_view raw) {
     }
     const char e = raw[++i];
     switch (e) {
-      case 'b': out.push_back('\b'); break;
-      case 'f': out.push_back('\f'); break;
-      case 'n': out.push_back('\n'); break;
-      case 'r': out.push_back('\r'); break;
-      case 't': out.push_back('\t'); break;
+      case 'b':
+        out.push_back('\b');
+        break;
+      case 'f':
+        out.push_back('\f');
+        break;
+      case 'n':
+        out.push_back('\n');
+        break;
+      case 'r':
+        out.push_back('\r');
+        break;
+      case 't':
+        out.push_back('\t');
+        break;
       case 'u': {
         std::uint32_t cp = 0;
         for (int k = 0; k < 4 && i + 1 < raw.size(); ++k) {
@@ -279,7 +295,8 @@ std::string unescape_json(std::string_view raw) {
         if (cp >= 0xD800 && cp < 0xDC00 && i + 6 < raw.size() && raw[i + 1] == '\\' &&
             raw[i + 2] == 'u') {
           std::uint32_t lo = 0;
-          for (int k = 0; k < 4; ++k) lo = lo * 16 + static_cast<std::uint32_t>(hex_value(raw[i + 3 + k]));
+          for (int k = 0; k < 4; ++k)
+            lo = lo * 16 + static_cast<std::uint32_t>(hex_value(raw[i + 3 + k]));
           if (lo >= 0xDC00 && lo < 0xE000) {
             cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00);
             i += 6;
@@ -289,7 +306,9 @@ std::string unescape_json(std::string_view raw) {
         append_utf8(cp, out);
         break;
       }
-      default: out.push_back(e); break;  // " \ /
+      default:
+        out.push_back(e);
+        break;  // " \ /
     }
   }
   return out;

@@ -11,9 +11,9 @@
 namespace pigstream::protocol::detail {
 
 struct JsonNumber {
-  double value = 0;        // +-inf when the literal overflows a double
-  bool integer = false;    // no fraction and no exponent in the literal
-  bool int_ok = false;     // `as_int` holds the exact value (integer literal in int64 range)
+  double value = 0;      // +-inf when the literal overflows a double
+  bool integer = false;  // no fraction and no exponent in the literal
+  bool int_ok = false;   // `as_int` holds the exact value (integer literal in int64 range)
   std::int64_t as_int = 0;
 };
 
@@ -47,7 +47,7 @@ class JsonScanner {
   bool string(std::string_view& raw, bool& escaped);
   bool number(JsonNumber& n);
   bool literal(std::string_view word);  // `null`, `true`, `false`
-  bool nonfinite_literal();              // the non-standard NaN, Infinity, -Infinity
+  bool nonfinite_literal();             // the non-standard NaN, Infinity, -Infinity
   bool skip_value(int depth = 0);
 
   Fail fail() const { return fail_; }

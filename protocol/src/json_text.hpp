@@ -14,7 +14,7 @@ namespace pigstream::protocol::detail {
 void append_int(std::int64_t v, std::string& out);
 void append_uint(std::uint64_t v, std::string& out);
 void append_string(std::string_view s, std::string& out);  // quoted, escaped
-void append_vec3(const core::Vec3& v, std::string& out);    // [x,y,z]
+void append_vec3(const core::Vec3& v, std::string& out);   // [x,y,z]
 // {"v":1,"type":"<type>","subject":"<subject>"   (object left open)
 void append_head(std::string_view type, std::string_view subject, std::string& out);
 void append_optional_axis(std::optional<core::Axis> a, std::string& out);  // "+X" or null

@@ -35,10 +35,13 @@ std::optional<DecodeError> read_part(const json& j, const char* key, std::bitset
                                      FromName&& from_name, Read&& read) {
   auto it = j.find(key);
   if (it == j.end() || it->is_null()) return std::nullopt;
-  if (!it->is_object()) return bad(ErrorKind::BadType, std::string("\"") + key + "\" must be an object");
+  if (!it->is_object())
+    return bad(ErrorKind::BadType, std::string("\"") + key + "\" must be an object");
   for (const auto& [name, value] : it->items()) {
     auto idx = from_name(name);
-    if (!idx) return bad(ErrorKind::BadType, "unknown " + std::string(key) + " name \"" + name.substr(0, 40) + "\"");
+    if (!idx)
+      return bad(ErrorKind::BadType,
+                 "unknown " + std::string(key) + " name \"" + name.substr(0, 40) + "\"");
     const auto i = static_cast<std::size_t>(*idx);
     if (value.is_null()) continue;
     if (!read(i, value)) {
@@ -88,33 +91,34 @@ std::optional<DecodeError> kinematics_from_json(const json& j, KinematicsMessage
     if (!it->is_number_integer()) return bad(ErrorKind::BadType, "bad \"latency_us\"");
     m.latency_us = it->get<std::int64_t>();
   }
-  if (auto e = read_part(j, "joints", k.joint_valid, core::joint_from_name,
-                         [&](std::size_t i, const json& val) { return vec3_from(val, k.joints[i]); })) {
+  if (auto e =
+          read_part(j, "joints", k.joint_valid, core::joint_from_name,
+                    [&](std::size_t i, const json& val) { return vec3_from(val, k.joints[i]); })) {
     return e;
   }
-  if (auto e = read_part(j, "angles", k.angle_valid, core::angle_from_name,
-                         [&](std::size_t i, const json& val) {
-                           return vec3_from(val, k.angles_deg[i]);
-                         })) {
+  if (auto e = read_part(
+          j, "angles", k.angle_valid, core::angle_from_name,
+          [&](std::size_t i, const json& val) { return vec3_from(val, k.angles_deg[i]); })) {
     return e;
   }
-  if (auto e = read_part(j, "segments", k.segment_valid, core::segment_from_name,
-                         [&](std::size_t i, const json& val) {
-                           if (!val.is_object()) return false;
-                           auto o = val.find("origin");
-                           auto a = val.find("axes");
-                           if (o == val.end() || a == val.end() || !a->is_array() || a->size() != 3) {
-                             return false;
-                           }
-                           core::SegmentPose& pose = k.segments[i];
-                           if (!vec3_from(*o, pose.origin)) return false;
-                           for (int c = 0; c < 3; ++c) {
-                             core::Vec3 axis;
-                             if (!vec3_from((*a)[static_cast<std::size_t>(c)], axis)) return false;
-                             pose.R_lab_segment.col(c) = axis;  // rows are the columns of R
-                           }
-                           return true;
-                         })) {
+  if (auto e =
+          read_part(j, "segments", k.segment_valid, core::segment_from_name,
+                    [&](std::size_t i, const json& val) {
+                      if (!val.is_object()) return false;
+                      auto o = val.find("origin");
+                      auto a = val.find("axes");
+                      if (o == val.end() || a == val.end() || !a->is_array() || a->size() != 3) {
+                        return false;
+                      }
+                      core::SegmentPose& pose = k.segments[i];
+                      if (!vec3_from(*o, pose.origin)) return false;
+                      for (int c = 0; c < 3; ++c) {
+                        core::Vec3 axis;
+                        if (!vec3_from((*a)[static_cast<std::size_t>(c)], axis)) return false;
+                        pose.R_lab_segment.col(c) = axis;  // rows are the columns of R
+                      }
+                      return true;
+                    })) {
     return e;
   }
   out = std::move(m);
@@ -125,8 +129,8 @@ std::optional<DecodeError> kinematics_from_json(const json& j, KinematicsMessage
 
 std::optional<DecodeError> decode_kinematics(std::string_view bytes, KinematicsMessage& out) {
   if (bytes.size() > kMaxMessageBytes * 4) {
-    return bad(ErrorKind::TooLarge, "kinematics message over " +
-                                        std::to_string(kMaxMessageBytes * 4) + " bytes");
+    return bad(ErrorKind::TooLarge,
+               "kinematics message over " + std::to_string(kMaxMessageBytes * 4) + " bytes");
   }
   json j = json::parse(bytes.begin(), bytes.end(), nullptr, false);
   if (j.is_discarded() || !j.is_object()) return bad(ErrorKind::BadJson, "not a JSON object");

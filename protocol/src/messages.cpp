@@ -1,7 +1,7 @@
 // The messages off the per-frame path, decoded with nlohmann_json: subscribe, the
 // persisted calibration state and the control API's measurement updates.
-#include "json_text.hpp"
 #include "pigstream/protocol/messages.hpp"
+#include "json_text.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -45,7 +45,8 @@ std::optional<DecodeError> check_version(const json& j) {
 std::optional<DecodeError> check_type(const json& j, std::string_view want) {
   auto it = j.find("type");
   if (it == j.end()) {
-    return DecodeError{ErrorKind::BadType, "missing \"type\" (expected \"" + std::string(want) + "\")"};
+    return DecodeError{ErrorKind::BadType,
+                       "missing \"type\" (expected \"" + std::string(want) + "\")"};
   }
   if (!it->is_string() || it->get_ref<const std::string&>() != want) {
     return DecodeError{ErrorKind::BadType, "unknown message type " + it->dump().substr(0, 40) +
@@ -90,9 +91,8 @@ std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeReq
       if (!s.is_string()) return bad("\"subjects\" must be an array of subject names");
       const auto& name = s.get_ref<const std::string&>();
       if (!valid_subject_name(name)) {
-        return DecodeError{ErrorKind::BadSubject,
-                           "subject name \"" + name.substr(0, 80) +
-                               "\" does not match [A-Za-z0-9_.-]{1,64}"};
+        return DecodeError{ErrorKind::BadSubject, "subject name \"" + name.substr(0, 80) +
+                                                      "\" does not match [A-Za-z0-9_.-]{1,64}"};
       }
       req.subjects.push_back(name);
     }
@@ -228,9 +228,7 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
   if (auto e = check_type(j, "calibration_state")) {
     return Status::Error("calibration state: " + e->message);
   }
-  auto fail = [](const std::string& what) {
-    return Status::Error("calibration state: " + what);
-  };
+  auto fail = [](const std::string& what) { return Status::Error("calibration state: " + what); };
   core::Calibration c;
   auto s = j.find("subject");
   if (s == j.end() || !s->is_string() || !valid_subject_name(s->get_ref<const std::string&>())) {
@@ -315,13 +313,15 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
     } else if (key == "HeadOffsetPolicy") {
       auto p = head_policy_from_json(value);
       if (!p) {
-        return Status::Error("\"HeadOffsetPolicy\" must be \"off\", \"auto\" or a number of radians (got " +
-                             value.dump().substr(0, 40) + ")");
+        return Status::Error(
+            "\"HeadOffsetPolicy\" must be \"off\", \"auto\" or a number of radians (got " +
+            value.dump().substr(0, 40) + ")");
       }
       u.head_offset = *p;
     } else if (key == "ProgressionPolicy") {
       std::optional<core::ProgressionPolicy> p;
-      if (value.is_string()) p = core::progression_policy_from_name(value.get_ref<const std::string&>());
+      if (value.is_string())
+        p = core::progression_policy_from_name(value.get_ref<const std::string&>());
       if (!p) {
         return Status::Error(
             "\"ProgressionPolicy\" must be one of auto, facing, travel, +X, -X, +Y, -Y (got " +
@@ -335,7 +335,8 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       } else if (v == "Y" || v == "y") {
         u.up_axis = core::UpAxis::Y;
       } else {
-        return Status::Error("\"up_axis\" must be \"Z\" or \"Y\" (got " + value.dump().substr(0, 40) + ")");
+        return Status::Error("\"up_axis\" must be \"Z\" or \"Y\" (got " +
+                             value.dump().substr(0, 40) + ")");
       }
     } else if (key == "units") {
       const std::string v = value.is_string() ? value.get<std::string>() : "";
@@ -344,12 +345,14 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       } else if (v == "m") {
         u.units = core::Units::Metres;
       } else {
-        return Status::Error("\"units\" must be \"mm\" or \"m\" (got " + value.dump().substr(0, 40) + ")");
+        return Status::Error("\"units\" must be \"mm\" or \"m\" (got " +
+                             value.dump().substr(0, 40) + ")");
       }
     } else {
-      return Status::Error("unknown key \"" + key.substr(0, 60) +
-                           "\" (expected measurement names such as LShoulderOffset or "
-                           "LeftShoulderOffset, HeadOffsetPolicy, ProgressionPolicy, up_axis, units)");
+      return Status::Error(
+          "unknown key \"" + key.substr(0, 60) +
+          "\" (expected measurement names such as LShoulderOffset or "
+          "LeftShoulderOffset, HeadOffsetPolicy, ProgressionPolicy, up_axis, units)");
     }
   }
   return u;

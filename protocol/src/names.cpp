@@ -4,12 +4,18 @@ namespace pigstream::protocol {
 
 std::string_view name(ErrorKind k) {
   switch (k) {
-    case ErrorKind::TooLarge: return "too_large";
-    case ErrorKind::BadJson: return "bad_json";
-    case ErrorKind::BadVersion: return "bad_version";
-    case ErrorKind::BadType: return "bad_type";
-    case ErrorKind::BadSubject: return "bad_subject";
-    case ErrorKind::BadFrame: return "bad_frame";
+    case ErrorKind::TooLarge:
+      return "too_large";
+    case ErrorKind::BadJson:
+      return "bad_json";
+    case ErrorKind::BadVersion:
+      return "bad_version";
+    case ErrorKind::BadType:
+      return "bad_type";
+    case ErrorKind::BadSubject:
+      return "bad_subject";
+    case ErrorKind::BadFrame:
+      return "bad_frame";
   }
   return "unknown";
 }

@@ -16,8 +16,11 @@ template <class OnAccept>
 class Acceptor final : public Listener, public std::enable_shared_from_this<Acceptor<OnAccept>> {
  public:
   // Accepts on `ioc`; each accepted socket gets a strand of `session_ioc`.
-  Acceptor(asio::io_context& ioc, asio::io_context& session_ioc, std::string what, OnAccept on_accept)
-      : session_ioc_(session_ioc), acceptor_(asio::make_strand(ioc)), what_(std::move(what)),
+  Acceptor(asio::io_context& ioc, asio::io_context& session_ioc, std::string what,
+           OnAccept on_accept)
+      : session_ioc_(session_ioc),
+        acceptor_(asio::make_strand(ioc)),
+        what_(std::move(what)),
         on_accept_(std::move(on_accept)) {}
 
   core::Status open(const tcp::endpoint& at) {
@@ -37,17 +40,18 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
 
  private:
   void accept() {
-    acceptor_.async_accept(asio::make_strand(session_ioc_), [self = this->shared_from_this()](
-                                                        const boost::system::error_code& ec,
-                                                        StrandSocket socket) {
-      if (ec == asio::error::operation_aborted || !self->acceptor_.is_open()) return;
-      if (ec) {
-        spdlog::warn("{}: accept failed: {}", self->what_, ec.message());
-      } else {
-        self->on_accept_(std::move(socket));
-      }
-      self->accept();
-    });
+    acceptor_.async_accept(asio::make_strand(session_ioc_),
+                           [self = this->shared_from_this()](const boost::system::error_code& ec,
+                                                             StrandSocket socket) {
+                             if (ec == asio::error::operation_aborted || !self->acceptor_.is_open())
+                               return;
+                             if (ec) {
+                               spdlog::warn("{}: accept failed: {}", self->what_, ec.message());
+                             } else {
+                               self->on_accept_(std::move(socket));
+                             }
+                             self->accept();
+                           });
   }
 
   asio::io_context& session_ioc_;
@@ -80,7 +84,8 @@ struct Tracked {
 template <class OnAccept>
 ListenerResult start_acceptor(asio::io_context& ioc, asio::io_context& session_ioc,
                               const tcp::endpoint& at, std::string what, OnAccept on_accept) {
-  auto a = std::make_shared<Acceptor<OnAccept>>(ioc, session_ioc, std::move(what), std::move(on_accept));
+  auto a =
+      std::make_shared<Acceptor<OnAccept>>(ioc, session_ioc, std::move(what), std::move(on_accept));
   if (auto st = a->open(at); !st.ok()) return st;
   a->start();
   return std::shared_ptr<Listener>(a);

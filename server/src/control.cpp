@@ -4,8 +4,8 @@
 
 #include "web_assets.hpp"
 
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include <vector>
 
@@ -43,9 +43,12 @@ std::vector<std::string_view> split_path(std::string_view path) {
 
 json policy_json(const core::HeadOffsetPolicy& p) {
   switch (p.mode) {
-    case core::HeadOffsetPolicy::Mode::Off: return "off";
-    case core::HeadOffsetPolicy::Mode::Auto: return "auto";
-    case core::HeadOffsetPolicy::Mode::Given: return p.given_rad;
+    case core::HeadOffsetPolicy::Mode::Off:
+      return "off";
+    case core::HeadOffsetPolicy::Mode::Auto:
+      return "auto";
+    case core::HeadOffsetPolicy::Mode::Given:
+      return p.given_rad;
   }
   return nullptr;
 }
@@ -187,9 +190,10 @@ void handle_subject(Hub& hub, const HttpRequest& req, std::string_view name,
         u.apply(in);
         subj.input = in;
       }
-      spdlog::info("subject {}: measurements and policies set (head offset {}, progression {}, input {})",
-                   subj.name, policy_json(cfg.head_offset).dump(), core::name(cfg.progression),
-                   input_json(subj.input ? *subj.input : hub.options().input).dump());
+      spdlog::info(
+          "subject {}: measurements and policies set (head offset {}, progression {}, input {})",
+          subj.name, policy_json(cfg.head_offset).dump(), core::name(cfg.progression),
+          input_json(subj.input ? *subj.input : hub.options().input).dump());
       return json_response(200, subject_json(hub, subj));
     });
     return;
@@ -263,9 +267,10 @@ void handle_subject(Hub& hub, const HttpRequest& req, std::string_view name,
           return error_response(409, "lock refused: " + locked.status().message());
         }
         hub.mirror_state(subj);
-        spdlog::info("subject {}: calibration locked ({} frames{}), progression {}", subj.name,
-                     locked->frames_used, force ? ", forced" : "",
-                     subj.pipeline.progression() ? core::name(*subj.pipeline.progression()) : "none");
+        spdlog::info(
+            "subject {}: calibration locked ({} frames{}), progression {}", subj.name,
+            locked->frames_used, force ? ", forced" : "",
+            subj.pipeline.progression() ? core::name(*subj.pipeline.progression()) : "none");
         const core::Status saved = hub.persist(subj);
         hub.announce_calibration(subj);
         if (!saved.ok()) {
@@ -305,9 +310,9 @@ void handle_http(Hub& hub, const HttpRequest& req, Respond respond) {
         return counted(json_response(200, json{{"subjects", list}}));
       }
       if (!protocol::valid_subject_name(parts[2])) {
-        return counted(error_response(
-            400, "bad subject name '" + std::string(parts[2].substr(0, 80)) +
-                     "' (expected [A-Za-z0-9_.-]{1,64})"));
+        return counted(error_response(400, "bad subject name '" +
+                                               std::string(parts[2].substr(0, 80)) +
+                                               "' (expected [A-Za-z0-9_.-]{1,64})"));
       }
       const std::vector<std::string_view> rest(parts.begin() + 3, parts.end());
       return handle_subject(hub, req, parts[2], rest, std::move(counted));
@@ -316,8 +321,9 @@ void handle_http(Hub& hub, const HttpRequest& req, Respond respond) {
   }
   if (path == "/health") {
     if (req.method != "GET" && req.method != "HEAD") return counted(method_not_allowed("GET"));
-    return counted(json_response(
-        200, json{{"status", "ok"}, {"subjects", hub.subjects().size()}, {"v", protocol::kProtocolVersion}}));
+    return counted(json_response(200, json{{"status", "ok"},
+                                           {"subjects", hub.subjects().size()},
+                                           {"v", protocol::kProtocolVersion}}));
   }
   if (path == "/metrics") {
     if (req.method != "GET" && req.method != "HEAD") return counted(method_not_allowed("GET"));

@@ -4,10 +4,10 @@
 #include "control.hpp"
 #include "listeners.hpp"
 
+#include <spdlog/spdlog.h>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-#include <spdlog/spdlog.h>
 
 namespace pigstream::server {
 

@@ -2,14 +2,14 @@
 
 #include <spdlog/spdlog.h>
 
+#include <fcntl.h>
+#include <unistd.h>
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
-#include <fcntl.h>
 #include <fstream>
 #include <sstream>
-#include <unistd.h>
 
 namespace pigstream::server {
 
@@ -105,7 +105,8 @@ void Hub::process(const std::shared_ptr<Subject>& sp, core::MarkerFrame& frame,
     }
   }
   if (outcome.new_sequence) s.sequences.fetch_add(1, std::memory_order_relaxed);
-  if (outcome.lost > 0) s.lost.fetch_add(static_cast<std::uint64_t>(outcome.lost), std::memory_order_relaxed);
+  if (outcome.lost > 0)
+    s.lost.fetch_add(static_cast<std::uint64_t>(outcome.lost), std::memory_order_relaxed);
   if (!outcome.processed) {
     s.late.fetch_add(1, std::memory_order_relaxed);
     return;
@@ -132,7 +133,7 @@ void Hub::process(const std::shared_ptr<Subject>& sp, core::MarkerFrame& frame,
     if (sub.min_interval.count() > 0) {
       if (received < e.next_due) continue;
       e.next_due = (e.next_due + sub.min_interval > received) ? e.next_due + sub.min_interval
-                                                               : received + sub.min_interval;
+                                                              : received + sub.min_interval;
     }
     if (sub.default_parts) {
       sub.session->enqueue(main_msg, received);
@@ -344,9 +345,7 @@ void Hub::announce_calibration(Subject& s) {
   }
 }
 
-void Hub::mirror_state(Subject& s) {
-  s.state.store(static_cast<std::uint8_t>(s.pipeline.state()));
-}
+void Hub::mirror_state(Subject& s) { s.state.store(static_cast<std::uint8_t>(s.pipeline.state())); }
 
 std::filesystem::path Hub::state_file(std::string_view name) const {
   return options_.state_dir / (std::string(name) + std::string(kStateSuffix));
@@ -482,9 +481,10 @@ void Hub::render_metrics(std::string& out) const {
   }
   help("pigstream_parse_errors_total", "counter", "Ingest messages rejected, by kind.");
   for (std::size_t i = 0; i < kErrorKindCount; ++i) {
-    append_sample(out, "pigstream_parse_errors_total",
-                  "kind=\"" + std::string(protocol::name(static_cast<protocol::ErrorKind>(i))) + "\"",
-                  static_cast<double>(metrics_.parse_errors[i].load()));
+    append_sample(
+        out, "pigstream_parse_errors_total",
+        "kind=\"" + std::string(protocol::name(static_cast<protocol::ErrorKind>(i))) + "\"",
+        static_cast<double>(metrics_.parse_errors[i].load()));
   }
   help("pigstream_frames_dropped_total", "counter",
        "Frames not processed, by subject and reason (late, lost, invalid, limit).");
@@ -515,7 +515,8 @@ void Hub::render_metrics(std::string& out) const {
        "Frames waiting for a subject's pipeline (its strand queue depth).");
   for (auto& s : subs) {
     append_sample(out, "pigstream_subject_pending_frames",
-                  "subject=\"" + label_value(s->name) + "\"", static_cast<double>(s->pending.load()));
+                  "subject=\"" + label_value(s->name) + "\"",
+                  static_cast<double>(s->pending.load()));
   }
   help("pigstream_subjects", "gauge", "Subjects that exist.");
   append_sample(out, "pigstream_subjects", "", static_cast<double>(subs.size()));
@@ -548,7 +549,8 @@ void Hub::render_metrics(std::string& out) const {
   help("pigstream_subscriber_queue_depth_max", "gauge", "Deepest subscriber queue.");
   append_sample(out, "pigstream_subscriber_queue_depth_max", "", static_cast<double>(depth_max));
   help("pigstream_subscriber_queue_depth_total", "gauge", "Messages queued for all subscribers.");
-  append_sample(out, "pigstream_subscriber_queue_depth_total", "", static_cast<double>(depth_total));
+  append_sample(out, "pigstream_subscriber_queue_depth_total", "",
+                static_cast<double>(depth_total));
   help("pigstream_ingest_connections", "gauge", "Open TCP ingest (bridge) connections.");
   append_sample(out, "pigstream_ingest_connections", "",
                 static_cast<double>(metrics_.ingest_connections.load()));

@@ -29,7 +29,7 @@ namespace pigstream::server {
 
 struct HubOptions {
   std::size_t max_subjects = 64;
-  core::InputConvention input;     // default input convention (--up-axis, --units)
+  core::InputConvention input;      // default input convention (--up-axis, --units)
   std::filesystem::path state_dir;  // empty: calibrations are not persisted
 };
 
@@ -90,8 +90,7 @@ class Hub {
 
   std::shared_ptr<Subject> find(std::string_view name) const;
   // Creates the subject if needed; fails past --max-subjects or on a bad name.
-  core::Result<std::shared_ptr<Subject>> get_or_create(std::string_view name,
-                                                       std::string_view why);
+  core::Result<std::shared_ptr<Subject>> get_or_create(std::string_view name, std::string_view why);
   bool remove(std::string_view name);
   std::vector<std::shared_ptr<Subject>> subjects() const;
 
@@ -106,8 +105,8 @@ class Hub {
               std::shared_ptr<Subscription>& current);
   // Session strand. One message from a subscriber: a subscribe request replaces
   // `current` and is answered {"type":"subscribed",...}; anything else gets an error.
-  void subscriber_message(const std::shared_ptr<SubscriberSession>& session,
-                          std::string_view bytes, std::shared_ptr<Subscription>& current);
+  void subscriber_message(const std::shared_ptr<SubscriberSession>& session, std::string_view bytes,
+                          std::shared_ptr<Subscription>& current);
   // Any thread. Remembers a connection for shutdown and queue-depth metrics.
   void track(const std::shared_ptr<SubscriberSession>& session);
 

@@ -11,7 +11,8 @@
 
 namespace pigstream::server {
 
-core::Status open_acceptor(StrandAcceptor& acceptor, const tcp::endpoint& at, std::string_view what) {
+core::Status open_acceptor(StrandAcceptor& acceptor, const tcp::endpoint& at,
+                           std::string_view what) {
   boost::system::error_code ec;
   acceptor.open(at.protocol(), ec);
   if (!ec) acceptor.set_option(asio::socket_base::reuse_address(true), ec);
@@ -106,7 +107,9 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
 class IngestConnection final : public std::enable_shared_from_this<IngestConnection> {
  public:
   IngestConnection(StrandSocket socket, Hub& hub)
-      : socket_(std::move(socket)), hub_(hub), lines_(protocol::kMaxMessageBytes),
+      : socket_(std::move(socket)),
+        hub_(hub),
+        lines_(protocol::kMaxMessageBytes),
         peer_(peer_name(socket_)) {}
 
   void start() {
@@ -124,9 +127,9 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
 
  private:
   void read() {
-    socket_.async_read_some(asio::buffer(chunk_), [self = shared_from_this()](
-                                                      const boost::system::error_code& ec,
-                                                      std::size_t n) { self->on_read(ec, n); });
+    socket_.async_read_some(asio::buffer(chunk_),
+                            [self = shared_from_this()](const boost::system::error_code& ec,
+                                                        std::size_t n) { self->on_read(ec, n); });
   }
   void on_read(const boost::system::error_code& ec, std::size_t n) {
     if (ec) {
@@ -134,7 +137,8 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
       if (ec == asio::error::eof) {
         spdlog::info("tcp ingest: bridge {} disconnected ({} lines)", peer_, lines_seen_);
       } else if (ec != asio::error::operation_aborted) {
-        spdlog::info("tcp ingest: bridge {} closed: {} ({} lines)", peer_, ec.message(), lines_seen_);
+        spdlog::info("tcp ingest: bridge {} closed: {} ({} lines)", peer_, ec.message(),
+                     lines_seen_);
       } else {
         spdlog::info("tcp ingest: bridge {} closed by the server ({} lines)", peer_, lines_seen_);
       }
@@ -150,8 +154,7 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
         [&] {
           ++lines_seen_;
           hub_.reject(protocol::ErrorKind::TooLarge, "tcp",
-                      "line from " + peer_ + " over " +
-                          std::to_string(protocol::kMaxMessageBytes) +
+                      "line from " + peer_ + " over " + std::to_string(protocol::kMaxMessageBytes) +
                           " bytes discarded up to its newline (connection kept)");
         });
     read();
@@ -196,9 +199,10 @@ class TcpSubscriber final : public SubscriberSession {
       buffers_.push_back(asio::buffer(*m));
       buffers_.push_back(asio::buffer("\n", 1));
     }
-    asio::async_write(socket_, buffers_,
-                      [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
-                          const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
+    asio::async_write(
+        socket_, buffers_,
+        [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
+            const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
   }
   void do_close(bool graceful) override {
     boost::system::error_code ec;
@@ -210,10 +214,9 @@ class TcpSubscriber final : public SubscriberSession {
  private:
   void read() {
     socket_.async_read_some(
-        asio::buffer(chunk_), [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
-                                  const boost::system::error_code& ec, std::size_t n) {
-          self->on_read(ec, n);
-        });
+        asio::buffer(chunk_),
+        [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
+            const boost::system::error_code& ec, std::size_t n) { self->on_read(ec, n); });
   }
   void on_read(const boost::system::error_code& ec, std::size_t n) {
     if (ec) {
@@ -235,8 +238,8 @@ class TcpSubscriber final : public SubscriberSession {
                       "line from " + peer() + " over " +
                           std::to_string(protocol::kMaxMessageBytes) + " bytes (connection kept)");
           auto reply = std::make_shared<std::string>();
-          protocol::encode_error("line over " + std::to_string(protocol::kMaxMessageBytes) + " bytes",
-                                 *reply);
+          protocol::encode_error(
+              "line over " + std::to_string(protocol::kMaxMessageBytes) + " bytes", *reply);
           enqueue(std::move(reply));
         });
     read();

@@ -39,7 +39,8 @@ ListenerResult start_http(asio::io_context& ioc, const tcp::endpoint& at, Hub& h
                           SubscriberOptions options);
 
 // Opens, binds and listens an acceptor (SO_REUSEADDR), or says why not.
-core::Status open_acceptor(StrandAcceptor& acceptor, const tcp::endpoint& at, std::string_view what);
+core::Status open_acceptor(StrandAcceptor& acceptor, const tcp::endpoint& at,
+                           std::string_view what);
 void apply_send_buffer(StrandSocket& socket, int bytes);
 std::string peer_name(const StrandSocket& socket);
 

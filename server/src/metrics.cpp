@@ -7,9 +7,12 @@ namespace pigstream::server {
 
 std::string_view name(Transport t) {
   switch (t) {
-    case Transport::Udp: return "udp";
-    case Transport::Tcp: return "tcp";
-    case Transport::Ws: return "ws";
+    case Transport::Udp:
+      return "udp";
+    case Transport::Tcp:
+      return "tcp";
+    case Transport::Ws:
+      return "ws";
   }
   return "unknown";
 }
@@ -39,8 +42,7 @@ void LatencyHistogram::render(std::string_view name, std::string& out) const {
   append_sample(out, std::string(name) + "_count", "", static_cast<double>(cumulative));
 }
 
-void append_sample(std::string& out, std::string_view name, std::string_view labels,
-                   double value) {
+void append_sample(std::string& out, std::string_view name, std::string_view labels, double value) {
   out.append(name);
   if (!labels.empty()) {
     out.push_back('{');

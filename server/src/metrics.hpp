@@ -22,9 +22,9 @@ inline constexpr std::size_t kErrorKindCount = 6;  // protocol::ErrorKind values
 // Fixed-bucket histogram of seconds, buckets from 10 us to 1 s.
 class LatencyHistogram {
  public:
-  static constexpr std::array<double, 16> kBounds = {10e-6, 20e-6, 50e-6, 100e-6, 200e-6,
-                                                     500e-6, 1e-3,  2e-3,  5e-3,   10e-3,
-                                                     20e-3,  50e-3, 0.1,   0.25,   0.5, 1.0};
+  static constexpr std::array<double, 16> kBounds = {10e-6, 20e-6, 50e-6, 100e-6, 200e-6, 500e-6,
+                                                     1e-3,  2e-3,  5e-3,  10e-3,  20e-3,  50e-3,
+                                                     0.1,   0.25,  0.5,   1.0};
   void observe(std::chrono::nanoseconds d);
   void render(std::string_view name, std::string& out) const;
 
@@ -35,7 +35,7 @@ class LatencyHistogram {
 
 struct Metrics {
   std::array<std::atomic<std::uint64_t>, kErrorKindCount> parse_errors{};
-  std::atomic<std::uint64_t> dropped_limit{0};    // frames of subjects refused by --max-subjects
+  std::atomic<std::uint64_t> dropped_limit{0};  // frames of subjects refused by --max-subjects
   std::atomic<std::uint64_t> subscriber_dropped{0};
   std::atomic<std::uint64_t> subscribers_stalled{0};  // disconnected for no progress
   std::array<std::atomic<std::int64_t>, kTransportCount> subscribers{};
@@ -52,8 +52,7 @@ struct Metrics {
 };
 
 // Appends `name{labels} value\n`.
-void append_sample(std::string& out, std::string_view name, std::string_view labels,
-                   double value);
+void append_sample(std::string& out, std::string_view name, std::string_view labels, double value);
 // Prometheus label value escaping (\\, \", \n).
 std::string label_value(std::string_view v);
 

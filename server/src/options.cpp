@@ -25,14 +25,16 @@ constexpr FlagInfo kFlags[] = {
     {"ingest-udp", "UDP port for marker frames, one per datagram (default 9870; 0 = free port)"},
     {"ingest-tcp", "TCP port for newline-delimited marker frames (default 9871)"},
     {"subscribe-tcp", "TCP port for subscribers, newline-delimited JSON (default 9872)"},
-    {"http", "HTTP port: web display at /, WebSocket /ws, control /api, /health, /metrics (default 9873)"},
+    {"http",
+     "HTTP port: web display at /, WebSocket /ws, control /api, /health, /metrics (default 9873)"},
     {"state-dir", "directory where locked calibrations are kept across restarts"},
     {"max-subjects", "subjects that may exist at once (default 64)"},
     {"ports-file", "write the ports in use here as JSON once every listener is open"},
     {"up-axis", "up axis of incoming marker streams: Z (default) or Y"},
     {"units", "units of incoming marker streams: mm (default) or m"},
     {"queue-length", "messages queued per subscriber before the oldest are dropped (default 1024)"},
-    {"stall-timeout-ms", "disconnect a subscriber whose writes make no progress this long (default 5000)"},
+    {"stall-timeout-ms",
+     "disconnect a subscriber whose writes make no progress this long (default 5000)"},
     {"subscriber-sndbuf", "SO_SNDBUF of subscriber sockets in bytes (default 0: the OS default)"},
     {"threads", "threads for ingest, subject pipelines and HTTP (default 1)"},
     {"subscriber-threads", "threads writing to subscribers (default 1)"},
@@ -98,7 +100,8 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
   } else if (flag == "subscriber-threads") {
     return parse_uint<int>(flag, v, 1, 64, o.subscriber_threads);
   } else if (flag == "log-level") {
-    static const char* const kLevels[] = {"trace", "debug", "info", "warn", "error", "critical", "off"};
+    static const char* const kLevels[] = {"trace", "debug",    "info", "warn",
+                                          "error", "critical", "off"};
     bool known = false;
     for (const char* l : kLevels) known = known || v == l;
     if (!known) return core::Status::Error("--log-level: unknown level '" + v + "'");

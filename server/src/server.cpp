@@ -24,7 +24,8 @@ struct Server::Impl {
         out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
         hub(ioc,
-            HubOptions{options.max_subjects, options.input, std::filesystem::path(options.state_dir)},
+            HubOptions{options.max_subjects, options.input,
+                       std::filesystem::path(options.state_dir)},
             metrics) {}
 
   Options options;
@@ -117,7 +118,8 @@ core::Status Server::start() {
   auto tcp_l = start_tcp_ingest(m.ioc, tcp::endpoint(address, m.options.ingest_tcp), m.hub);
   if (!tcp_l.ok()) return fail(tcp_l.status());
   m.listeners.push_back(*tcp_l);
-  auto sub_l = start_tcp_subscribers(m.ioc, tcp::endpoint(address, m.options.subscribe_tcp), m.hub, sub);
+  auto sub_l =
+      start_tcp_subscribers(m.ioc, tcp::endpoint(address, m.options.subscribe_tcp), m.hub, sub);
   if (!sub_l.ok()) return fail(sub_l.status());
   m.listeners.push_back(*sub_l);
   auto http_l = start_http(m.ioc, tcp::endpoint(address, m.options.http), m.hub, sub);
@@ -130,8 +132,8 @@ core::Status Server::start() {
       "(web display http://{}:{}/, WebSocket /ws); {}+{} thread(s), max {} subjects, queue {}, "
       "stall timeout {} ms",
       m.options.bind, m.ports.ingest_udp, m.ports.ingest_tcp, m.ports.subscribe_tcp, m.ports.http,
-      m.options.bind, m.ports.http, m.options.threads, m.options.subscriber_threads, m.options.max_subjects,
-      m.options.queue_length, m.options.stall_timeout_ms);
+      m.options.bind, m.ports.http, m.options.threads, m.options.subscriber_threads,
+      m.options.max_subjects, m.options.queue_length, m.options.stall_timeout_ms);
   if (!m.options.ports_file.empty()) {
     if (auto st = write_ports_file(m.options.ports_file, m.ports); !st.ok()) return fail(st);
   }

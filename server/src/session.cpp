@@ -10,8 +10,8 @@ namespace {
 std::atomic<std::uint64_t> g_next_session_id{1};
 }
 
-SubscriberSession::SubscriberSession(Strand strand, Metrics& metrics,
-                                     Transport transport, SessionLimits limits, std::string peer)
+SubscriberSession::SubscriberSession(Strand strand, Metrics& metrics, Transport transport,
+                                     SessionLimits limits, std::string peer)
     : strand_(std::move(strand)),
       metrics_(metrics),
       transport_(transport),
@@ -31,7 +31,8 @@ void SubscriberSession::count_connected() {
 }
 
 SubscriberSession::~SubscriberSession() {
-  if (counted_.exchange(false)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+  if (counted_.exchange(false))
+    metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
 }
 
 void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
@@ -76,7 +77,8 @@ void SubscriberSession::write_next() {
     const auto now = Clock::now();
     while (size_ > 0 && batch_.size() < room) {
       Slot& slot = ring_[head_];
-      if (slot.received != Clock::time_point{}) metrics_.delivery_latency.observe(now - slot.received);
+      if (slot.received != Clock::time_point{})
+        metrics_.delivery_latency.observe(now - slot.received);
       batch_.push_back(std::move(slot.msg));
       head_ = (head_ + 1) % ring_.size();
       --size_;
@@ -136,8 +138,9 @@ void SubscriberSession::shutdown() {
 
 void SubscriberSession::start_watchdog() {
   const auto period = std::max<std::chrono::milliseconds>(
-      std::chrono::milliseconds(20), std::min<std::chrono::milliseconds>(
-                                         limits_.stall_timeout / 4, std::chrono::milliseconds(250)));
+      std::chrono::milliseconds(20),
+      std::min<std::chrono::milliseconds>(limits_.stall_timeout / 4,
+                                          std::chrono::milliseconds(250)));
   watchdog_.expires_after(period);
   watchdog_.async_wait([self = shared_from_this()](const boost::system::error_code& ec) {
     if (!ec) self->on_watchdog();
@@ -169,7 +172,8 @@ void SubscriberSession::on_watchdog() {
 
 void SubscriberSession::mark_closed() {
   if (closed_.exchange(true)) return;
-  if (counted_.exchange(false)) metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
+  if (counted_.exchange(false))
+    metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
   watchdog_.cancel();
   subscription_.reset();
   std::lock_guard lock(mu_);

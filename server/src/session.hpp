@@ -70,8 +70,8 @@ class HandlerAllocator {
 
 class SubscriberSession : public std::enable_shared_from_this<SubscriberSession> {
  public:
-  SubscriberSession(Strand strand, Metrics& metrics, Transport transport,
-                    SessionLimits limits, std::string peer);
+  SubscriberSession(Strand strand, Metrics& metrics, Transport transport, SessionLimits limits,
+                    std::string peer);
   virtual ~SubscriberSession();
   SubscriberSession(const SubscriberSession&) = delete;
   SubscriberSession& operator=(const SubscriberSession&) = delete;

@@ -2,3 +2,5 @@
 add_test(NAME readme_commands
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/readme_test.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR} ${PIGSTREAM_REFDATA})
 set_tests_properties(readme_commands PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
+add_test(NAME clang_format_check COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_test.sh ${CMAKE_SOURCE_DIR})

@@ -46,7 +46,8 @@ void expect_small_points(const C3dFile& f) {
     for (std::size_t i = 0; i < 3; ++i) {
       const std::size_t idx = fr * 3 + i;
       EXPECT_TRUE(f.valid[idx]);
-      EXPECT_EQ(f.xyz[idx * 3 + 0], 100.5 + static_cast<double>(fr) + 10.0 * static_cast<double>(i));
+      EXPECT_EQ(f.xyz[idx * 3 + 0],
+                100.5 + static_cast<double>(fr) + 10.0 * static_cast<double>(i));
       EXPECT_EQ(f.xyz[idx * 3 + 1], -200.0 - static_cast<double>(fr));
       EXPECT_EQ(f.xyz[idx * 3 + 2], 1500.0 + 0.5 * static_cast<double>(i));
     }
@@ -99,10 +100,10 @@ TEST(C3dReader, Int16ValueIsStoredIntegerTimesFloat32Scale) {
 
 TEST(C3dReader, NegativeResidualAllZeroAndNonFinitePointsAreInvalid) {
   C3dSpec s = small_spec();
-  s.frames[0][0][3] = -1.0f;                               // negative residual
-  s.frames[1][1] = {0.0f, 0.0f, 0.0f, 0.0f};               // all zero
+  s.frames[0][0][3] = -1.0f;                                   // negative residual
+  s.frames[1][1] = {0.0f, 0.0f, 0.0f, 0.0f};                   // all zero
   s.frames[2][2][1] = std::numeric_limits<float>::infinity();  // non-finite
-  s.frames[3][0][0] = 0.0f;                                // one zero coordinate: valid
+  s.frames[3][0][0] = 0.0f;                                    // one zero coordinate: valid
   auto f = parse(write_c3d(s));
   ASSERT_TRUE(f.ok()) << f.status().message();
   EXPECT_FALSE(f->valid[0 * 3 + 0]);
@@ -185,8 +186,8 @@ TEST(C3dReader, LabelMapSubjectPicksOneSubjectsMarkers) {
   LabelMap bob;
   bob.subject = "Bob";
   const auto frames = marker_frames(*f, bob);
-  EXPECT_EQ(frames[0].at(core::Marker::C7).x(), 110.5);  // the second point
-  EXPECT_TRUE(frames[0].has(core::Marker::RFIN));         // unprefixed: anyone's
+  EXPECT_EQ(frames[0].at(core::Marker::C7).x(), 110.5);             // the second point
+  EXPECT_TRUE(frames[0].has(core::Marker::RFIN));                   // unprefixed: anyone's
   EXPECT_EQ(marker_frames(*f)[0].at(core::Marker::C7).x(), 100.5);  // default: first point
 }
 
@@ -232,8 +233,10 @@ TEST(C3dReader, LabelMapExtraMapsOtherLabelsToMarkers) {
 
 TEST(C3dReader, MeasurementsComeFromProcessingInEitherSpelling) {
   C3dSpec s = small_spec();
-  s.processing = {{"LShoulderOffset", 50.0f}, {"RightShoulderOffset", 51.0f},
-                  {"LElbowWidth", 96.0f},     {"HeadOffset", 0.25f},
+  s.processing = {{"LShoulderOffset", 50.0f},
+                  {"RightShoulderOffset", 51.0f},
+                  {"LElbowWidth", 96.0f},
+                  {"HeadOffset", 0.25f},
                   {"MarkerDiameter", 16.0f}};
   auto f = parse(write_c3d(s));
   ASSERT_TRUE(f.ok()) << f.status().message();
@@ -354,7 +357,7 @@ struct RefExpect {
   std::size_t points;
   std::size_t valid_points;  // counted by pigcheck.py's reader on the same file
   const char* subject;
-  double sum_abs, sum_z;     // pigcheck.py: nansum(|xyz|), nansum(z) over every point
+  double sum_abs, sum_z;  // pigcheck.py: nansum(|xyz|), nansum(z) over every point
 };
 
 class C3dRefdata : public ::testing::TestWithParam<RefExpect> {};
@@ -392,17 +395,16 @@ TEST_P(C3dRefdata, FrameRangeRateLabelsAndValidityMatchPigcheck) {
 
 INSTANTIATE_TEST_SUITE_P(
     Nexus, C3dRefdata,
-    ::testing::Values(
-        RefExpect{"cadop-pyCGM/Test_Files/Movement_trial.c3d", 695, 323, 120.0, 239, 74462, "Test",
-                  89026061.63878994, 49516917.895641424},
-        RefExpect{"cadop-pyCGM/Test_Files/Static_trial.c3d", 1, 498, 120.0, 179, 88649, "Test",
-                  122082249.96108896, 45446427.51589775},
-        RefExpect{"cadop-pyCGM/Sample_2/RoboStatic.c3d", 1, 560, 240.0, 137, 76720, "Jisub",
-                  82800334.3818375, 57543770.42448902},
-        RefExpect{"cadop-pyCGM/ROM/Sample_Static.c3d", 1, 275, 100.0, 141, 38775, "New_Col",
-                  48863408.00509311, 28350191.043806672},
-        RefExpect{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d", 1, 371, 100.0, 189, 69735,
-                  "Jong", 51645191.7953265, 34527936.72828861}));
+    ::testing::Values(RefExpect{"cadop-pyCGM/Test_Files/Movement_trial.c3d", 695, 323, 120.0, 239,
+                                74462, "Test", 89026061.63878994, 49516917.895641424},
+                      RefExpect{"cadop-pyCGM/Test_Files/Static_trial.c3d", 1, 498, 120.0, 179,
+                                88649, "Test", 122082249.96108896, 45446427.51589775},
+                      RefExpect{"cadop-pyCGM/Sample_2/RoboStatic.c3d", 1, 560, 240.0, 137, 76720,
+                                "Jisub", 82800334.3818375, 57543770.42448902},
+                      RefExpect{"cadop-pyCGM/ROM/Sample_Static.c3d", 1, 275, 100.0, 141, 38775,
+                                "New_Col", 48863408.00509311, 28350191.043806672},
+                      RefExpect{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d", 1, 371, 100.0,
+                                189, 69735, "Jong", 51645191.7953265, 34527936.72828861}));
 
 TEST(C3dReaderNexus, MovementTrialFirstLfhdIsTheStoredFloat) {
   PIGSTREAM_REQUIRE_REFDATA(path, "cadop-pyCGM/Test_Files/Movement_trial.c3d");

@@ -147,7 +147,8 @@ std::vector<std::uint8_t> write_c3d(const C3dSpec& spec) {
   for (std::size_t i = 0, k = 1; i < npoints || k == 1; i += spec.labels_per_param, ++k) {
     std::vector<std::string> part(
         spec.labels.begin() + static_cast<std::ptrdiff_t>(std::min(i, npoints)),
-        spec.labels.begin() + static_cast<std::ptrdiff_t>(std::min(i + spec.labels_per_param, npoints)));
+        spec.labels.begin() +
+            static_cast<std::ptrdiff_t>(std::min(i + spec.labels_per_param, npoints)));
     p.strings(1, k == 1 ? "LABELS" : "LABELS" + std::to_string(k), part);
     if (i + spec.labels_per_param >= npoints) break;
   }
@@ -185,7 +186,7 @@ std::vector<std::uint8_t> write_c3d(const C3dSpec& spec) {
   out.u16(10);  // max interpolation gap
   out.f32(scale);
   out.u16(static_cast<std::uint16_t>(2 + pblocks));  // data start block
-  out.u16(0);                                         // analog samples per frame
+  out.u16(0);                                        // analog samples per frame
   out.f32(spec.rate);
   out.pad_to_block();
   out.data.insert(out.data.end(), p.b.data.begin(), p.b.data.end());

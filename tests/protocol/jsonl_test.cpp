@@ -89,13 +89,14 @@ TEST(DecodeKinematics, FilteredOutPartsAreInvalid) {
 
 TEST(DecodeKinematics, RejectsBadMessages) {
   KinematicsMessage m;
-  for (const char* bad : {"", "[]", R"({"type":"markers","subject":"S","frame":1})",
-                          R"({"type":"kinematics","subject":"S","frame":1.5})",
-                          R"({"type":"kinematics","subject":"S","frame":1,"state":"asleep"})",
-                          R"({"type":"kinematics","subject":"S","frame":1,"joints":{"LKJC":null}})",
-                          R"({"type":"kinematics","subject":"S","frame":1,"joints":{"LSJC":[1,2]}})",
-                          R"({"type":"kinematics","subject":"S","frame":1,"segments":{"Head":{"origin":[1,2,3]}}})",
-                          R"({"v":2,"type":"kinematics","subject":"S","frame":1})"}) {
+  for (const char* bad :
+       {"", "[]", R"({"type":"markers","subject":"S","frame":1})",
+        R"({"type":"kinematics","subject":"S","frame":1.5})",
+        R"({"type":"kinematics","subject":"S","frame":1,"state":"asleep"})",
+        R"({"type":"kinematics","subject":"S","frame":1,"joints":{"LKJC":null}})",
+        R"({"type":"kinematics","subject":"S","frame":1,"joints":{"LSJC":[1,2]}})",
+        R"({"type":"kinematics","subject":"S","frame":1,"segments":{"Head":{"origin":[1,2,3]}}})",
+        R"({"v":2,"type":"kinematics","subject":"S","frame":1})"}) {
     auto e = decode_kinematics(bad, m);
     ASSERT_TRUE(e.has_value()) << bad;
     EXPECT_FALSE(e->message.empty());

@@ -333,9 +333,11 @@ TEST(DecodeMarkers, NonFiniteMarkersAreOccluded) {
 TEST(DecodeMarkers, ReusesTheMessageAndClearsThePreviousFrame) {
   MarkerMessage m;
   ASSERT_FALSE(decode_markers(
-      R"({"type":"markers","subject":"S01","frame":1,"time":1,"markers":{"LFHD":[1,2,3],"X":1}})", m));
+      R"({"type":"markers","subject":"S01","frame":1,"time":1,"markers":{"LFHD":[1,2,3],"X":1}})",
+      m));
   EXPECT_EQ(m.unknown_labels, 1u);
-  ASSERT_FALSE(decode_markers(R"({"type":"markers","subject":"S2","frame":2,"markers":{"C7":[1,2,3]}})", m));
+  ASSERT_FALSE(
+      decode_markers(R"({"type":"markers","subject":"S2","frame":2,"markers":{"C7":[1,2,3]}})", m));
   EXPECT_EQ(m.subject, "S2");
   EXPECT_FALSE(m.frame.has(core::Marker::LFHD));
   EXPECT_TRUE(m.frame.has(core::Marker::C7));
@@ -344,16 +346,20 @@ TEST(DecodeMarkers, ReusesTheMessageAndClearsThePreviousFrame) {
 }
 
 TEST(DecodeMarkers, FrameMayBeAnIntegralNumberButNotAFraction) {
-  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S","frame":7.0,"markers":{}})").frame.frame, 7);
-  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S","frame":1e3,"markers":{}})").frame.frame, 1000);
+  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S","frame":7.0,"markers":{}})").frame.frame,
+            7);
+  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S","frame":1e3,"markers":{}})").frame.frame,
+            1000);
   EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":7.5,"markers":{}})"),
             ErrorKind::BadFrame);
   EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":"7","markers":{}})"),
             ErrorKind::BadFrame);
-  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":99999999999999999999,"markers":{}})"),
-            ErrorKind::BadFrame);
-  EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","frame":9007199254740992,"markers":{}})"),
-            ErrorKind::BadFrame);
+  EXPECT_EQ(
+      decode_kind(R"({"type":"markers","subject":"S","frame":99999999999999999999,"markers":{}})"),
+      ErrorKind::BadFrame);
+  EXPECT_EQ(
+      decode_kind(R"({"type":"markers","subject":"S","frame":9007199254740992,"markers":{}})"),
+      ErrorKind::BadFrame);
   EXPECT_EQ(decode_kind(R"({"type":"markers","subject":"S","markers":{}})"), ErrorKind::BadFrame);
 }
 
@@ -374,20 +380,22 @@ TEST(DecodeMarkers, RejectsBadAndTruncatedJson) {
       EXPECT_NE(message.find("truncated"), std::string::npos) << message;
     }
   }
-  for (const char* bad : {"garbage", "[1,2,3]", "{\"type\":\"markers\",}", "{'type':'markers'}",
-                          R"({"type":"markers","subject":"S","frame":1,"markers":{}} trailing)",
-                          R"({"type":"markers","subject":"S","frame":01,"markers":{}})",
-                          R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[1,2,3,]}})",
-                          R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[nan,2,3]}})",
-                          "{\"type\":\"mark\x01ers\"}"}) {
+  for (const char* bad :
+       {"garbage", "[1,2,3]", "{\"type\":\"markers\",}", "{'type':'markers'}",
+        R"({"type":"markers","subject":"S","frame":1,"markers":{}} trailing)",
+        R"({"type":"markers","subject":"S","frame":01,"markers":{}})",
+        R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[1,2,3,]}})",
+        R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[nan,2,3]}})",
+        "{\"type\":\"mark\x01ers\"}"}) {
     EXPECT_EQ(decode_kind(bad), ErrorKind::BadJson) << bad;
   }
 }
 
 TEST(DecodeMarkers, UnknownVersionNamesTheSupportedOne) {
   std::string message;
-  EXPECT_EQ(decode_kind(R"({"v":2,"type":"markers","subject":"S","frame":1,"markers":{}})", &message),
-            ErrorKind::BadVersion);
+  EXPECT_EQ(
+      decode_kind(R"({"v":2,"type":"markers","subject":"S","frame":1,"markers":{}})", &message),
+      ErrorKind::BadVersion);
   EXPECT_NE(message.find("supported: 1"), std::string::npos) << message;
   EXPECT_EQ(decode_kind(R"({"v":"1","type":"markers","subject":"S","frame":1,"markers":{}})"),
             ErrorKind::BadVersion);
@@ -414,18 +422,20 @@ TEST(DecodeMarkers, RejectsWrongTypes) {
 }
 
 TEST(DecodeMarkers, RejectsBadSubjectNames) {
-  for (const char* bad : {
-           R"({"type":"markers","frame":1,"markers":{}})",
-           R"({"type":"markers","subject":"","frame":1,"markers":{}})",
-           R"({"type":"markers","subject":"a b","frame":1,"markers":{}})",
-           R"({"type":"markers","subject":"S/01","frame":1,"markers":{}})",
-           R"({"type":"markers","subject":"S\n","frame":1,"markers":{}})",
-           R"({"type":"markers","subject":5,"frame":1,"markers":{}})",
-           R"({"type":"markers","subject":"xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx","frame":1,"markers":{}})",
-       }) {
+  for (
+      const char* bad : {
+          R"({"type":"markers","frame":1,"markers":{}})",
+          R"({"type":"markers","subject":"","frame":1,"markers":{}})",
+          R"({"type":"markers","subject":"a b","frame":1,"markers":{}})",
+          R"({"type":"markers","subject":"S/01","frame":1,"markers":{}})",
+          R"({"type":"markers","subject":"S\n","frame":1,"markers":{}})",
+          R"({"type":"markers","subject":5,"frame":1,"markers":{}})",
+          R"({"type":"markers","subject":"xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx","frame":1,"markers":{}})",
+      }) {
     EXPECT_EQ(decode_kind(bad), ErrorKind::BadSubject) << bad;
   }
-  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S\u0030","frame":1,"markers":{}})").subject, "S0");
+  EXPECT_EQ(decode_ok(R"({"type":"markers","subject":"S\u0030","frame":1,"markers":{}})").subject,
+            "S0");
 }
 
 TEST(DecodeMarkers, RandomBytesAndMutationsNeverThrowOrCrash) {
@@ -440,8 +450,12 @@ TEST(DecodeMarkers, RandomBytesAndMutationsNeverThrowOrCrash) {
     for (int k = 0; k < edits; ++k) {
       const std::size_t at = rng() % s.size();
       switch (rng() % 3) {
-        case 0: s[at] = static_cast<char>(rng()); break;
-        case 1: s.erase(at, 1 + rng() % 8); break;
+        case 0:
+          s[at] = static_cast<char>(rng());
+          break;
+        case 1:
+          s.erase(at, 1 + rng() % 8);
+          break;
         default: {
           const char c = "{}[]\",:0-e.n\\"[rng() % 13];
           s = s.substr(0, at) + std::string(1, c) + s.substr(at);
@@ -552,7 +566,8 @@ TEST(DecodeSubscribe, ReadsTheInterfacesExample) {
 
 TEST(DecodeSubscribe, MarkersOnlyMeansNoKinematics) {
   SubscribeRequest r;
-  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe","parts":["markers"],"calibrations":false})", r));
+  ASSERT_FALSE(
+      decode_subscribe(R"({"type":"subscribe","parts":["markers"],"calibrations":false})", r));
   EXPECT_FALSE(r.kinematics);
   EXPECT_TRUE(r.markers);
   EXPECT_FALSE(r.calibrations);

@@ -3,8 +3,8 @@
 // build/tests/protocol_bench; figures are recorded in docs/messages.md.
 #include "pigstream/protocol/messages.hpp"
 
-#include <Eigen/Geometry>
 #include <benchmark/benchmark.h>
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include <random>
@@ -67,7 +67,8 @@ core::Kinematics sample_kinematics() {
   for (auto& j : k.joints) j = core::Vec3(u(rng), u(rng), u(rng));
   for (auto& s : k.segments) {
     s.origin = core::Vec3(u(rng), u(rng), u(rng));
-    s.R_lab_segment = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
+    s.R_lab_segment =
+        Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
   }
   for (auto& a : k.angles_deg) a = core::Vec3(u(rng) / 20, u(rng) / 20, u(rng) / 20);
   k.joint_valid.set();

@@ -155,10 +155,18 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         VskExpect{"cadop-pyCGM/Test_Files/Test.vsk", {50, 50}, {96, 92}, {61, 65}, {30, 30}, 0.0},
         VskExpect{"cadop-pyCGM/ROM/Sample_SM.vsk", {40, 40}, {74, 74}, {55, 55}, {34, 34}, 0.0},
-        VskExpect{"cadop-pyCGM/Sample_2/RoboSM.vsk", {40, 40}, {80, 80}, {60, 60}, {17, 17},
+        VskExpect{"cadop-pyCGM/Sample_2/RoboSM.vsk",
+                  {40, 40},
+                  {80, 80},
+                  {60, 60},
+                  {17, 17},
                   0.290628731250763},
-        VskExpect{"cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk", {50, 50}, {80, 80}, {40, 40},
-                  {30, 30}, 0.0}));
+        VskExpect{"cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk",
+                  {50, 50},
+                  {80, 80},
+                  {40, 40},
+                  {30, 30},
+                  0.0}));
 
 }  // namespace
 }  // namespace pigstream::protocol

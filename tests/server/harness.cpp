@@ -3,21 +3,21 @@
 #include "refdata.hpp"
 
 #include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <fcntl.h>
 #include <fstream>
-#include <netinet/in.h>
-#include <netinet/tcp.h>
-#include <poll.h>
 #include <sstream>
-#include <sys/socket.h>
-#include <sys/wait.h>
 #include <thread>
-#include <unistd.h>
 
 namespace pigstream::testing {
 
@@ -51,7 +51,8 @@ sockaddr_in loopback(std::uint16_t port) {
 int connect_tcp(std::uint16_t port, int receive_buffer) {
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) return -1;
-  if (receive_buffer > 0) ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &receive_buffer, sizeof receive_buffer);
+  if (receive_buffer > 0)
+    ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &receive_buffer, sizeof receive_buffer);
   const int one = 1;
   ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
   const sockaddr_in a = loopback(port);
@@ -77,7 +78,8 @@ bool send_all(int fd, std::string_view bytes) {
 // Waits for readability until `end`; true if readable.
 bool wait_readable(int fd, Clock::time_point end) {
   while (true) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - Clock::now()).count();
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(end - Clock::now()).count();
     pollfd p{fd, POLLIN, 0};
     const int r = ::poll(&p, 1, static_cast<int>(std::max<long long>(0, left)));
     if (r > 0) return true;
@@ -103,7 +105,8 @@ std::unique_ptr<ServerProcess> ServerProcess::start(const std::vector<std::strin
   };
   const bool own_dir = work_dir.empty();
   if (work_dir.empty()) {
-    std::string tmpl = (std::filesystem::temp_directory_path() / "pigstream-server-test-XXXXXX").string();
+    std::string tmpl =
+        (std::filesystem::temp_directory_path() / "pigstream-server-test-XXXXXX").string();
     if (!::mkdtemp(tmpl.data())) return fail("mkdtemp failed");
     work_dir = tmpl;
   }
@@ -114,9 +117,17 @@ std::unique_ptr<ServerProcess> ServerProcess::start(const std::vector<std::strin
   const auto binary = bin_dir() / "pigstream-server";
   if (!std::filesystem::exists(binary)) return fail("no server binary at " + binary.string());
 
-  std::vector<std::string> args = {binary.string(), "--ingest-udp", "0", "--ingest-tcp", "0",
-                                   "--subscribe-tcp", "0", "--http", "0",
-                                   "--ports-file", ports_file.string()};
+  std::vector<std::string> args = {binary.string(),
+                                   "--ingest-udp",
+                                   "0",
+                                   "--ingest-tcp",
+                                   "0",
+                                   "--subscribe-tcp",
+                                   "0",
+                                   "--http",
+                                   "0",
+                                   "--ports-file",
+                                   ports_file.string()};
   args.insert(args.end(), extra_args.begin(), extra_args.end());
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
@@ -199,7 +210,8 @@ HttpReply http_request(std::uint16_t port, std::string_view method, std::string_
   std::string req = std::string(method) + " " + std::string(target) +
                     " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n";
   if (!body.empty() || method == "PUT" || method == "POST") {
-    req += "Content-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
+    req +=
+        "Content-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
   }
   req += "\r\n";
   req += body;
@@ -274,7 +286,8 @@ bool LineClient::wait_closed(std::chrono::milliseconds timeout) {
 
 // ------------------------------------------------------------------ UDP
 
-UdpSender::UdpSender(std::uint16_t port) : fd_(::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0)), port_(port) {}
+UdpSender::UdpSender(std::uint16_t port)
+    : fd_(::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0)), port_(port) {}
 UdpSender::~UdpSender() {
   if (fd_ >= 0) ::close(fd_);
 }
@@ -290,7 +303,8 @@ std::optional<double> metric(const std::string& text, std::string_view series) {
   std::size_t pos = 0;
   while (pos < text.size()) {
     const std::size_t eol = text.find('\n', pos);
-    const std::string_view line(text.data() + pos, (eol == std::string::npos ? text.size() : eol) - pos);
+    const std::string_view line(text.data() + pos,
+                                (eol == std::string::npos ? text.size() : eol) - pos);
     if (line.size() > series.size() && line.substr(0, series.size()) == series &&
         line[series.size()] == ' ') {
       return std::strtod(std::string(line.substr(series.size() + 1)).c_str(), nullptr);

@@ -26,10 +26,10 @@ class ServerProcess {
   // (a fresh temporary directory when empty), plus `extra_args`; waits until the ports
   // file appears (the server writes it once every listener is open). nullptr + a message
   // in `error` when it does not start within `timeout`.
-  static std::unique_ptr<ServerProcess> start(const std::vector<std::string>& extra_args,
-                                              std::string* error,
-                                              std::filesystem::path work_dir = {},
-                                              std::chrono::milliseconds timeout = std::chrono::seconds(30));
+  static std::unique_ptr<ServerProcess> start(
+      const std::vector<std::string>& extra_args, std::string* error,
+      std::filesystem::path work_dir = {},
+      std::chrono::milliseconds timeout = std::chrono::seconds(30));
   // SIGTERM, then SIGKILL if it has not exited after 10 s. A temporary directory made by
   // start() is removed, unless the current test has failed (its server.log is kept).
   ~ServerProcess();

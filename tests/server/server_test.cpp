@@ -17,8 +17,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
-#include <cstdio>
 #include <csignal>
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -104,7 +104,8 @@ class Collector {
   std::size_t count(std::string_view type, std::string_view also = {}) const {
     std::lock_guard lock(mu_);
     std::size_t n = 0;
-    for (auto& l : lines_) n += is_type(l, type) && (also.empty() || l.find(also) != std::string::npos);
+    for (auto& l : lines_)
+      n += is_type(l, type) && (also.empty() || l.find(also) != std::string::npos);
     return n;
   }
   bool closed() const { return closed_; }
@@ -117,7 +118,8 @@ class Collector {
   std::thread thread_;
 };
 
-std::unique_ptr<Collector> tcp_collector(std::uint16_t port, std::shared_ptr<LineClient>* keep = nullptr) {
+std::unique_ptr<Collector> tcp_collector(std::uint16_t port,
+                                         std::shared_ptr<LineClient>* keep = nullptr) {
   std::shared_ptr<LineClient> c = LineClient::connect(port);
   EXPECT_TRUE(c) << "cannot connect to the subscriber port";
   if (!c) return nullptr;
@@ -129,7 +131,8 @@ std::unique_ptr<Collector> tcp_collector(std::uint16_t port, std::shared_ptr<Lin
   });
 }
 
-std::unique_ptr<Collector> ws_collector(std::uint16_t port, std::shared_ptr<clients::Subscriber>* keep = nullptr) {
+std::unique_ptr<Collector> ws_collector(std::uint16_t port,
+                                        std::shared_ptr<clients::Subscriber>* keep = nullptr) {
   clients::SubscriberEndpoint e;
   e.port = port;
   e.websocket = true;
@@ -178,7 +181,8 @@ std::optional<TestFiles> load_test_files(const std::filesystem::path& stat,
   auto s = protocol::parse_c3d(bytes_of(stat));
   auto m = protocol::parse_c3d(bytes_of(trial));
   const auto vbytes = bytes_of(vsk);
-  auto v = protocol::parse_vsk(std::string_view(reinterpret_cast<const char*>(vbytes.data()), vbytes.size()));
+  auto v = protocol::parse_vsk(
+      std::string_view(reinterpret_cast<const char*>(vbytes.data()), vbytes.size()));
   EXPECT_TRUE(s.ok() && m.ok() && v.ok());
   if (!s.ok() || !m.ok() || !v.ok()) return std::nullopt;
   t.static_frames = protocol::marker_frames(*s);
@@ -212,7 +216,7 @@ std::string measurements_body(const core::Measurements& m) {
 }
 
 struct Expected {
-  std::vector<std::string> trial_lines;       // kinematics of the trial, no latency_us
+  std::vector<std::string> trial_lines;        // kinematics of the trial, no latency_us
   std::vector<std::string> calibration_lines;  // at lock, then at each progression change
 };
 
@@ -272,8 +276,8 @@ void send_frames(const ServerProcess& server, Via via, std::string_view subject,
 }
 
 void put_measurements(std::uint16_t http, std::string_view subject, const core::Measurements& m) {
-  const auto r = http_request(http, "PUT", "/api/subjects/" + std::string(subject) + "/measurements",
-                              measurements_body(m));
+  const auto r = http_request(
+      http, "PUT", "/api/subjects/" + std::string(subject) + "/measurements", measurements_body(m));
   ASSERT_EQ(r.status, 200) << r.body;
 }
 
@@ -331,8 +335,11 @@ void replay_matches_in_process(Via via) {
   send_frames(*server, via, "Test", t.trial_frames);
   const std::string last = "\"frame\":" + std::to_string(t.trial_frames.back().frame) + ",";
   for (const Collector* c : {tcp.get(), ws.get()}) {
-    EXPECT_TRUE(eventually([&] { return c->count("kinematics", "\"state\":\"tracking\"," ) >=
-                                        want.trial_lines.size(); }, 20s));
+    EXPECT_TRUE(eventually(
+        [&] {
+          return c->count("kinematics", "\"state\":\"tracking\",") >= want.trial_lines.size();
+        },
+        20s));
   }
   expect_same_lines(tracking_frames(*tcp, "Test"), want.trial_lines, "tcp subscriber");
   expect_same_lines(tracking_frames(*ws, "Test"), want.trial_lines, "ws subscriber");
@@ -346,9 +353,12 @@ void replay_matches_in_process(Via via) {
   }
   EXPECT_GE(want.calibration_lines.size(), 2u) << "Test_Files should switch to -X live";
   const std::string transport = via == Via::Udp ? "udp" : "tcp";
-  EXPECT_EQ(metric(server->ports().http, "pigstream_frames_in_total{subject=\"Test\",transport=\"" + transport + "\"}"),
+  EXPECT_EQ(metric(server->ports().http,
+                   "pigstream_frames_in_total{subject=\"Test\",transport=\"" + transport + "\"}"),
             static_cast<double>(t.static_frames.size() + t.trial_frames.size()));
-  EXPECT_EQ(metric(server->ports().http, "pigstream_frames_dropped_total{subject=\"Test\",reason=\"late\"}"), 0.0);
+  EXPECT_EQ(metric(server->ports().http,
+                   "pigstream_frames_dropped_total{subject=\"Test\",reason=\"late\"}"),
+            0.0);
   EXPECT_EQ(metric(server->ports().http, "pigstream_subscriber_dropped_total"), 0.0);
   // Every frame's latency was observed by the histogram.
   EXPECT_EQ(metric(server->ports().http, "pigstream_latency_seconds_count"),
@@ -369,7 +379,8 @@ TEST(ServerReplay, TestFilesOverTcpMatchesInProcessPipelineOnTcpAndWebSocket) {
 TEST(ServerReplay, AfterTheLiveProgressionSwitchFramesEqualPigstreamProcess) {
   REQUIRE_TEST_FILES(t);
   const auto process = pigstream::testing::bin_dir() / "pigstream-process";
-  if (!std::filesystem::exists(process)) GTEST_SKIP() << "no " << process << " (build pigstream-process)";
+  if (!std::filesystem::exists(process))
+    GTEST_SKIP() << "no " << process << " (build pigstream-process)";
   auto server = start_server();
   ASSERT_TRUE(server);
   const auto out = server->dir() / "process.jsonl";
@@ -395,7 +406,8 @@ TEST(ServerReplay, AfterTheLiveProgressionSwitchFramesEqualPigstreamProcess) {
   calibrate(*server, Via::Udp, "Test", t, *tcp);
   send_frames(*server, Via::Udp, "Test", t.trial_frames);
   for (const Collector* c : {tcp.get(), ws.get()}) {
-    ASSERT_TRUE(eventually([&] { return tracking_frames(*c, "Test").size() >= t.trial_frames.size(); }, 20s));
+    ASSERT_TRUE(eventually(
+        [&] { return tracking_frames(*c, "Test").size() >= t.trial_frames.size(); }, 20s));
     std::size_t compared = 0, before_switch = 0;
     for (const auto& line : tracking_frames(*c, "Test")) {
       const auto j = json::parse(line);
@@ -421,7 +433,8 @@ TEST(ServerReplay, TwoSubjectsOnSeparateBridgesEachMatchTheirOwnPipeline) {
       for (auto& p : f.p_lab) p.y() += 2000.0;
     }
   }
-  t2.config.measurements.set(core::Measure::LElbowWidth, t.config.measurements.get(core::Measure::LElbowWidth) + 5);
+  t2.config.measurements.set(core::Measure::LElbowWidth,
+                             t.config.measurements.get(core::Measure::LElbowWidth) + 5);
   const Expected want1 = expected_output(t, "S01");
   const Expected want2 = expected_output(t2, "S02");
 
@@ -439,10 +452,12 @@ TEST(ServerReplay, TwoSubjectsOnSeparateBridgesEachMatchTheirOwnPipeline) {
   std::thread b([&] { send_frames(*server, Via::Tcp, "S02", t2.trial_frames, bridge2.get()); });
   a.join();
   b.join();
-  EXPECT_TRUE(eventually([&] {
-    return tracking_frames(*tcp, "S01").size() >= want1.trial_lines.size() &&
-           tracking_frames(*tcp, "S02").size() >= want2.trial_lines.size();
-  }, 20s));
+  EXPECT_TRUE(eventually(
+      [&] {
+        return tracking_frames(*tcp, "S01").size() >= want1.trial_lines.size() &&
+               tracking_frames(*tcp, "S02").size() >= want2.trial_lines.size();
+      },
+      20s));
   expect_same_lines(tracking_frames(*tcp, "S01"), want1.trial_lines, "S01");
   expect_same_lines(tracking_frames(*tcp, "S02"), want2.trial_lines, "S02");
   EXPECT_NE(want1.trial_lines.front(), want2.trial_lines.front());
@@ -484,7 +499,8 @@ TEST(ServerReplay, RestartBetweenCalibrationAndTrialResumesFromStateDir) {
   ASSERT_TRUE(eventually([&] { return tcp->count("calibration") > 0; }));
   EXPECT_EQ(tcp->of_type("calibration").front(), want.calibration_lines.front());
   send_frames(*second, Via::Udp, "S01", t.trial_frames);
-  EXPECT_TRUE(eventually([&] { return tracking_frames(*tcp, "S01").size() >= want.trial_lines.size(); }, 20s));
+  EXPECT_TRUE(eventually(
+      [&] { return tracking_frames(*tcp, "S01").size() >= want.trial_lines.size(); }, 20s));
   expect_same_lines(tracking_frames(*tcp, "S01"), want.trial_lines, "after restart");
   // Reset forgets the saved calibration.
   EXPECT_EQ(http_request(second->ports().http, "POST", "/api/subjects/S01/reset").status, 200);
@@ -521,8 +537,8 @@ std::string frame_key(std::string_view subject, std::int64_t n) {
 TEST(ServerSubscribers, StalledSubscriberLosesOldestFramesIsToldAndDisconnectedWhileOthersGetAll) {
   // A queue of 200 frames (200 ms at 1 kHz) lets the normal subscribers ride out a busy
   // machine; the slow one pauses longer than that but less than the stall timeout.
-  auto server = start_server({"--queue-length", "200", "--stall-timeout-ms", "4000",
-                              "--subscriber-sndbuf", "4096"});
+  auto server = start_server(
+      {"--queue-length", "200", "--stall-timeout-ms", "4000", "--subscriber-sndbuf", "4096"});
   ASSERT_TRUE(server);
   const auto& ports = server->ports();
   auto normal = tcp_collector(ports.subscribe_tcp);
@@ -574,13 +590,16 @@ TEST(ServerSubscribers, StalledSubscriberLosesOldestFramesIsToldAndDisconnectedW
   EXPECT_EQ(slow_kinematics + reported, static_cast<std::size_t>(kFrames));
 
   // The stalled one is disconnected after the stall timeout; the others stay.
-  EXPECT_TRUE(eventually([&] { return metric(ports.http, "pigstream_subscribers_stalled_total") >= 1.0; }, 10s));
+  EXPECT_TRUE(eventually(
+      [&] { return metric(ports.http, "pigstream_subscribers_stalled_total") >= 1.0; }, 10s));
   EXPECT_TRUE(stalled->wait_closed(5s));
   EXPECT_FALSE(normal->closed());
-  EXPECT_TRUE(eventually([&] { return metric(ports.http, "pigstream_subscribers{transport=\"tcp\"}") == 2.0; }));
+  EXPECT_TRUE(eventually(
+      [&] { return metric(ports.http, "pigstream_subscribers{transport=\"tcp\"}") == 2.0; }));
   // Frames still flow to the normal subscriber afterwards.
   ASSERT_TRUE(udp.send(marker_message("S01", kFrames + 1)));
-  EXPECT_TRUE(eventually([&] { return normal->count("kinematics", frame_key("S01", kFrames + 1)) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return normal->count("kinematics", frame_key("S01", kFrames + 1)) == 1; }));
 }
 
 TEST(ServerSubscribers, SubscribeFiltersSubjectsPartsAndRate) {
@@ -590,7 +609,9 @@ TEST(ServerSubscribers, SubscribeFiltersSubjectsPartsAndRate) {
   std::shared_ptr<LineClient> raw;
   auto c = tcp_collector(ports.subscribe_tcp, &raw);
   ASSERT_TRUE(c);
-  ASSERT_TRUE(raw->send(R"({"type":"subscribe","subjects":["S02"],"parts":["joints","markers"],"max_rate_hz":50})" "\n"));
+  ASSERT_TRUE(raw->send(
+      R"({"type":"subscribe","subjects":["S02"],"parts":["joints","markers"],"max_rate_hz":50})"
+      "\n"));
   ASSERT_TRUE(eventually([&] { return c->count("subscribed") == 1; }));
   UdpSender udp(ports.ingest_udp);
   for (int n = 1; n <= 200; ++n) {  // 200 frames over ~1 s for each subject
@@ -650,7 +671,8 @@ TEST(ServerLoad, KeepsUpAt1kHzWith64SubscribersWithoutDrops) {
   std::vector<std::vector<std::int64_t>> e2e_ns(kSubscribers);
   const auto now_ns = [] {
     return std::chrono::duration_cast<std::chrono::nanoseconds>(
-               std::chrono::steady_clock::now().time_since_epoch()).count();
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
   };
   std::vector<std::thread> readers;
   for (int i = 0; i < kSubscribers; ++i) {
@@ -684,16 +706,19 @@ TEST(ServerLoad, KeepsUpAt1kHzWith64SubscribersWithoutDrops) {
   const std::string text = http_get(ports.http, "/metrics").body;
   EXPECT_EQ(metric(text, "pigstream_subscriber_dropped_total"), 0.0);
   EXPECT_EQ(metric(text, "pigstream_frames_out_total{subject=\"S01\"}"), double(kFrames));
-  EXPECT_EQ(metric(text, "pigstream_delivery_latency_seconds_count"), double(kFrames) * kSubscribers);
+  EXPECT_EQ(metric(text, "pigstream_delivery_latency_seconds_count"),
+            double(kFrames) * kSubscribers);
   const double sum = metric(text, "pigstream_latency_seconds_sum").value_or(0);
-  std::printf("[ measured ] 1 kHz x %d subscribers: server latency (received -> queued) mean %.1f us, "
-              "p50 <= %g us, p99 <= %g us; received -> socket write started p50 <= %g us, p99 <= %g us; "
-              "end to end (test sends UDP -> each subscriber reads the line) p50 %.0f us, p99 %.0f us\n",
-              kSubscribers, 1e6 * sum / kFrames, 1e6 * latency_quantile(text, 0.5),
-              1e6 * latency_quantile(text, 0.99),
-              1e6 * latency_quantile(text, 0.5, "pigstream_delivery_latency_seconds"),
-              1e6 * latency_quantile(text, 0.99, "pigstream_delivery_latency_seconds"), all.empty() ? 0.0 : all[all.size() / 2] / 1e3,
-              all.empty() ? 0.0 : all[all.size() * 99 / 100] / 1e3);
+  std::printf(
+      "[ measured ] 1 kHz x %d subscribers: server latency (received -> queued) mean %.1f us, "
+      "p50 <= %g us, p99 <= %g us; received -> socket write started p50 <= %g us, p99 <= %g us; "
+      "end to end (test sends UDP -> each subscriber reads the line) p50 %.0f us, p99 %.0f us\n",
+      kSubscribers, 1e6 * sum / kFrames, 1e6 * latency_quantile(text, 0.5),
+      1e6 * latency_quantile(text, 0.99),
+      1e6 * latency_quantile(text, 0.5, "pigstream_delivery_latency_seconds"),
+      1e6 * latency_quantile(text, 0.99, "pigstream_delivery_latency_seconds"),
+      all.empty() ? 0.0 : all[all.size() / 2] / 1e3,
+      all.empty() ? 0.0 : all[all.size() * 99 / 100] / 1e3);
 }
 
 // ------------------------------------------------------------------ bad input
@@ -705,11 +730,13 @@ class ServerBadInput : public ::testing::Test {
     ASSERT_TRUE(server_);
     sub_ = tcp_collector(server_->ports().subscribe_tcp);
     ASSERT_TRUE(sub_);
-    ASSERT_TRUE(eventually([&] { return metric(http(), "pigstream_subscribers{transport=\"tcp\"}") == 1.0; }));
+    ASSERT_TRUE(eventually(
+        [&] { return metric(http(), "pigstream_subscribers{transport=\"tcp\"}") == 1.0; }));
   }
   std::uint16_t http() const { return server_->ports().http; }
   double parse_errors(std::string_view kind) {
-    return metric(http(), "pigstream_parse_errors_total{kind=\"" + std::string(kind) + "\"}").value_or(-1);
+    return metric(http(), "pigstream_parse_errors_total{kind=\"" + std::string(kind) + "\"}")
+        .value_or(-1);
   }
   // A good frame over UDP still reaches the subscriber.
   void expect_good_frame_flows() {
@@ -768,7 +795,8 @@ TEST_F(ServerBadInput, NonFiniteCoordinatesAreOcclusionsNotErrors) {
   }
   ++next_frame_;
   ASSERT_TRUE(udp.send(msg));
-  ASSERT_TRUE(eventually([&] { return sub_->count("kinematics", frame_key("Good", 1)) == 1; })) << msg;
+  ASSERT_TRUE(eventually([&] { return sub_->count("kinematics", frame_key("Good", 1)) == 1; }))
+      << msg;
   const auto subject = json::parse(http_get(http(), "/api/subjects/Good").body);
   EXPECT_EQ(subject["counters"]["occlusions"]["C7"], 1);
   EXPECT_EQ(subject["counters"]["occlusions"]["LFHD"], 1);
@@ -782,19 +810,22 @@ TEST_F(ServerBadInput, NonFiniteCoordinatesAreOcclusionsNotErrors) {
 
 TEST_F(ServerBadInput, LateFramesAndLimitOnSubjectsAreCountedDrops) {
   UdpSender udp(server_->ports().ingest_udp);
-  expect_good_frame_flows();  // Good frame 1
-  expect_good_frame_flows();  // Good frame 2
+  expect_good_frame_flows();                         // Good frame 1
+  expect_good_frame_flows();                         // Good frame 2
   ASSERT_TRUE(udp.send(marker_message("Good", 1)));  // late
   EXPECT_TRUE(eventually([&] {
-    return metric(http(), "pigstream_frames_dropped_total{subject=\"Good\",reason=\"late\"}") == 1.0;
+    return metric(http(), "pigstream_frames_dropped_total{subject=\"Good\",reason=\"late\"}") ==
+           1.0;
   }));
   next_frame_ = 10;
   expect_good_frame_flows();  // frame 11: 8 frames lost
-  EXPECT_EQ(metric(http(), "pigstream_frames_dropped_total{subject=\"Good\",reason=\"lost\"}"), 8.0);
+  EXPECT_EQ(metric(http(), "pigstream_frames_dropped_total{subject=\"Good\",reason=\"lost\"}"),
+            8.0);
   // A frame with a known subject but a bad field counts as invalid for that subject.
   ASSERT_TRUE(udp.send(R"({"type":"markers","subject":"Good","frame":"x","markers":{}})"));
   EXPECT_TRUE(eventually([&] {
-    return metric(http(), "pigstream_frames_dropped_total{subject=\"Good\",reason=\"invalid\"}") == 1.0;
+    return metric(http(), "pigstream_frames_dropped_total{subject=\"Good\",reason=\"invalid\"}") ==
+           1.0;
   }));
   // --max-subjects 3: the fourth is refused and counted.
   for (const char* s : {"A2", "A3", "A4"}) ASSERT_TRUE(udp.send(marker_message(s, 1)));
@@ -834,8 +865,10 @@ TEST_F(ServerBadInput, SubscriberGarbageGetsAnErrorMessageAndStaysConnected) {
   auto c = tcp_collector(server_->ports().subscribe_tcp, &raw);
   ASSERT_TRUE(c);
   ASSERT_TRUE(raw->send("not json\n"));
-  ASSERT_TRUE(raw->send(R"({"v":7,"type":"subscribe"})" "\n"));
-  ASSERT_TRUE(raw->send(R"({"type":"subscribe","subjects":["bad name"]})" "\n"));
+  ASSERT_TRUE(raw->send(R"({"v":7,"type":"subscribe"})"
+                        "\n"));
+  ASSERT_TRUE(raw->send(R"({"type":"subscribe","subjects":["bad name"]})"
+                        "\n"));
   ASSERT_TRUE(eventually([&] { return c->count("error") == 3; }));
   EXPECT_NE(c->of_type("error")[1].find("supported"), std::string::npos) << c->of_type("error")[1];
   std::shared_ptr<clients::Subscriber> ws;
@@ -843,11 +876,14 @@ TEST_F(ServerBadInput, SubscriberGarbageGetsAnErrorMessageAndStaysConnected) {
   ASSERT_TRUE(wc);
   ASSERT_TRUE(ws->send("{\"type\":").ok());
   ASSERT_TRUE(eventually([&] { return wc->count("error") == 1; }));
-  ASSERT_TRUE(raw->send(R"({"type":"subscribe","subjects":["Good"]})" "\n"));
+  ASSERT_TRUE(raw->send(R"({"type":"subscribe","subjects":["Good"]})"
+                        "\n"));
   ASSERT_TRUE(eventually([&] { return c->count("subscribed") == 1; }));
   expect_good_frame_flows();
-  EXPECT_TRUE(eventually([&] { return c->count("kinematics", frame_key("Good", next_frame_)) == 1; }));
-  EXPECT_TRUE(eventually([&] { return wc->count("kinematics", frame_key("Good", next_frame_)) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return c->count("kinematics", frame_key("Good", next_frame_)) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return wc->count("kinematics", frame_key("Good", next_frame_)) == 1; }));
 }
 
 TEST_F(ServerBadInput, ControlApiAnswersEveryBadCallWithAClearError) {
@@ -865,14 +901,19 @@ TEST_F(ServerBadInput, ControlApiAnswersEveryBadCallWithAClearError) {
       {"POST", "/api/subjects/Nobody/reset", "", 404, "unknown subject"},
       {"DELETE", "/api/subjects/Nobody", "", 404, "unknown subject"},
       {"GET", "/api/subjects/bad%20name", "", 400, "bad subject name"},
-      {"PUT", "/api/subjects/" + std::string(65, 'x') + "/measurements", "{}", 400, "bad subject name"},
+      {"PUT", "/api/subjects/" + std::string(65, 'x') + "/measurements", "{}", 400,
+       "bad subject name"},
       {"PUT", "/api/subjects/Good/measurements", "{\"LShoulderOffset\":", 400, ""},
       {"PUT", "/api/subjects/Good/measurements", "[1,2]", 400, ""},
-      {"PUT", "/api/subjects/Good/measurements", R"({"LShoulderOffset":"wide"})", 400, "LShoulderOffset"},
-      {"PUT", "/api/subjects/Good/measurements", R"({"LShoulderOffset":-3})", 400, "LShoulderOffset"},
+      {"PUT", "/api/subjects/Good/measurements", R"({"LShoulderOffset":"wide"})", 400,
+       "LShoulderOffset"},
+      {"PUT", "/api/subjects/Good/measurements", R"({"LShoulderOffset":-3})", 400,
+       "LShoulderOffset"},
       {"PUT", "/api/subjects/Good/measurements", R"({"Knee":3})", 400, "Knee"},
-      {"PUT", "/api/subjects/Good/measurements", R"({"ProgressionPolicy":"sideways"})", 400, "ProgressionPolicy"},
-      {"PUT", "/api/subjects/Good/measurements", R"({"HeadOffsetPolicy":true})", 400, "HeadOffsetPolicy"},
+      {"PUT", "/api/subjects/Good/measurements", R"({"ProgressionPolicy":"sideways"})", 400,
+       "ProgressionPolicy"},
+      {"PUT", "/api/subjects/Good/measurements", R"({"HeadOffsetPolicy":true})", 400,
+       "HeadOffsetPolicy"},
       {"POST", "/api/subjects/Good/calibration/lock", "{}", 409, "not calibrating"},
       {"POST", "/api/subjects/Good/calibration/lock", R"({"force":"yes"})", 400, "force"},
       {"GET", "/api/subjects/Good/calibration", "", 404, "no locked calibration"},
@@ -889,14 +930,16 @@ TEST_F(ServerBadInput, ControlApiAnswersEveryBadCallWithAClearError) {
     EXPECT_NE(j["error"].get<std::string>().find(c.says), std::string::npos) << r.body;
   }
   // A body over the HTTP limit.
-  const auto big = http_request(http(), "PUT", "/api/subjects/Good/measurements", std::string(2 << 20, ' '));
+  const auto big =
+      http_request(http(), "PUT", "/api/subjects/Good/measurements", std::string(2 << 20, ' '));
   EXPECT_EQ(big.status, 413);
   // The lock refuses a calibration without frames, with the reason, unless forced.
   EXPECT_EQ(http_request(http(), "POST", "/api/subjects/Good/calibration/start").status, 200);
   const auto refused = http_request(http(), "POST", "/api/subjects/Good/calibration/lock");
   EXPECT_EQ(refused.status, 409);
   EXPECT_NE(refused.body.find("lock refused"), std::string::npos) << refused.body;
-  EXPECT_GE(metric(http(), "pigstream_control_errors_total").value_or(0), static_cast<double>(cases.size() + 2));
+  EXPECT_GE(metric(http(), "pigstream_control_errors_total").value_or(0),
+            static_cast<double>(cases.size() + 2));
   expect_good_frame_flows();
   // The state is still consistent and the display still served.
   EXPECT_EQ(json::parse(http_get(http(), "/api/subjects/Good").body)["state"], "calibrating");
@@ -908,8 +951,9 @@ TEST(ServerControl, MeasurementsPoliciesDeleteAndUnitConversionThroughTheApi) {
   auto server = start_server({"--units", "m"});
   ASSERT_TRUE(server);
   const auto http = server->ports().http;
-  auto r = http_request(http, "PUT", "/api/subjects/S01/measurements",
-                        R"({"LShoulderOffset":50,"RightShoulderOffset":45,"HeadOffsetPolicy":0.25,"ProgressionPolicy":"-Y"})");
+  auto r = http_request(
+      http, "PUT", "/api/subjects/S01/measurements",
+      R"({"LShoulderOffset":50,"RightShoulderOffset":45,"HeadOffsetPolicy":0.25,"ProgressionPolicy":"-Y"})");
   ASSERT_EQ(r.status, 200) << r.body;
   auto j = json::parse(r.body);
   EXPECT_EQ(j["measurements"]["LShoulderOffset"], 50.0);
@@ -924,7 +968,8 @@ TEST(ServerControl, MeasurementsPoliciesDeleteAndUnitConversionThroughTheApi) {
   EXPECT_EQ(j["measurements"]["LElbowWidth"], 80.0);
   // Metres in (global --units m), the raw marker frame goes out as received, the
   // kinematics are in mm: the subject's own convention can be overridden per subject.
-  r = http_request(http, "PUT", "/api/subjects/S02/measurements", R"({"units":"mm","up_axis":"Y"})");
+  r = http_request(http, "PUT", "/api/subjects/S02/measurements",
+                   R"({"units":"mm","up_axis":"Y"})");
   ASSERT_EQ(r.status, 200) << r.body;
   EXPECT_EQ(json::parse(r.body)["input"]["up_axis"], "Y");
   EXPECT_EQ(json::parse(r.body)["input"]["units"], "mm");
@@ -945,7 +990,9 @@ TEST(ServerControl, MetresAndYUpStreamsGiveTheSameKinematicsAsMillimetresZUp) {
   ASSERT_TRUE(c);
   wait_subscribers(*server, 1, 0);
   ASSERT_EQ(http_request(ports.http, "PUT", "/api/subjects/YUp/measurements",
-                         R"({"units":"m","up_axis":"Y"})").status, 200);
+                         R"({"units":"m","up_axis":"Y"})")
+                .status,
+            200);
   // The same frame: mm Z-up for "ZUp", metres Y-up for "YUp" ((x, y, z) -> (x, z, -y)).
   core::MarkerFrame f = synthetic_frame(1), g = f;
   for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
@@ -982,7 +1029,8 @@ TEST(ServerShutdown, SigtermSendsWebSocketCloseFramesAndExitsZero) {
   }));
   UdpSender udp(server->ports().ingest_udp);
   ASSERT_TRUE(udp.send(marker_message("S01", 1)));
-  ASSERT_TRUE(eventually([&] { return ws->count("kinematics") == 1 && tcp->count("kinematics") == 1; }));
+  ASSERT_TRUE(
+      eventually([&] { return ws->count("kinematics") == 1 && tcp->count("kinematics") == 1; }));
   EXPECT_EQ(server->stop(SIGTERM), 0);
   EXPECT_TRUE(eventually([&] { return ws->closed() && tcp->closed(); }, 5s));
   const auto lines = ws->lines();
@@ -994,19 +1042,19 @@ TEST(ServerShutdown, SigtermSendsWebSocketCloseFramesAndExitsZero) {
 }
 
 TEST(ServerShutdown, ConfigFileSetsPortsAndABadFlagExitsNonZeroWithOneLine) {
-  std::string dir_template = (std::filesystem::temp_directory_path() / "pigstream-config-XXXXXX").string();
+  std::string dir_template =
+      (std::filesystem::temp_directory_path() / "pigstream-config-XXXXXX").string();
   ASSERT_TRUE(::mkdtemp(dir_template.data()));
   const std::filesystem::path dir = dir_template;
-  {
-    std::ofstream(dir / "config.json") << R"({"max_subjects":1,"log_level":"debug"})";
-  }
+  { std::ofstream(dir / "config.json") << R"({"max_subjects":1,"log_level":"debug"})"; }
   auto server = start_server({"--config", (dir / "config.json").string()}, dir / "run");
   ASSERT_TRUE(server);
   UdpSender udp(server->ports().ingest_udp);
   ASSERT_TRUE(udp.send(marker_message("S01", 1)));
   ASSERT_TRUE(udp.send(marker_message("S02", 1)));
   EXPECT_TRUE(eventually([&] {
-    return metric(server->ports().http, "pigstream_frames_dropped_total{subject=\"\",reason=\"limit\"}") == 1.0;
+    return metric(server->ports().http,
+                  "pigstream_frames_dropped_total{subject=\"\",reason=\"limit\"}") == 1.0;
   }));
   EXPECT_EQ(server->stop(SIGINT), 0);
   std::string error;

@@ -22,7 +22,8 @@ struct Fed {
 };
 
 void feed(LineSplitter& s, std::string_view bytes, Fed& f) {
-  s.feed(bytes, [&](std::string_view l) { f.lines.emplace_back(l); }, [&] { ++f.oversize; });
+  s.feed(
+      bytes, [&](std::string_view l) { f.lines.emplace_back(l); }, [&] { ++f.oversize; });
 }
 
 TEST(LineSplitter, SplitsLinesAcrossChunksAndStripsCarriageReturns) {
@@ -40,7 +41,7 @@ TEST(LineSplitter, OversizeLineIsReportedOnceAndTheNextLineStillArrives) {
   LineSplitter s(10);
   Fed f;
   feed(s, std::string(7, 'x'), f);
-  feed(s, std::string(7, 'x'), f);  // 14 bytes without newline: over the limit
+  feed(s, std::string(7, 'x'), f);   // 14 bytes without newline: over the limit
   feed(s, std::string(50, 'y'), f);  // still the same line: discarded silently
   feed(s, "z\nok\n", f);
   EXPECT_EQ(f.oversize, 1);
@@ -100,10 +101,12 @@ TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
   EXPECT_NE(parse({"--http", "70000"}).status().message().find("--http"), std::string::npos);
   EXPECT_NE(parse({"--up-axis", "X"}).status().message().find("--up-axis"), std::string::npos);
   EXPECT_NE(parse({"--units", "cm"}).status().message().find("--units"), std::string::npos);
-  EXPECT_NE(parse({"--max-subjects", "0"}).status().message().find("--max-subjects"), std::string::npos);
-  EXPECT_FALSE(parse({"--no-such-flag"}).ok());
-  EXPECT_NE(parse({"--config", "/nonexistent/pigstream.json"}).status().message().find("cannot read"),
+  EXPECT_NE(parse({"--max-subjects", "0"}).status().message().find("--max-subjects"),
             std::string::npos);
+  EXPECT_FALSE(parse({"--no-such-flag"}).ok());
+  EXPECT_NE(
+      parse({"--config", "/nonexistent/pigstream.json"}).status().message().find("cannot read"),
+      std::string::npos);
   const auto path = std::filesystem::temp_directory_path() / "pigstream-options-bad.json";
   {
     std::ofstream out(path);

@@ -25,13 +25,13 @@ std::string missing_refdata_message(const std::string& relative);
 }  // namespace pigstream::testing
 
 // Declares `var` as the path of a refdata file, or skips (fails under CI=true).
-#define PIGSTREAM_REQUIRE_REFDATA(var, relative)                                   \
-  auto var##_opt = ::pigstream::testing::refdata_file(relative);                    \
-  if (!var##_opt) {                                                                 \
-    if (::pigstream::testing::running_in_ci()) {                                    \
-      FAIL() << ::pigstream::testing::missing_refdata_message(relative);            \
-    } else {                                                                        \
-      GTEST_SKIP() << ::pigstream::testing::missing_refdata_message(relative);      \
-    }                                                                               \
-  }                                                                                 \
+#define PIGSTREAM_REQUIRE_REFDATA(var, relative)                               \
+  auto var##_opt = ::pigstream::testing::refdata_file(relative);               \
+  if (!var##_opt) {                                                            \
+    if (::pigstream::testing::running_in_ci()) {                               \
+      FAIL() << ::pigstream::testing::missing_refdata_message(relative);       \
+    } else {                                                                   \
+      GTEST_SKIP() << ::pigstream::testing::missing_refdata_message(relative); \
+    }                                                                          \
+  }                                                                            \
   const std::filesystem::path var = *var##_opt

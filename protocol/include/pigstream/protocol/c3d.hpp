@@ -30,9 +30,9 @@ struct C3dFile {
   double rate_hz = 0;
   std::int64_t first_frame = 1;  // C3D frame number of frame index 0
   std::size_t frame_count = 0;
-  std::vector<std::string> labels;      // as stored, trimmed ("Test:LSHO")
-  std::vector<std::string> names;       // labels with any "Subject:" prefix removed
-  std::vector<std::string> subjects;    // distinct prefixes, or SUBJECTS:NAMES
+  std::vector<std::string> labels;    // as stored, trimmed ("Test:LSHO")
+  std::vector<std::string> names;     // labels with any "Subject:" prefix removed
+  std::vector<std::string> subjects;  // distinct prefixes, or SUBJECTS:NAMES
   // xyz[(frame * point_count + point) * 3 + k], the stored float32 (or int16 x scale)
   // widened to double; valid[] false for invalid points (negative residual, all zero).
   std::vector<double> xyz;

@@ -113,8 +113,8 @@ struct SubjectUpdate {
   std::optional<core::UpAxis> up_axis;
   std::optional<core::Units> units;
 
-  void apply(core::SubjectConfig& cfg) const;       // measurements and policies
-  void apply(core::InputConvention& conv) const;    // up_axis and units
+  void apply(core::SubjectConfig& cfg) const;     // measurements and policies
+  void apply(core::InputConvention& conv) const;  // up_axis and units
 };
 // Errors (one line, for a 400 answer): not a JSON object, unknown key, wrong type,
 // negative or non-finite measurement, unknown policy, over kMaxMessageBytes.

@@ -6,8 +6,8 @@
 // installs its own SIGINT/SIGTERM handling through Asio.
 #pragma once
 
-#include "pigstream/core/status.hpp"
 #include "pigstream/core/model.hpp"
+#include "pigstream/core/status.hpp"
 #include "pigstream/core/types.hpp"
 
 #include <cstdint>
@@ -26,11 +26,11 @@ struct Options {
   std::string ports_file;  // empty: not written
   std::size_t max_subjects = 64;
   core::InputConvention input;
-  std::size_t queue_length = 1024;     // per-subscriber queue, messages
+  std::size_t queue_length = 1024;        // per-subscriber queue, messages
   std::uint32_t stall_timeout_ms = 5000;  // no write progress for this long: disconnect
-  int subscriber_sndbuf = 0;           // SO_SNDBUF of subscriber sockets; 0: OS default
-  int threads = 1;             // ingest, pipelines and HTTP (one io_context)
-  int subscriber_threads = 1;  // subscriber sessions' writes (a second io_context)
+  int subscriber_sndbuf = 0;              // SO_SNDBUF of subscriber sockets; 0: OS default
+  int threads = 1;                        // ingest, pipelines and HTTP (one io_context)
+  int subscriber_threads = 1;             // subscriber sessions' writes (a second io_context)
   std::string log_level = "info";
 };
 
