@@ -24,7 +24,7 @@ const fs::path kRecord = bin_dir() / "pigstream-record";
 struct Session {
   fs::path dir;
   std::unique_ptr<ServerProcess> server;
-  std::string ports_file() const { return (server->dir() / "ports.json").string(); }
+  std::string ports_file() const { return server->ports_file(); }
 };
 
 Session start_session(const std::string& name) {

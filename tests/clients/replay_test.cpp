@@ -30,8 +30,6 @@ std::unique_ptr<ServerProcess> start_server(const fs::path& dir) {
   return s;
 }
 
-std::string ports_file(const ServerProcess& s) { return (s.dir() / "ports.json").string(); }
-
 // Copies of the Test_Files C3Ds with Nexus's outputs removed.
 struct TestFiles {
   fs::path static_c3d, trial_c3d, vsk, reference, pigcheck;
@@ -69,7 +67,7 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
     rec_args.insert(rec_args.end(),
                     {"--ws", "ws://127.0.0.1:" + std::to_string(ports.http) + "/ws"});
   } else {
-    rec_args.insert(rec_args.end(), {"--ports-file", ports_file(*server)});
+    rec_args.insert(rec_args.end(), {"--ports-file", server->ports_file()});
   }
   Program recorder(kRecord, rec_args, dir, "record");
   ASSERT_TRUE(
@@ -81,7 +79,7 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
   const int rc =
       run_program(kReplay,
                   {files->trial_c3d.string(), "--static", files->static_c3d.string(), "--vsk",
-                   files->vsk.string(), "--progression", "-X", "--ports-file", ports_file(*server),
+                   files->vsk.string(), "--progression", "-X", "--ports-file", server->ports_file(),
                    "--transport", transport, "--speed", transport == "udp" ? "1" : "4"},
                   dir, "replay", 120s, &replay_err);
   ASSERT_EQ(rc, 0) << replay_err;
@@ -125,7 +123,7 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
   ASSERT_TRUE(server);
   // Session 1: the synthetic subject, recorded with its raw marker frames.
   Program rec1(kRecord,
-               {"--ports-file", ports_file(*server), "--subject", "synthetic", "--parts",
+               {"--ports-file", server->ports_file(), "--subject", "synthetic", "--parts",
                 "joints,segments,angles,markers", "--frames", "1700", "--out",
                 (dir / "rec1.jsonl").string()},
                dir, "record1");
@@ -134,7 +132,7 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
   std::string err;
   // TCP: exact frame counts must not depend on UDP buffers (ASan, loaded machines).
   ASSERT_EQ(run_program(kReplay,
-                        {"--synthetic", "--transport", "tcp", "--ports-file", ports_file(*server),
+                        {"--synthetic", "--transport", "tcp", "--ports-file", server->ports_file(),
                          "--speed", "4"},
                         dir, "replay1", 120s, &err),
             0)
@@ -150,7 +148,7 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
   }
   // Session 2: replay the recording as another subject with the same measurements.
   Program rec2(kRecord,
-               {"--ports-file", ports_file(*server), "--subject", "again", "--frames", "1700",
+               {"--ports-file", server->ports_file(), "--subject", "again", "--frames", "1700",
                 "--out", (dir / "rec2.jsonl").string()},
                dir, "record2");
   ASSERT_TRUE(
@@ -160,7 +158,7 @@ TEST(Replay, JsonlMarkerRecordingReplaysToTheSameKinematics) {
                   {(dir / "trial.jsonl").string(), "--static", (dir / "static.jsonl").string(),
                    "--subject", "again", "--measure", "ShoulderOffset=45", "--measure",
                    "ElbowWidth=75", "--measure", "WristWidth=55", "--measure", "HandThickness=25",
-                   "--ports-file", ports_file(*server), "--transport", "tcp", "--speed", "4"},
+                   "--ports-file", server->ports_file(), "--transport", "tcp", "--speed", "4"},
                   dir, "replay2", 120s, &err),
       0)
       << err;

@@ -39,6 +39,8 @@ class ServerProcess {
   const ServerPorts& ports() const { return ports_; }
   int pid() const { return pid_; }
   const std::filesystem::path& dir() const { return dir_; }
+  // The --ports-file this server wrote (for programs that read it).
+  std::string ports_file() const { return (dir_ / "ports.json").string(); }
   // Sends `signal` and waits; returns the exit code (128+N if killed by signal N), or
   // nullopt if it did not exit within `timeout`.
   std::optional<int> stop(int signal, std::chrono::milliseconds timeout = std::chrono::seconds(10));
