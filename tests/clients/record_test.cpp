@@ -147,7 +147,13 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
       << err;
   ASSERT_EQ(rec.wait(30s), 0) << rec.err();
   EXPECT_EQ(lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics").size(), 1700u);
-  EXPECT_NE(rec.err().find("1 reconnects"), std::string::npos) << rec.err();
+  // The summary reports the reconnect. More than one may happen under load: a connect can
+  // land on the first server's socket while it is still shutting down, then drop again.
+  const std::string log = rec.err();
+  const auto at = log.rfind(" reconnects");
+  ASSERT_NE(at, std::string::npos) << log;
+  const auto num_start = log.find_last_not_of("0123456789", at - 1) + 1;
+  EXPECT_GE(std::stoi(log.substr(num_start, at - num_start)), 1) << log;
   second.signal(SIGTERM);
   EXPECT_EQ(second.wait(10s), 0) << second.err();
 }
