@@ -28,8 +28,27 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
-find_package(GTest REQUIRED)
-find_package(benchmark REQUIRED)
+
+# Tests and benchmarks (tests/CMakeLists.txt, docs/testing.md):
+#   AUTO (default) configures the tests whose tools are present and says, one line each,
+#        which are left out (so the programs build on a machine with no test tools);
+#   ON   configures all of them, and a missing tool is an error (so does CI=true);
+#   OFF  configures none (the container's build stage).
+set(PIGSTREAM_BUILD_TESTS AUTO CACHE STRING "Tests and benchmarks: AUTO, ON or OFF")
+set_property(CACHE PIGSTREAM_BUILD_TESTS PROPERTY STRINGS AUTO ON OFF)
+string(TOUPPER "${PIGSTREAM_BUILD_TESTS}" _tests_mode)
+if(_tests_mode STREQUAL "TRUE" OR _tests_mode STREQUAL "YES" OR _tests_mode STREQUAL "1")
+  set(_tests_mode ON)
+elseif(_tests_mode STREQUAL "FALSE" OR _tests_mode STREQUAL "NO" OR _tests_mode STREQUAL "0")
+  set(_tests_mode OFF)
+endif()
+if(NOT _tests_mode MATCHES "^(AUTO|ON|OFF)$")
+  message(FATAL_ERROR "PIGSTREAM_BUILD_TESTS must be AUTO, ON or OFF, not '${PIGSTREAM_BUILD_TESTS}'")
+endif()
+if(_tests_mode STREQUAL "AUTO" AND "$ENV{CI}" STREQUAL "true")
+  set(_tests_mode ON)  # CI must never skip a test for a missing tool
+endif()
+set(PIGSTREAM_TESTS_MODE ${_tests_mode})
 
 # Reference data (Nexus-processed C3D/VSK files): never copied into the project.
 if(DEFINED ENV{PIGSTREAM_REFDATA} AND NOT PIGSTREAM_REFDATA)
@@ -43,10 +62,16 @@ function(pigstream_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Werror -Wshadow -Wnon-virtual-dtor)
 endfunction()
 
-enable_testing()
+if(NOT PIGSTREAM_TESTS_MODE STREQUAL "OFF")
+  enable_testing()
+endif()
 
 add_subdirectory(core)
 add_subdirectory(protocol)
 add_subdirectory(clients)
 add_subdirectory(server)
-add_subdirectory(tests)
+if(PIGSTREAM_TESTS_MODE STREQUAL "OFF")
+  message(NOTICE "pigstream: PIGSTREAM_BUILD_TESTS=OFF: no tests or benchmarks configured")
+else()
+  add_subdirectory(tests)
+endif()

@@ -6,7 +6,7 @@ WORKDIR /src
 COPY scripts/deps.sh scripts/deps.sh
 RUN ./scripts/deps.sh build
 COPY . .
-RUN ./scripts/build.sh build -- pigstream-server pigstream-replay pigstream-record pigstream-process
+RUN ./scripts/build.sh build -DPIGSTREAM_BUILD_TESTS=OFF -- pigstream-server pigstream-replay pigstream-record pigstream-process
 
 FROM debian:12-slim
 COPY scripts/deps.sh /tmp/deps.sh

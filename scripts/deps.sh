@@ -2,13 +2,18 @@
 # Installs the Debian 12 packages pigstream needs to build and test (root, apt-get).
 # Idempotent and quick when everything is present. Used by scripts/test.sh,
 # scripts/run.sh and docker/Dockerfile (so the image's build steps are the tested ones).
-#   scripts/deps.sh [build|test|runtime]   (default: test = build + test tools)
+#   scripts/deps.sh [build|test|runtime]
+#     build:   what building the programs needs (scripts/run.sh, docker/Dockerfile)
+#     test:    build + the test tools (scripts/test.sh; the default)
+#     runtime: what the built programs need to run (the container's run stage)
+# tests/fresh_machine.sh checks on a bare Debian 12 that these sets are enough.
 set -euo pipefail
 
-build_pkgs=(g++ cmake ninja-build ccache pkg-config git ca-certificates
+build_pkgs=(g++ cmake ninja-build ccache
   libboost-dev libboost-program-options-dev libeigen3-dev nlohmann-json3-dev
-  libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev)
-test_pkgs=(python3 python3-numpy chromium curl procps clang-format)
+  libspdlog-dev libfmt-dev)
+test_pkgs=(libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy chromium
+  curl procps clang-format git ca-certificates)
 runtime_pkgs=(libspdlog1.10 libfmt9 libboost-program-options1.74.0 ca-certificates)
 
 case "${1:-test}" in

@@ -30,9 +30,10 @@ run_suite() {
   ctest --test-dir "$dir" --output-on-failure -j "$jobs" --timeout 600
 }
 
-run_suite build -DCMAKE_BUILD_TYPE=Release
+# PIGSTREAM_BUILD_TESTS=ON: every test is configured; a missing test tool is an error.
+run_suite build -DCMAKE_BUILD_TYPE=Release -DPIGSTREAM_BUILD_TESTS=ON
 if [ "$sanitize" = 1 ]; then
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    run_suite build-asan -DCMAKE_BUILD_TYPE=Debug -DPIGSTREAM_SANITIZE=address,undefined
+    run_suite build-asan -DCMAKE_BUILD_TYPE=Debug -DPIGSTREAM_SANITIZE=address,undefined -DPIGSTREAM_BUILD_TESTS=ON
 fi
 echo "== test.sh: all suites passed in $(( $(date +%s) - start )) s"

@@ -1,3 +1,7 @@
+if(NOT benchmark_FOUND)
+  return()  # said by tests/CMakeLists.txt
+endif()
+
 # pigstream-bench: Google Benchmark figures (docs/benchmarks.md). `--json` prints every
 # figure as one JSON object. Lands in build/bin with the other programs.
 file(GLOB PIGSTREAM_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)

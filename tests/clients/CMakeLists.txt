@@ -23,7 +23,10 @@ endif()
 pigstream_test(process_test SOURCES process_test.cpp LIBS pigstream::core)
 add_dependencies(process_test pigstream-process)
 
-# scripts/run.sh, bounded (--seconds 8) and interrupted, on this build.
-add_test(NAME run_sh_streams_and_stops_cleanly
-  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_sh_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
-set_tests_properties(run_sh_streams_and_stops_cleanly PROPERTIES TIMEOUT 180 LABELS clients)
+# scripts/run.sh, bounded (--seconds 8) and interrupted, on this build (python3 sends the
+# SIGINT as a terminal would).
+if(PIGSTREAM_PYTHON3)
+  add_test(NAME run_sh_streams_and_stops_cleanly
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_sh_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
+  set_tests_properties(run_sh_streams_and_stops_cleanly PROPERTIES TIMEOUT 180 LABELS clients)
+endif()

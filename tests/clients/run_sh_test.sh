@@ -36,7 +36,7 @@ echo "bounded run: $frames kinematics frames, $lines summary lines"
 
 # 2. SIGINT (as Ctrl-C sends it). A background job of a non-interactive shell starts with
 # SIGINT ignored, which a script cannot trap: restore the default disposition first.
-PIGSTREAM_BUILD_DIR=$build python3 -c 'import os, signal, sys
+PIGSTREAM_BUILD_DIR=$build /usr/bin/python3 -c 'import os, signal, sys
 signal.signal(signal.SIGINT, signal.SIG_DFL)
 os.execv("/bin/bash", ["bash"] + sys.argv[1:])' "$src/scripts/run.sh" --free-ports >"$work/out" 2>"$work/err" &
 pid=$!

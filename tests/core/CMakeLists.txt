@@ -11,6 +11,9 @@ set(_nexus_cases
   "59993FrameStatic|cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d|cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d|cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk|off"
   "RomSampleStatic|cadop-pyCGM/ROM/Sample_Static.c3d|cadop-pyCGM/ROM/Sample_Static.c3d|cadop-pyCGM/ROM/Sample_SM.vsk|off"
   "Sample2RoboStatic|cadop-pyCGM/Sample_2/RoboStatic.c3d|cadop-pyCGM/Sample_2/RoboStatic.c3d|cadop-pyCGM/Sample_2/RoboSM.vsk|auto")
+if(NOT PIGSTREAM_PYTHON3_NUMPY)
+  set(_nexus_cases "")  # said by tests/CMakeLists.txt
+endif()
 foreach(_case IN LISTS _nexus_cases)
   string(REPLACE "|" ";" _f "${_case}")
   list(GET _f 0 _name)

@@ -6,7 +6,9 @@ pigstream_test(protocol_jsonl_test SOURCES jsonl_test.cpp LIBS pigstream::protoc
 pigstream_test(protocol_hot_path_test SOURCES hot_path_test.cpp LIBS pigstream::protocol)
 
 # Benchmark of the per-frame codecs (a program, not a ctest test).
-add_executable(protocol_bench protocol_bench.cpp)
-target_link_libraries(protocol_bench PRIVATE pigstream::protocol nlohmann_json::nlohmann_json benchmark::benchmark)
-pigstream_warnings(protocol_bench)
-set_target_properties(protocol_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+if(benchmark_FOUND)
+  add_executable(protocol_bench protocol_bench.cpp)
+  target_link_libraries(protocol_bench PRIVATE pigstream::protocol nlohmann_json::nlohmann_json benchmark::benchmark)
+  pigstream_warnings(protocol_bench)
+  set_target_properties(protocol_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+endif()
