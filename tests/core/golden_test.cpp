@@ -3,6 +3,7 @@
 // joint centres and segment origins, 0.001 deg for segment axes and angles (the float32
 // storage of the files limits any comparison to about 2e-4 mm).
 #include "pigstream/core/model.hpp"
+#include "pigstream/core/nexus.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/core/rotation.hpp"
 #include "pigstream/protocol/c3d.hpp"
@@ -69,19 +70,11 @@ struct Stat {
   }
 };
 
-struct Bone {
-  Segment segment;
-  const char* code;
-  // Nexus's bone axes are ours relabelled: our axis i = sign[i] * Nexus axis i. Only the
-  // thorax differs (its bone has z down and y right: ours turned 180 deg about X).
-  double sign[3];
-};
-constexpr Bone kBones[] = {
-    {Segment::Head, "HED", {1, 1, 1}},      {Segment::Thorax, "TRX", {1, -1, -1}},
-    {Segment::LClavicle, "LCL", {1, 1, 1}}, {Segment::RClavicle, "RCL", {1, 1, 1}},
-    {Segment::LHumerus, "LHU", {1, 1, 1}},  {Segment::RHumerus, "RHU", {1, 1, 1}},
-    {Segment::LRadius, "LRA", {1, 1, 1}},   {Segment::RRadius, "RRA", {1, 1, 1}},
-    {Segment::LHand, "LHN", {1, 1, 1}},     {Segment::RHand, "RHN", {1, 1, 1}},
+// The segments whose Nexus bones pigstream relates to its own frames.
+constexpr Segment kBoneSegments[] = {
+    Segment::Head,     Segment::Thorax,  Segment::LClavicle, Segment::RClavicle,
+    Segment::LHumerus, Segment::RHumerus, Segment::LRadius,  Segment::RRadius,
+    Segment::LHand,    Segment::RHand,
 };
 
 double angle_between_deg(const Vec3& a, const Vec3& b) {
@@ -120,50 +113,72 @@ void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinema
                 return k.at(j);
               });
   }
-  for (const Bone& b : kBones) {
-    const std::string code = b.code;
+  const auto lf = nexus_point(ref, "LFHD"), rf = nexus_point(ref, "RFHD");
+  for (const Segment seg : kBoneSegments) {
+    const std::string code(nexus::bone_code(seg));
     const auto O = nexus_point(ref, code + "O");
     const auto A = nexus_point(ref, code + "A");
     const auto L = nexus_point(ref, code + "L");
     const auto P = nexus_point(ref, code + "P");
-    // Origins as pigcheck.py defines them.
+    // Our origins from Nexus's points, as pigcheck.py derives them.
     std::vector<std::optional<Vec3>> origin(n);
-    const auto lf = nexus_point(ref, "LFHD"), rf = nexus_point(ref, "RFHD");
-    const auto ra = nexus_point(ref, b.segment == Segment::LHand ? "LRAO" : "RRAO");
+    const auto wjc = nexus_point(ref, seg == Segment::LHand ? "LRAO" : "RRAO");
     for (std::size_t f = 0; f < n; ++f) {
-      if (b.segment == Segment::Head) {
-        if (lf[f] && rf[f] && O[f]) origin[f] = (*lf[f] + *rf[f]) / 2;
-      } else if (b.segment == Segment::LHand || b.segment == Segment::RHand) {
-        if (O[f] && ra[f]) origin[f] = (*O[f] + *ra[f]) / 2;
+      if (seg == Segment::Head) {
+        if (lf[f] && rf[f] && O[f]) origin[f] = nexus::head_origin(*lf[f], *rf[f]);
+      } else if (seg == Segment::LHand || seg == Segment::RHand) {
+        if (O[f] && wjc[f]) origin[f] = nexus::hand_origin_from_bone(*O[f], *wjc[f]);
       } else {
         origin[f] = O[f];
       }
     }
-    const Segment seg = b.segment;
     check_pos(std::string(name(seg)) + ".origin", origin,
               [seg](const Kinematics& k) -> std::optional<Vec3> {
                 if (!k.has(seg)) return std::nullopt;
                 return k.at(seg).origin;
               });
-    Stat s;
+    Stat s, points;
+    nexus::Bones bones;
     for (std::size_t f = 0; f < n; ++f) {
       if (!(O[f] && A[f] && L[f] && P[f])) continue;
       if (!ours[f].has(seg)) {
         ++s.missing;
         continue;
       }
-      const Vec3 nexus_axes[3] = {(*A[f] - *O[f]).normalized(), (*L[f] - *O[f]).normalized(),
-                                  (*P[f] - *O[f]).normalized()};
+      Mat3 R_lab_bone;
+      R_lab_bone << (*A[f] - *O[f]).normalized(), (*L[f] - *O[f]).normalized(),
+          (*P[f] - *O[f]).normalized();
+      const Mat3 nexus_axes = nexus::R_lab_segment_from_bone(seg, R_lab_bone);
       double worst = 0;
       for (int i = 0; i < 3; ++i) {
         worst = std::max(worst, angle_between_deg(ours[f].at(seg).R_lab_segment.col(i),
-                                                  b.sign[i] * nexus_axes[i]));
+                                                  nexus_axes.col(i)));
       }
       s.add(worst);
+      // The bone points as we write them: every point of the arm bones; the head's origin
+      // given Nexus's head length; the thorax's origin (its length is Nexus's own).
+      nexus::bones_from_kinematics(ours[f], bones);
+      if (!bones.has(seg)) continue;
+      const nexus::BonePoints& b = bones.at(seg);
+      const Vec3* nexus_points[4] = {&*O[f], &*A[f], &*L[f], &*P[f]};
+      if (seg == Segment::Head) {
+        points.add((nexus::head_bone_origin(ours[f].at(seg), (*A[f] - *O[f]).norm()) - *O[f])
+                       .norm());
+      } else if (seg == Segment::Thorax) {
+        points.add((b.p_lab_O - *O[f]).norm());
+      } else {
+        double worst_mm = 0;
+        for (std::size_t i = 0; i < 4; ++i) {
+          worst_mm = std::max(worst_mm, (b.point(i) - *nexus_points[i]).norm());
+        }
+        points.add(worst_mm);
+      }
     }
     EXPECT_GT(s.compared, 0u) << name(seg) << ".axes";
     EXPECT_EQ(s.missing, 0u) << name(seg) << ".axes";
     EXPECT_LT(s.max, kTolDeg) << name(seg) << ".axes max error deg";
+    EXPECT_EQ(points.compared, s.compared) << code << " bone points";
+    EXPECT_LT(points.max, kTolMm) << code << " bone points max error mm";
   }
   for (std::size_t ai = 0; ai < kAngleCount; ++ai) {
     const Angle a = static_cast<Angle>(ai);
