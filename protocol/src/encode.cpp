@@ -3,6 +3,8 @@
 #include "json_text.hpp"
 #include "pigstream/protocol/messages.hpp"
 
+#include "pigstream/core/nexus.hpp"
+
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -178,6 +180,33 @@ void append_calibration_tail(const core::SubjectConfig& cfg, std::optional<core:
   out.push_back('"');
 }
 
+// "nexus_bones":{"HEDO":[x,y,z],"HEDA":..,"HEDL":..,"HEDP":..,"TRXO":..,...}: the bones of
+// the segments wanted (every segment but the pelvis, which has no bone).
+void append_nexus_bones(const core::Kinematics& k, const PartsFilter& parts, std::string& out) {
+  core::nexus::Bones bones;
+  core::nexus::bones_from_kinematics(k, bones);
+  out.append(",\"nexus_bones\":{");
+  bool first = true;
+  for (std::size_t i = 0; i < core::kSegmentCount; ++i) {
+    const auto s = static_cast<core::Segment>(i);
+    if (s == core::Segment::Pelvis || (parts.named_only && !parts.segment_only.test(i))) continue;
+    for (std::size_t p = 0; p < core::nexus::kBonePointSuffixes.size(); ++p) {
+      if (!first) out.push_back(',');
+      first = false;
+      out.push_back('"');
+      out.append(core::nexus::bone_code(s));
+      out.push_back(core::nexus::kBonePointSuffixes[p]);
+      out.append("\":");
+      if (bones.has(s)) {
+        append_vec3(bones.at(s).point(p), out);
+      } else {
+        out.append("null");
+      }
+    }
+  }
+  out.push_back('}');
+}
+
 }  // namespace
 
 void encode_kinematics(std::string_view subject, const core::Kinematics& k,
@@ -222,6 +251,9 @@ void encode_kinematics(std::string_view subject, const core::Kinematics& k,
   if (part_wanted(parts.angles, parts.named_only, parts.angle_only)) {
     append_part<core::Angle>("angles", k.angle_valid, parts.named_only, parts.angle_only, out,
                              [&](std::size_t i) { append_vec3(k.angles_deg[i], out); });
+  }
+  if (part_wanted(parts.nexus_bones, parts.named_only, parts.segment_only)) {
+    append_nexus_bones(k, parts, out);
   }
   out.push_back('}');
 }

@@ -109,6 +109,8 @@ std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeReq
         req.parts.segments = true;
       } else if (part == "angles") {
         req.parts.angles = true;
+      } else if (part == "nexus_bones") {
+        req.parts.nexus_bones = true;
       } else if (part == "kinematics") {
         req.parts.joints = req.parts.segments = req.parts.angles = true;
       } else if (part == "markers") {
@@ -117,10 +119,12 @@ std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeReq
         req.calibrations = true;
       } else {
         return bad("unknown part \"" + part.substr(0, 40) +
-                   "\" (expected joints, segments, angles, kinematics, markers, calibrations)");
+                   "\" (expected joints, segments, angles, nexus_bones, kinematics, markers, "
+                   "calibrations)");
       }
     }
-    req.kinematics = req.parts.joints || req.parts.segments || req.parts.angles;
+    req.kinematics =
+        req.parts.joints || req.parts.segments || req.parts.angles || req.parts.nexus_bones;
   }
   if (auto it = j.find("outputs"); it != j.end() && !it->is_null()) {
     if (!it->is_array()) return bad("\"outputs\" must be an array of output names");
@@ -173,6 +177,7 @@ void encode_subscribed(const SubscribeRequest& req, std::string& out) {
   part(req.kinematics && req.parts.joints, "joints");
   part(req.kinematics && req.parts.segments, "segments");
   part(req.kinematics && req.parts.angles, "angles");
+  part(req.kinematics && req.parts.nexus_bones, "nexus_bones");
   part(req.markers, "markers");
   out.append("],\"outputs\":[");
   first = true;

@@ -1,5 +1,7 @@
 #include "pigstream/protocol/messages.hpp"
 
+#include "pigstream/core/nexus.hpp"
+
 #include "samples.hpp"
 
 #include <gtest/gtest.h>
@@ -520,6 +522,59 @@ TEST(EncodeMarkers, NonFiniteMarkerIsWrittenAsNull) {
   std::string text;
   encode_markers("S", f, text);
   EXPECT_TRUE(json::parse(text)["markers"]["C7"].is_null());
+}
+
+TEST(EncodeKinematics, NexusBonesAreOffByDefault) {
+  std::string out;
+  encode_kinematics("S01", testing::full_kinematics(), std::nullopt, PartsFilter{}, out);
+  EXPECT_FALSE(json::parse(out).contains("nexus_bones"));
+}
+
+TEST(EncodeKinematics, NexusBonesWriteTheFourPointsOfEveryUpperBodyBone) {
+  auto k = testing::full_kinematics();
+  k.segment_valid.reset(static_cast<std::size_t>(core::Segment::RHand));
+  PartsFilter parts;
+  parts.joints = parts.segments = parts.angles = false;
+  parts.nexus_bones = true;
+  std::string out;
+  encode_kinematics("S01", k, std::nullopt, parts, out);
+  const json j = json::parse(out);
+  EXPECT_FALSE(j.contains("joints") || j.contains("segments") || j.contains("angles"));
+  const json& b = j["nexus_bones"];
+  ASSERT_EQ(b.size(), 40u);  // 10 bones x O A L P; no pelvis bone
+  EXPECT_FALSE(b.contains("PELO"));
+  core::nexus::Bones bones;
+  core::nexus::bones_from_kinematics(k, bones);
+  const auto& thorax = bones.at(core::Segment::Thorax);
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(b["TRXO"][c].get<double>(), thorax.p_lab_O[c]);
+  EXPECT_EQ(b["TRXP"][2].get<double>(), thorax.p_lab_P.z());
+  for (const char* p : {"RHNO", "RHNA", "RHNL", "RHNP"}) EXPECT_TRUE(b[p].is_null()) << p;
+  EXPECT_FALSE(b["LHNO"].is_null());
+}
+
+TEST(EncodeKinematics, NamedSegmentsLimitTheNexusBonesToTheirs) {
+  PartsFilter parts;
+  parts.nexus_bones = true;
+  parts.named_only = true;
+  parts.segment_only.set(static_cast<std::size_t>(core::Segment::Head));
+  std::string out;
+  encode_kinematics("S01", testing::full_kinematics(), std::nullopt, parts, out);
+  const json j = json::parse(out);
+  EXPECT_EQ(j["nexus_bones"].size(), 4u);
+  EXPECT_TRUE(j["nexus_bones"].contains("HEDO"));
+}
+
+TEST(DecodeSubscribe, NexusBonesIsAPartOfItsOwnNotInKinematics) {
+  SubscribeRequest r;
+  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe","parts":["kinematics"]})", r));
+  EXPECT_FALSE(r.parts.nexus_bones);
+  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe","parts":["nexus_bones"]})", r));
+  EXPECT_TRUE(r.parts.nexus_bones);
+  EXPECT_TRUE(r.kinematics);
+  EXPECT_FALSE(r.parts.joints || r.parts.segments || r.parts.angles);
+  std::string out;
+  encode_subscribed(r, out);
+  EXPECT_EQ(json::parse(out)["parts"], json::parse(R"(["nexus_bones"])"));
 }
 
 // ---------------------------------------------------------------- subscribe

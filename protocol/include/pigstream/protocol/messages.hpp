@@ -60,6 +60,8 @@ void encode_markers(std::string_view subject, const core::MarkerFrame& frame, st
 // Which parts of a kinematics frame a subscriber wants.
 struct PartsFilter {
   bool joints = true, segments = true, angles = true;
+  // The segments as the bone points Nexus writes (core/nexus.hpp): off unless asked for.
+  bool nexus_bones = false;
   // When not empty, only these named outputs (joint, segment or angle names).
   std::bitset<core::kJointCount> joint_only;
   std::bitset<core::kSegmentCount> segment_only;
@@ -87,7 +89,7 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
 
 struct SubscribeRequest {
   std::vector<std::string> subjects;  // empty: all
-  bool kinematics = true;             // any of joints/segments/angles wanted
+  bool kinematics = true;             // any of joints/segments/angles/nexus_bones wanted
   bool markers = false;               // raw marker frames as received
   bool calibrations = true;
   PartsFilter parts;
