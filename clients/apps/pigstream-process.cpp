@@ -1,16 +1,20 @@
 // pigstream-process: the pipeline offline (interfaces.md). Calibrates on a static C3D,
 // then writes one kinematics line per frame of a trial C3D, after a first calibration
 // line. Offline, the progression policy "auto" is decided from the whole trial.
+#include "pigstream/clients/c3d_file.hpp"
 #include "pigstream/clients/cli.hpp"
 #include "pigstream/clients/take.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/c3d_results.hpp"
 #include "pigstream/protocol/messages.hpp"
 #include "pigstream/protocol/vsk.hpp"
+#include "pigstream/clients/version.hpp"
 
 #include <spdlog/spdlog.h>
 #include <boost/program_options.hpp>
 
+#include <algorithm>
 #include <bitset>
 #include <cmath>
 #include <cstdio>
@@ -18,7 +22,9 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -49,7 +55,9 @@ core::Result<protocol::C3dFile> read_c3d(const std::filesystem::path& path) {
 }
 
 struct Options {
-  std::string static_path, trial_path, vsk_path, out_path;
+  std::string static_path, trial_path, vsk_path, out_path, out_c3d_path;
+  protocol::C3dProcessor c3d_format = protocol::C3dProcessor::Intel;
+  bool nexus_bones = false;
   std::optional<double> marker_diameter;
   std::vector<std::string> measures;
   core::HeadOffsetPolicy head_offset;
@@ -63,7 +71,7 @@ int main(int argc, char** argv) {
   clients::setup_logging(kProgram);
 
   Options opt;
-  std::string head_offset_text = "off", progression_text = "auto";
+  std::string head_offset_text = "off", progression_text = "auto", c3d_format_text = "intel";
   double marker_diameter = 0;
   po::options_description desc(
       "pigstream-process --static STATIC.c3d --trial TRIAL.c3d [options]\n"
@@ -87,7 +95,13 @@ int main(int argc, char** argv) {
       "auto (default: from the whole trial, as Nexus), facing, travel, +X, -X, +Y, -Y")(
       "force-lock", po::bool_switch(&opt.force_lock),
       "lock the calibration even if it looks untrustworthy")(
-      "out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)");
+      "out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)")(
+      "nexus-bones", po::bool_switch(&opt.nexus_bones),
+      "add the segments as the bone points Nexus writes (\"nexus_bones\": HEDO HEDA HEDL HEDP ...)")(
+      "out-c3d", po::value(&opt.out_c3d_path)->value_name("FILE.c3d"),
+      "also write the trial's markers and the results as a C3D file, laid out as Nexus's")(
+      "c3d-format", po::value(&c3d_format_text)->value_name("intel|dec|mips"),
+      "processor format of --out-c3d (default intel: little-endian float)");
   po::variables_map vm;
   try {
     po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
@@ -109,6 +123,15 @@ int main(int argc, char** argv) {
   if (!prog_policy)
     return fail("--progression: expected auto, facing, travel, +X, -X, +Y or -Y", 2);
   opt.progression = *prog_policy;
+  if (c3d_format_text == "intel") {
+    opt.c3d_format = protocol::C3dProcessor::Intel;
+  } else if (c3d_format_text == "dec") {
+    opt.c3d_format = protocol::C3dProcessor::Dec;
+  } else if (c3d_format_text == "mips") {
+    opt.c3d_format = protocol::C3dProcessor::Mips;
+  } else {
+    return fail("--c3d-format: expected intel, dec or mips", 2);
+  }
   if (vm.count("marker-diameter")) {
     if (!(marker_diameter > 0) || !std::isfinite(marker_diameter)) {
       return fail("--marker-diameter: expected a positive number of mm", 2);
@@ -207,15 +230,68 @@ int main(int argc, char** argv) {
     if (!file_out) return fail("cannot write " + opt.out_path, 1);
   }
   std::ostream& out = opt.out_path.empty() ? std::cout : file_out;
+  // --out-c3d: the trial's markers (not Nexus's outputs) and ours, frame by frame.
+  std::unique_ptr<clients::C3dFileSink> c3d_sink;
+  std::optional<protocol::C3dStreamWriter> c3d;
+  std::vector<std::size_t> c3d_markers;
+  if (!opt.out_c3d_path.empty()) {
+    protocol::ResultsC3dSpec spec;
+    const bool prefixed = std::any_of(trial_file->labels.begin(), trial_file->labels.end(),
+                                      [](const std::string& l) { return l.find(':') != std::string::npos; });
+    spec.subject = subject;
+    spec.prefix_labels = prefixed;
+    std::set<std::string> seen;
+    for (std::size_t i : protocol::c3d_marker_points(*trial_file)) {
+      if (!seen.insert(trial_file->names[i]).second) continue;  // another subject's marker
+      c3d_markers.push_back(i);
+      spec.marker_labels.push_back(trial_file->names[i]);
+    }
+    spec.rate_hz = trial_file->rate_hz;
+    spec.first_frame = trial_file->first_frame;
+    spec.measurements = measures;
+    spec.head_offset_rad = pipeline.calibration()->head_offset_rad;
+    spec.head_offset_applied = pipeline.calibration()->head_offset_applied;
+    spec.processor = opt.c3d_format;
+    spec.version = std::string(clients::version());
+    auto sink = clients::C3dFileSink::create(opt.out_c3d_path);
+    if (!sink) return fail(sink.status().message(), 1);
+    c3d_sink = std::move(*sink);
+    auto w = protocol::C3dStreamWriter::open(protocol::results_layout(spec), *c3d_sink);
+    if (!w) return fail(opt.out_c3d_path + ": " + w.status().message(), 1);
+    c3d.emplace(std::move(*w));
+  }
+  std::vector<protocol::C3dPoint> c3d_marker_row, c3d_row;
+  const auto add_c3d_frame = [&](std::size_t index, const core::Kinematics* kin) {
+    const std::size_t np = trial_file->point_count();
+    c3d_marker_row.clear();
+    for (std::size_t i : c3d_markers) {
+      const std::size_t idx = index * np + i;
+      c3d_marker_row.push_back({static_cast<float>(trial_file->xyz[idx * 3]),
+                                static_cast<float>(trial_file->xyz[idx * 3 + 1]),
+                                static_cast<float>(trial_file->xyz[idx * 3 + 2]),
+                                trial_file->valid[idx] != 0});
+    }
+    protocol::results_points(c3d_marker_row, kin, c3d_row);
+    return c3d->add_frame(c3d_row);
+  };
+
+  protocol::PartsFilter parts;
+  parts.nexus_bones = opt.nexus_bones;
   std::string line;
   protocol::encode_calibration(subject, *pipeline.calibration(), pipeline.progression(), line);
   line.push_back('\n');
   out << line;
   std::size_t written = 0;
-  for (const auto& f : trial_frames) {
-    if (!pipeline.process(f, k).processed) continue;
+  for (std::size_t index = 0; index < trial_frames.size(); ++index) {
+    const bool processed = pipeline.process(trial_frames[index], k).processed;
+    if (c3d) {
+      if (auto st = add_c3d_frame(index, processed ? &k : nullptr); !st.ok()) {
+        return fail(opt.out_c3d_path + ": " + st.message(), 1);
+      }
+    }
+    if (!processed) continue;
     line.clear();
-    protocol::encode_kinematics(subject, k, std::nullopt, protocol::PartsFilter{}, line);
+    protocol::encode_kinematics(subject, k, std::nullopt, parts, line);
     line.push_back('\n');
     out << line;
     ++written;
@@ -223,6 +299,12 @@ int main(int argc, char** argv) {
   out.flush();
   if (!out)
     return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path), 1);
+  if (c3d) {
+    core::Status st = c3d->finish();
+    if (st.ok()) st = c3d_sink->close();
+    if (!st.ok()) return fail(opt.out_c3d_path + ": " + st.message(), 1);
+    spdlog::info("{}: {} frames written to {}", subject, c3d->frames(), opt.out_c3d_path);
+  }
   const auto& c = pipeline.counters();
   spdlog::info("{}: {} kinematics frames written ({} late, {} lost)", subject, written, c.late,
                c.lost);

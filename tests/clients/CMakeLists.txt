@@ -30,3 +30,17 @@ if(PIGSTREAM_PYTHON3)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_sh_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
   set_tests_properties(run_sh_streams_and_stops_cleanly PROPERTIES TIMEOUT 180 LABELS clients)
 endif()
+
+# Results as C3D against pigcheck.py and Nexus (refdata; skipped without python3+numpy).
+add_executable(nexus_dump nexus_dump.cpp)
+target_link_libraries(nexus_dump PRIVATE pigstream::protocol)
+pigstream_warnings(nexus_dump)
+set_target_properties(nexus_dump PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+if(PIGSTREAM_PYTHON3_NUMPY)
+  add_test(NAME C3dResultsAcceptance.TestFilesWalking
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/c3d_results_acceptance.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}
+            ${CMAKE_BINARY_DIR}/tests ${PIGSTREAM_REFDATA} cadop-pyCGM/Test_Files/Static_trial.c3d
+            cadop-pyCGM/Test_Files/Movement_trial.c3d cadop-pyCGM/Test_Files/Test.vsk)
+  set_tests_properties(C3dResultsAcceptance.TestFilesWalking PROPERTIES SKIP_RETURN_CODE 77
+    TIMEOUT 300 LABELS "refdata")
+endif()
