@@ -20,7 +20,7 @@ endforeach()
 endif()
 
 # pigstream-process (core engineer's block).
-pigstream_test(process_test SOURCES process_test.cpp LIBS pigstream::core)
+pigstream_test(process_test SOURCES process_test.cpp LIBS pigstream::protocol nlohmann_json::nlohmann_json)
 add_dependencies(process_test pigstream-process)
 
 # scripts/run.sh, bounded (--seconds 8) and interrupted, on this build (python3 sends the

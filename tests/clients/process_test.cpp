@@ -1,12 +1,17 @@
 // pigstream-process, the real program: arguments, errors, measurement precedence and
 // the shape of its output (the Nexus comparison itself is tests/core's NexusAcceptance).
+#include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/jsonl.hpp"
 #include "refdata.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -68,7 +73,8 @@ TEST(Process, HelpListsTheOptionsAndExitsZero) {
   const Ran r = run_process("--help");
   EXPECT_EQ(r.status, 0);
   for (const char* opt : {"--static", "--trial", "--vsk", "--marker-diameter", "--measure",
-                          "--head-offset", "--progression", "--out"}) {
+                          "--head-offset", "--progression", "--out", "--out-c3d",
+                          "--c3d-format", "--nexus-bones"}) {
     EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
   }
 }
@@ -165,6 +171,109 @@ TEST(Process, MovingStaticIsRefusedUnlessForced) {
   EXPECT_NE(r.err.find("moved"), std::string::npos) << r.err;
   EXPECT_EQ(run_process("--static " + q(trial) + " --trial " + q(trial) + " --force-lock").status,
             0);
+}
+
+pigstream::protocol::C3dFile parse_c3d_file(const fs::path& p) {
+  const std::string bytes = slurp(p);
+  auto f = pigstream::protocol::parse_c3d(std::span(
+      reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
+  EXPECT_TRUE(f.ok()) << p << ": " << f.status().message();
+  return f.ok() ? std::move(f).value() : pigstream::protocol::C3dFile{};
+}
+
+// The C3D point `label` of frame `fr` as stored (float32 widened), nullopt when invalid.
+std::optional<std::array<double, 3>> c3d_point(const pigstream::protocol::C3dFile& f,
+                                               std::size_t fr, const std::string& label) {
+  const auto i = f.point_index(label);
+  if (!i) return std::nullopt;
+  const std::size_t idx = fr * f.point_count() + *i;
+  if (!f.valid[idx]) return std::nullopt;
+  return std::array<double, 3>{f.xyz[idx * 3], f.xyz[idx * 3 + 1], f.xyz[idx * 3 + 2]};
+}
+
+// `v` ([x,y,z] or null) as the C3D stores it: each coordinate rounded to float32.
+void expect_stored_as_float(const nlohmann::json& v,
+                            const std::optional<std::array<double, 3>>& stored,
+                            const std::string& what) {
+  if (v.is_null()) {
+    EXPECT_FALSE(stored) << what;
+    return;
+  }
+  ASSERT_TRUE(stored) << what;
+  for (std::size_t c = 0; c < 3; ++c) {
+    EXPECT_EQ((*stored)[c], static_cast<double>(static_cast<float>(v[c].get<double>()))) << what;
+  }
+}
+
+TEST(Process, OutC3dHoldsTheTrialsMarkersAndTheResultsReadBackToTheJsonlValues) {
+  PIGSTREAM_REQUIRE_REFDATA(stat, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  PIGSTREAM_REQUIRE_REFDATA(trial, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
+  const fs::path dir = fs::temp_directory_path() / ("pigstream-c3d-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path jsonl = dir / "out.jsonl", c3d = dir / "out.c3d";
+  const Ran r = run_process("--static " + q(stat) + " --trial " + q(trial) + " --out " + q(jsonl) +
+                            " --out-c3d " + q(c3d) + " --nexus-bones");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto ours = parse_c3d_file(c3d);
+  const auto source = parse_c3d_file(trial);
+  const auto l = lines(slurp(jsonl));
+  fs::remove_all(dir);
+  ASSERT_EQ(l.size(), 324u);
+  EXPECT_EQ(ours.rate_hz, 120.0);
+  EXPECT_EQ(ours.first_frame, 695);
+  ASSERT_EQ(ours.frame_count, 323u);
+  EXPECT_EQ(ours.subjects, std::vector<std::string>{"Test"});
+  // Nexus's own outputs are not copied as markers; ours are there, once.
+  for (const char* absent : {"LHipAngles", "CentreOfMass", "PELO", "LFEO", "LShoulderPower"}) {
+    EXPECT_FALSE(ours.point_index(absent)) << absent;
+  }
+  for (const char* present : {"LFHD", "*115", "LSJC", "HEDO", "TRXP", "RHNL", "LShoulderAngles"}) {
+    EXPECT_TRUE(ours.point_index(present)) << present;
+  }
+  EXPECT_EQ(std::set<std::string>(ours.labels.begin(), ours.labels.end()).size(),
+            ours.labels.size());
+  const auto* angles = ours.parameter("POINT", "ANGLES");
+  ASSERT_NE(angles, nullptr);
+  EXPECT_EQ(angles->strings.size(), 14u);
+  const auto* joints = ours.parameter("POINT", "MODELED_MARKERS");
+  ASSERT_NE(joints, nullptr);
+  EXPECT_EQ(joints->strings,
+            (std::vector<std::string>{"LSJC", "RSJC", "LEJC", "REJC", "LWJC", "RWJC"}));
+  std::optional<double> head;
+  const auto m = pigstream::protocol::measurements_from_processing(ours, &head);
+  EXPECT_EQ(m.get(pigstream::core::Measure::LShoulderOffset), 50.0);
+  EXPECT_EQ(m.get(pigstream::core::Measure::RElbowWidth), 92.0);
+  const auto calibration = nlohmann::json::parse(l[0]);
+  ASSERT_TRUE(head);
+  EXPECT_EQ(*head, static_cast<double>(
+                       static_cast<float>(calibration["head_offset_rad"].get<double>())));
+
+  std::size_t nulls = 0;
+  for (std::size_t fr = 0; fr < 323; ++fr) {
+    const auto j = nlohmann::json::parse(l[fr + 1]);
+    ASSERT_EQ(j["frame"], 695 + static_cast<int>(fr));
+    for (const auto& part : {"joints", "angles", "nexus_bones"}) {
+      for (const auto& [name, v] : j[part].items()) {
+        expect_stored_as_float(v, c3d_point(ours, fr, name), name);
+        nulls += v.is_null();
+      }
+    }
+    for (const char* marker : {"LFHD", "C7", "RFIN", "LTOE"}) {
+      EXPECT_EQ(c3d_point(ours, fr, marker), c3d_point(source, fr, marker)) << marker;
+    }
+  }
+  EXPECT_EQ(nulls, 0u);  // this trial has every output on every frame
+}
+
+TEST(Process, OutC3dUnwritableOrBadFormatIsAnError) {
+  PIGSTREAM_REQUIRE_REFDATA(stat, "cadop-pyCGM/Test_Files/Static_trial.c3d");
+  Ran r = run_process("--static " + q(stat) + " --trial " + q(stat) +
+                      " --out /dev/null --out-c3d /nonexistent/dir/x.c3d");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("/nonexistent/dir/x.c3d"), std::string::npos) << r.err;
+  r = run_process("--static " + q(stat) + " --trial " + q(stat) + " --c3d-format vax");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--c3d-format"), std::string::npos) << r.err;
 }
 
 }  // namespace
