@@ -3,9 +3,11 @@
 // raw marker frames, which pigstream-replay reads back), with a live summary on stderr.
 // Stops after --frames kinematics frames, --seconds, or SIGINT/SIGTERM (exit 0, every
 // line received written); reconnects with backoff when the connection drops.
+#include "pigstream/clients/c3d_recorder.hpp"
 #include "pigstream/clients/cli.hpp"
 #include "pigstream/clients/pacing.hpp"
 #include "pigstream/clients/subscriber.hpp"
+#include "pigstream/clients/version.hpp"
 
 #include <spdlog/spdlog.h>
 #include <boost/program_options.hpp>
@@ -17,6 +19,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -84,7 +87,9 @@ struct Stats {
 
 int main(int argc, char** argv) {
   clients::setup_logging("record");
-  std::string host = "127.0.0.1", ws_url, subject_list, parts, outputs, out_path, ports_file;
+  std::string host = "127.0.0.1", ws_url, subject_list, parts, outputs, out_path, ports_file,
+              out_c3d_path;
+  double c3d_rate = 0;
   int port = 0;
   std::uint64_t frames = 0;
   double seconds = 0, max_rate = 0, connect_timeout = 10.0, summary_every = 5.0;
@@ -99,11 +104,15 @@ int main(int argc, char** argv) {
       "read the subscriber port from a server's --ports-file")(
       "subject", po::value(&subject_list), "subject(s) to record, comma-separated (default: all)")(
       "parts", po::value(&parts),
-      "parts to receive, comma-separated: joints,segments,angles,markers")(
+      "parts to receive, comma-separated: joints,segments,angles,nexus_bones,markers")(
       "outputs", po::value(&outputs),
       "only these named outputs, comma-separated (e.g. LElbowAngles)")(
       "max-rate", po::value(&max_rate), "maximum kinematics rate per subject (Hz)")(
-      "out", po::value(&out_path), "output file (default: stdout)")(
+      "out", po::value(&out_path), "output file (default: stdout, unless --out-c3d is given)")(
+      "out-c3d", po::value(&out_c3d_path)->value_name("FILE.c3d"),
+      "also (or, without --out, only) write one subject's markers and results as C3D")(
+      "c3d-rate", po::value(&c3d_rate)->value_name("HZ"),
+      "rate written to --out-c3d (default: learnt from the stream's frame numbers and times)")(
       "frames", po::value(&frames), "stop after N kinematics frames")(
       "seconds", po::value(&seconds), "stop after S seconds")(
       "connect-timeout", po::value(&connect_timeout)->default_value(connect_timeout),
@@ -120,6 +129,8 @@ int main(int argc, char** argv) {
     return clients::fail(kProgram, "--max-rate must be positive");
   if (!(summary_every > 0)) return clients::fail(kProgram, "--summary-every must be positive");
   if (port < 0 || port > 65535) return clients::fail(kProgram, "--port must be 1..65535");
+  if (vm.count("c3d-rate") && !(c3d_rate > 0 && std::isfinite(c3d_rate)))
+    return clients::fail(kProgram, "--c3d-rate must be a positive number of Hz");
 
   clients::SubscriberEndpoint endpoint;
   endpoint.host = host;
@@ -142,10 +153,19 @@ int main(int argc, char** argv) {
   const auto part_list = split_list(parts);
   const auto output_list = split_list(outputs);
   for (const auto& p : part_list) {
-    if (p != "joints" && p != "segments" && p != "angles" && p != "markers") {
+    if (p != "joints" && p != "segments" && p != "angles" && p != "markers" &&
+        p != "nexus_bones") {
       return clients::fail(kProgram,
-                           "--parts: unknown part '" + p + "' (joints, segments, angles, markers)");
+                           "--parts: unknown part '" + p + "' (joints, segments, angles, nexus_bones, markers)");
     }
+  }
+  if (!out_c3d_path.empty()) {
+    // The C3D holds every output and the markers of one subject.
+    if (!part_list.empty() || !output_list.empty())
+      return clients::fail(kProgram, "--out-c3d records every output: drop --parts/--outputs");
+    if (subjects.size() > 1)
+      return clients::fail(kProgram, "--out-c3d records one subject: give one --subject");
+    subscribe["parts"] = {"joints", "segments", "angles", "markers", "calibrations"};
   }
   if (!subjects.empty()) subscribe["subjects"] = subjects;
   if (!part_list.empty()) subscribe["parts"] = part_list;
@@ -158,7 +178,30 @@ int main(int argc, char** argv) {
     file.open(out_path, std::ios::binary | std::ios::trunc);
     if (!file) return clients::fail(kProgram, "cannot write '" + out_path + "'");
   }
-  std::ostream& out = out_path.empty() ? std::cout : file;
+  // Without --out, JSON Lines go to stdout, unless --out-c3d is the output.
+  std::ostream null_out(nullptr);
+  std::ostream& out =
+      !out_path.empty() ? file : (out_c3d_path.empty() ? std::cout : null_out);
+  std::unique_ptr<clients::C3dRecorder> c3d;
+  if (!out_c3d_path.empty()) {
+    clients::C3dRecorder::Options o;
+    o.path = out_c3d_path;
+    if (!subjects.empty()) o.subject = subjects.front();
+    if (c3d_rate > 0) o.rate_hz = c3d_rate;
+    o.version = std::string(clients::version());
+    auto r = clients::C3dRecorder::create(o);
+    if (!r) return clients::fail(kProgram, r.status().message());
+    c3d = std::move(*r);
+  }
+  core::Status c3d_status;
+  const auto c3d_check = [&](core::Status st) {
+    if (!st.ok() && c3d_status.ok()) {
+      spdlog::error("{}: {}", out_c3d_path, st.message());
+      c3d_status = std::move(st);
+    }
+  };
+  protocol::MarkerMessage c3d_markers;
+  protocol::KinematicsMessage c3d_kinematics;
 
   const auto& stop = clients::install_stop_handler();
   const auto start = Clock::now();
@@ -235,12 +278,41 @@ int main(int argc, char** argv) {
           stats.last_state =
               field("subject") + " " + field("state") + " progression " + field("progression");
           out << text << '\n';
+          if (c3d && c3d_status.ok()) {
+            if (auto e = protocol::decode_kinematics(text, c3d_kinematics)) {
+              spdlog::warn("C3D: kinematics line not recorded: {}", e->message);
+            } else {
+              c3d_check(c3d->kinematics(c3d_kinematics));
+            }
+          }
         } else if (type == "calibration") {
           ++stats.calibrations;
           out << text << '\n';
+          if (c3d) {
+            core::Measurements m;
+            if (const auto ms = j.find("measurements"); ms != j.end() && ms->is_object()) {
+              for (const auto& [name, v] : ms->items()) {
+                const auto measure = core::measure_from_name(name);
+                if (measure && v.is_number()) m.set(*measure, v.get<double>());
+              }
+            }
+            const auto h = j.find("head_offset_rad");
+            const auto applied = j.find("head_offset_applied");
+            c3d->calibration(j.value("subject", std::string()), m,
+                             h != j.end() && h->is_number() ? std::optional(h->get<double>())
+                                                            : std::nullopt,
+                             applied != j.end() && applied->is_boolean() && applied->get<bool>());
+          }
         } else if (type == "markers") {
           ++stats.markers;
           out << text << '\n';
+          if (c3d && c3d_status.ok()) {
+            if (auto e = protocol::decode_markers(text, c3d_markers)) {
+              spdlog::warn("C3D: marker line not recorded: {}", e->message);
+            } else {
+              c3d_check(c3d->markers(c3d_markers));
+            }
+          }
         } else if (type == "dropped") {
           if (const auto t = j.find("total"); t != j.end() && t->is_number_unsigned())
             stats.server_dropped = t->get<std::uint64_t>();
@@ -261,6 +333,7 @@ int main(int argc, char** argv) {
       }
       if (now >= next_flush) {
         out.flush();
+        if (c3d && c3d_status.ok()) c3d_check(c3d->checkpoint());
         next_flush = now + std::chrono::seconds(1);
       }
       if (tty && now - stats.last_summary >= std::chrono::milliseconds(500)) {
@@ -274,9 +347,20 @@ int main(int argc, char** argv) {
       }
     }
     (*sub)->close();
+    // The stream has ended: what the C3D has is a valid file while we wait to reconnect.
+    if (c3d && c3d_status.ok()) c3d_check(c3d->flush());
     if (fatal) break;
   }
   out.flush();
+  if (c3d) {
+    c3d_check(c3d->finish());
+    const auto& c = c3d->counters();
+    spdlog::info("C3D: {} frames of {} to {} ({} never received, {} late messages dropped){}",
+                 c.frames, c3d->subject().empty() ? "no subject" : c3d->subject(), out_c3d_path,
+                 c.filled, c.late,
+                 c3d->rate_hz() ? fmt::format(", {} Hz", *c3d->rate_hz()) : std::string());
+    if (!c3d_status.ok() && exit_code == 0) exit_code = 1;
+  }
   progress.finish();
   if (!ever_connected && exit_code != 0) return exit_code;
   stats.roll(Clock::now());
@@ -289,6 +373,8 @@ int main(int argc, char** argv) {
       stats.markers, stats.server_dropped,
       stats.reconnects ? fmt::format(", {} reconnects", stats.reconnects) : std::string(),
       out_path.empty() ? std::string() : " to " + out_path);
-  if (!out) return clients::fail(kProgram, "writing the output failed", 1);
+  if (!out_path.empty() || out_c3d_path.empty()) {
+    if (!out) return clients::fail(kProgram, "writing the output failed", 1);
+  }
   return exit_code;
 }

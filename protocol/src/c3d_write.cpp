@@ -128,10 +128,12 @@ class Parameters {
     end(at);
   }
 
-  // The section padded to whole blocks, its block count set; empty when it is too large.
-  std::vector<std::uint8_t> finish() {
+  // The section padded to whole blocks (at least `min_blocks`), its block count set; empty
+  // when it is too large.
+  std::vector<std::uint8_t> finish(std::size_t min_blocks) {
     if (last_offset_pos_) b_.put_u16_at(last_offset_pos_, 0);  // the last record
     b_.pad_to_block();
+    if (b_.data.size() < min_blocks * kBlock) b_.data.resize(min_blocks * kBlock, 0);
     const std::size_t blocks = b_.data.size() / kBlock;
     if (blocks > kMaxC3dParameterBlocks || too_big_) return {};
     b_.data[2] = static_cast<std::uint8_t>(blocks);
@@ -237,6 +239,9 @@ Status check_c3d_layout(const C3dLayout& l) {
   for (const auto& s : l.subjects) {
     if (!name_ok(s)) return Status::Error("C3D writer: bad subject name '" + s + "'");
   }
+  if (l.min_parameter_blocks > kMaxC3dParameterBlocks) {
+    return Status::Error("C3D writer: more than 255 parameter blocks asked for");
+  }
   if (l.software.size() > kMaxC3dLabelChars || l.version.size() > kMaxC3dLabelChars) {
     return Status::Error("C3D writer: software name or version too long");
   }
@@ -297,7 +302,7 @@ core::Result<std::vector<std::uint8_t>> encode_c3d_head(const C3dLayout& l,
   p.group("ANALOG", kAnalog);
   p.words(kAnalog, "USED", {0}, true);
   p.floats(kAnalog, "RATE", {rate}, true);
-  std::vector<std::uint8_t> params = p.finish();
+  std::vector<std::uint8_t> params = p.finish(l.min_parameter_blocks);
   if (params.empty()) {
     return Status::Error("C3D writer: the parameters need more than " +
                          std::to_string(kMaxC3dParameterBlocks) + " blocks");
@@ -331,9 +336,11 @@ void append_c3d_frame(const C3dLayout& l, std::span<const C3dPoint> points,
   for (const C3dPoint& q : points) {
     const bool ok =
         q.valid && std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z);
+    // Readers take (0, 0, 0) for invalid whatever the residual: a valid origin is nudged.
+    const bool origin = ok && q.x == 0.0f && q.y == 0.0f && q.z == 0.0f;
     Bytes::append_f32(l.processor, ok ? q.x : 0.0f, out);
     Bytes::append_f32(l.processor, ok ? q.y : 0.0f, out);
-    Bytes::append_f32(l.processor, ok ? q.z : 0.0f, out);
+    Bytes::append_f32(l.processor, origin ? kValidOrigin : (ok ? q.z : 0.0f), out);
     Bytes::append_f32(l.processor, ok ? 0.0f : -1.0f, out);
   }
 }
@@ -345,7 +352,7 @@ core::Result<C3dStreamWriter> C3dStreamWriter::open(C3dLayout layout, C3dSink& s
   if (!head) return head.status();
   if (Status st = sink.append(*head); !st.ok()) return st;
   C3dStreamWriter w(std::move(layout), sink);
-  w.data_bytes_ = 0;
+  w.head_bytes_ = head->size();
   return w;
 }
 
@@ -382,6 +389,9 @@ Status C3dStreamWriter::checkpoint() {
   if (Status st = flush_buffer(); !st.ok()) return st;
   auto head = encode_c3d_head(layout_, frames_);
   if (!head) return head.status();
+  if (head->size() != head_bytes_) {
+    return Status::Error("C3D writer: the parameters outgrew the room kept for them");
+  }
   Status st = sink_->write_at(0, *head);
   if (!st.ok()) failed_ = true;
   return st;

@@ -14,7 +14,7 @@ target_link_libraries(pigstream_clients_programs PUBLIC pigstream::testsupport)
 pigstream_warnings(pigstream_clients_programs)
 foreach(t replay_test record_test)
   pigstream_test(${t} SOURCES ${t}.cpp LIBS pigstream_clients_programs pigstream::server_harness
-    nlohmann_json::nlohmann_json TIMEOUT 600)
+    pigstream::protocol nlohmann_json::nlohmann_json TIMEOUT 600)
   add_dependencies(${t} pigstream-server pigstream-replay pigstream-record)
 endforeach()
 endif()

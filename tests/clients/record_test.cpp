@@ -3,6 +3,8 @@
 // restart, bad arguments fail in one line. Replays go over TCP where counts must be exact.
 #include "harness.hpp"
 #include "programs.hpp"
+#include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/c3d_write.hpp"
 #include "refdata.hpp"
 
 #include <nlohmann/json.hpp>
@@ -11,6 +13,7 @@
 
 #include <algorithm>
 #include <csignal>
+#include <random>
 
 namespace fs = std::filesystem;
 using namespace pigstream::testing;
@@ -36,6 +39,35 @@ Session start_session(const std::string& name) {
 }
 
 bool subscribed(const Program& p) { return p.err().find("subscribed to") != std::string::npos; }
+
+pigstream::core::Result<pigstream::protocol::C3dFile> read_c3d(const fs::path& p) {
+  const std::string bytes = read_text(p);
+  return pigstream::protocol::parse_c3d(
+      std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
+}
+
+// The C3D point `label` of C3D frame index `i`, as stored; nullopt when invalid.
+std::optional<std::array<double, 3>> c3d_point(const pigstream::protocol::C3dFile& f,
+                                               std::size_t i, const std::string& label) {
+  const auto p = f.point_index(label);
+  if (!p) return std::nullopt;
+  const std::size_t idx = i * f.point_count() + *p;
+  if (!f.valid[idx]) return std::nullopt;
+  return std::array<double, 3>{f.xyz[idx * 3], f.xyz[idx * 3 + 1], f.xyz[idx * 3 + 2]};
+}
+
+std::optional<std::array<double, 3>> as_stored(const nlohmann::json& v) {
+  if (v.is_null()) return std::nullopt;
+  std::array<double, 3> out{};
+  for (std::size_t c = 0; c < 3; ++c) {
+    out[c] = static_cast<double>(static_cast<float>(v[c].get<double>()));
+  }
+  // A valid (0, 0, 0) is stored nudged (protocol/c3d_write.hpp).
+  if (out[0] == 0 && out[1] == 0 && out[2] == 0) {
+    out[2] = static_cast<double>(pigstream::protocol::kValidOrigin);
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -158,6 +190,118 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
   EXPECT_EQ(second.wait(10s), 0) << second.err();
 }
 
+TEST(Record, OutC3dHoldsEveryFrameOfTheSessionWithItsMarkersAndResults) {
+  auto s = start_session("c3d");
+  ASSERT_TRUE(s.server);
+  Program rec(kRecord,
+              {"--ports-file", s.ports_file(), "--out-c3d", (s.dir / "rec.c3d").string(), "--out",
+               (s.dir / "rec.jsonl").string()},
+              s.dir, "record");
+  ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
+  std::string err;
+  ASSERT_EQ(run_program(kReplay,
+                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
+                         "--speed", "8"},
+                        s.dir, "replay", 60s, &err),
+            0)
+      << err;
+  ASSERT_TRUE(eventually([&] {
+    const auto v =
+        metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
+    return v && *v >= 1700;
+  }));
+  pigstream::testing::sleep_for_ms(200);
+  rec.signal(SIGINT);
+  ASSERT_EQ(rec.wait(10s), 0) << rec.err();
+  const auto c3d = read_c3d(s.dir / "rec.c3d");
+  ASSERT_TRUE(c3d.ok()) << c3d.status().message();
+  // The static take (300 frames) then the trial (1400), appended: frames from 1.
+  ASSERT_EQ(c3d->frame_count, 1700u) << rec.err();
+  EXPECT_EQ(c3d->first_frame, 1);
+  EXPECT_EQ(c3d->subjects, std::vector<std::string>{"synthetic"});
+  EXPECT_EQ(c3d->labels.front(), "synthetic:LFHD");
+  const auto kin = lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics");
+  ASSERT_EQ(kin.size(), 1700u);
+  // The rate the stream's times give (time = (frame - 1) / rate).
+  const auto last = nlohmann::json::parse(kin.back());
+  EXPECT_NEAR(c3d->rate_hz, (last["frame"].get<double>() - 1) / last["time"].get<double>(), 1e-6);
+  for (std::size_t i = 0; i < kin.size(); ++i) {
+    const auto j = nlohmann::json::parse(kin[i]);
+    for (const char* part : {"joints", "angles"}) {
+      for (const auto& [name, v] : j[part].items()) {
+        ASSERT_EQ(c3d_point(*c3d, i, name), as_stored(v)) << "C3D frame " << i << " " << name;
+      }
+    }
+    ASSERT_TRUE(c3d_point(*c3d, i, "LFHD")) << i;
+  }
+  EXPECT_TRUE(c3d_point(*c3d, 1699, "HEDO"));
+  const auto m = pigstream::protocol::measurements_from_processing(*c3d);
+  EXPECT_TRUE(m.has(pigstream::core::Measure::LShoulderOffset));
+  ASSERT_NE(c3d->parameter("PROCESSING", "HeadOffset"), nullptr);
+}
+
+TEST(Record, OutC3dStoppedAtRandomMomentsAlwaysReadsBack) {
+  auto s = start_session("c3d_random");
+  ASSERT_TRUE(s.server);
+  std::mt19937 rng(16);
+  std::uniform_int_distribution<int> wait_ms(0, 2500);
+  for (int round = 0; round < 6; ++round) {
+    const fs::path file = s.dir / ("rec" + std::to_string(round) + ".c3d");
+    Program rec(kRecord, {"--ports-file", s.ports_file(), "--out-c3d", file.string()}, s.dir,
+                "record" + std::to_string(round));
+    ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
+    Program replay(
+        kReplay,
+        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "4"},
+        s.dir, "replay" + std::to_string(round));
+    pigstream::testing::sleep_for_ms(wait_ms(rng));
+    // SIGINT finishes the file; SIGKILL leaves it as of the last checkpoint (about 1 s ago).
+    const bool kill = round % 2 == 1;
+    rec.signal(kill ? SIGKILL : SIGINT);
+    const auto rc = rec.wait(10s);
+    ASSERT_TRUE(rc.has_value());
+    EXPECT_EQ(*rc, kill ? 128 + SIGKILL : 0) << rec.err();
+    const auto c3d = read_c3d(file);
+    ASSERT_TRUE(c3d.ok()) << "round " << round << ": " << c3d.status().message();
+    EXPECT_LE(c3d->frame_count, 1700u);
+    if (!kill) {
+      EXPECT_NE(rec.err().find("C3D: "), std::string::npos) << rec.err();
+    }
+  }
+}
+
+TEST(Record, OutC3dIsAValidFileWhileTheServerIsGone) {
+  auto s = start_session("c3d_shutdown");
+  ASSERT_TRUE(s.server);
+  Program rec(kRecord,
+              {"--ports-file", s.ports_file(), "--out-c3d", (s.dir / "rec.c3d").string()},
+              s.dir, "record");
+  ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
+  std::string err;
+  ASSERT_EQ(run_program(kReplay,
+                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
+                         "--speed", "8"},
+                        s.dir, "replay", 60s, &err),
+            0)
+      << err;
+  pigstream::testing::sleep_for_ms(300);
+  ASSERT_TRUE(s.server->stop(SIGTERM).has_value());
+  ASSERT_TRUE(
+      eventually([&] { return rec.err().find("connection lost") != std::string::npos; }, 10s));
+  // The recorder still runs (it waits to reconnect); its file already holds the session.
+  ASSERT_TRUE(eventually(
+      [&] {
+        const auto c3d = read_c3d(s.dir / "rec.c3d");
+        return c3d.ok() && c3d->frame_count >= 1700 - 32;
+      },
+      10s));
+  rec.signal(SIGINT);
+  ASSERT_EQ(rec.wait(10s), 0) << rec.err();
+  const auto c3d = read_c3d(s.dir / "rec.c3d");
+  ASSERT_TRUE(c3d.ok()) << c3d.status().message();
+  EXPECT_EQ(c3d->frame_count, 1700u);
+}
+
 TEST(Record, BadArgumentsExitNonZeroWithOneErrorLine) {
   const fs::path dir = fresh_dir("record_badargs");
   const std::vector<std::vector<std::string>> cases = {
@@ -170,6 +314,10 @@ TEST(Record, BadArgumentsExitNonZeroWithOneErrorLine) {
       {"--ws", "ws://127.0.0.1:1/ws", "--port", "5"},
       {"--out", "/nonexistent/dir/rec.jsonl"},
       {"--ports-file", "/nonexistent.json"},
+      {"--out-c3d", "x.c3d", "--parts", "angles"},
+      {"--out-c3d", "x.c3d", "--subject", "A,B"},
+      {"--out-c3d", "/nonexistent/dir/rec.c3d"},
+      {"--out-c3d", "x.c3d", "--c3d-rate", "0"},
   };
   int i = 0;
   for (const auto& args : cases) {

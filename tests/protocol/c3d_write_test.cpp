@@ -119,6 +119,20 @@ TEST(C3dWrite, AValidPointWithANonFiniteCoordinateIsWrittenInvalid) {
   EXPECT_EQ(f->valid, (std::vector<std::uint8_t>{1, 0, 0, 1}));
 }
 
+TEST(C3dWrite, AValidPointAtTheOriginStaysValidNudgedByTheSmallestFloat) {
+  C3dLayout l = results_layout();
+  std::vector<C3dPoint> p(l.labels.size(), C3dPoint{0, 0, 0, true});
+  p[3].valid = false;
+  for (C3dProcessor proc : {C3dProcessor::Intel, C3dProcessor::Dec, C3dProcessor::Mips}) {
+    l.processor = proc;
+    auto f = parse_c3d(*write_c3d(l, p));
+    ASSERT_TRUE(f.ok());
+    EXPECT_EQ(f->valid, (std::vector<std::uint8_t>{1, 1, 1, 0}));
+    EXPECT_EQ(f->xyz[0], 0.0);
+    EXPECT_EQ(f->xyz[2], static_cast<double>(kValidOrigin));
+  }
+}
+
 TEST(C3dWrite, InvalidPointsCarryResidualMinusOne) {
   C3dLayout l = results_layout();
   l.labels = {"A"};
@@ -222,6 +236,24 @@ TEST(C3dStreamWriter, ARateLearntLaterIsWrittenByTheNextCheckpoint) {
   w->set_rate_hz(250);
   ASSERT_TRUE(w->finish().ok());
   EXPECT_EQ(parse_c3d(sink.bytes)->rate_hz, 250.0);
+}
+
+TEST(C3dStreamWriter, ProcessingLearntLaterFitsTheRoomKeptForItAndNoMore) {
+  C3dLayout l = results_layout();
+  l.processing.clear();
+  l.min_parameter_blocks = 8;
+  C3dBytesSink sink;
+  auto w = C3dStreamWriter::open(l, sink);
+  ASSERT_TRUE(w.ok());
+  w->set_processing({{"LShoulderOffset", 40}, {"HeadOffset", 0.3}});
+  ASSERT_TRUE(w->checkpoint().ok());
+  auto f = parse_c3d(sink.bytes);
+  ASSERT_TRUE(f.ok());
+  EXPECT_EQ(measurements_from_processing(*f).get(core::Measure::LShoulderOffset), 40.0);
+  std::vector<std::pair<std::string, double>> lots;
+  for (int i = 0; i < 400; ++i) lots.emplace_back(numbered(i), i);
+  w->set_processing(lots);
+  EXPECT_FALSE(w->checkpoint().ok());
 }
 
 class FailingSink final : public C3dSink {

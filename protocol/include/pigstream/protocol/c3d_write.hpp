@@ -44,10 +44,16 @@ struct C3dLayout {
   std::vector<std::pair<std::string, double>> processing;  // PROCESSING floats
   std::vector<std::string> subjects;                       // SUBJECTS:NAMES
   std::string software = "pigstream", version;             // MANUFACTURER
+  // The parameter section is padded to at least this many blocks (room for values that a
+  // streaming writer learns later, such as PROCESSING).
+  std::size_t min_parameter_blocks = 0;
 };
 
 // One point of one frame. An invalid point is written as (0, 0, 0) with residual -1, as
-// is a valid one with a non-finite coordinate.
+// is a valid one with a non-finite coordinate. Readers (pigstream's, pigcheck.py, many
+// others) take an all-zero point for invalid, so a valid (0, 0, 0) is written with z =
+// kValidOrigin, the smallest normal float (1.2e-38).
+inline constexpr float kValidOrigin = 1.17549435e-38f;
 struct C3dPoint {
   float x = 0, y = 0, z = 0;
   bool valid = false;
@@ -89,8 +95,12 @@ class C3dStreamWriter {
   core::Status add_frame(std::span<const C3dPoint> points);  // layout.labels.size() points
   core::Status checkpoint();
   core::Status finish();
-  // A rate learnt after open() (live streams); written by the next checkpoint.
+  // Values learnt after open() (live streams), written by the next checkpoint. The head must
+  // keep its size (see C3dLayout::min_parameter_blocks), or that checkpoint fails.
   void set_rate_hz(double rate_hz) { layout_.rate_hz = rate_hz; }
+  void set_processing(std::vector<std::pair<std::string, double>> processing) {
+    layout_.processing = std::move(processing);
+  }
 
   std::uint64_t frames() const { return frames_; }
   const C3dLayout& layout() const { return layout_; }
@@ -103,6 +113,7 @@ class C3dStreamWriter {
   C3dSink* sink_;
   std::vector<std::uint8_t> buffer_;
   std::uint64_t frames_ = 0, data_bytes_ = 0;
+  std::size_t head_bytes_ = 0;
   bool failed_ = false, finished_ = false;
 };
 
