@@ -4,6 +4,7 @@
 pigstream_test(take_test SOURCES take_test.cpp LIBS pigstream::clients)
 pigstream_test(pacing_test SOURCES pacing_test.cpp LIBS pigstream::clients)
 pigstream_test(synthetic_test SOURCES synthetic_test.cpp LIBS pigstream::clients)
+pigstream_test(c3d_recorder_test SOURCES c3d_recorder_test.cpp LIBS pigstream::clients)
 
 # Loopback tests with the real server and programs (the server harness of tests/server,
 # configured before this folder).
