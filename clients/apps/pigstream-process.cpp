@@ -4,12 +4,12 @@
 #include "pigstream/clients/c3d_file.hpp"
 #include "pigstream/clients/cli.hpp"
 #include "pigstream/clients/take.hpp"
+#include "pigstream/clients/version.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/c3d_results.hpp"
 #include "pigstream/protocol/messages.hpp"
 #include "pigstream/protocol/vsk.hpp"
-#include "pigstream/clients/version.hpp"
 
 #include <spdlog/spdlog.h>
 #include <boost/program_options.hpp>
@@ -97,9 +97,9 @@ int main(int argc, char** argv) {
       "lock the calibration even if it looks untrustworthy")(
       "out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)")(
       "nexus-bones", po::bool_switch(&opt.nexus_bones),
-      "add the segments as the bone points Nexus writes (\"nexus_bones\": HEDO HEDA HEDL HEDP ...)")(
-      "out-c3d", po::value(&opt.out_c3d_path)->value_name("FILE.c3d"),
-      "also write the trial's markers and the results as a C3D file, laid out as Nexus's")(
+      "add the segments as the bone points Nexus writes (\"nexus_bones\": HEDO HEDA HEDL HEDP "
+      "...)")("out-c3d", po::value(&opt.out_c3d_path)->value_name("FILE.c3d"),
+              "also write the trial's markers and the results as a C3D file, laid out as Nexus's")(
       "c3d-format", po::value(&c3d_format_text)->value_name("intel|dec|mips"),
       "processor format of --out-c3d (default intel: little-endian float)");
   po::variables_map vm;
@@ -236,8 +236,9 @@ int main(int argc, char** argv) {
   std::vector<std::size_t> c3d_markers;
   if (!opt.out_c3d_path.empty()) {
     protocol::ResultsC3dSpec spec;
-    const bool prefixed = std::any_of(trial_file->labels.begin(), trial_file->labels.end(),
-                                      [](const std::string& l) { return l.find(':') != std::string::npos; });
+    const bool prefixed =
+        std::any_of(trial_file->labels.begin(), trial_file->labels.end(),
+                    [](const std::string& l) { return l.find(':') != std::string::npos; });
     spec.subject = subject;
     spec.prefix_labels = prefixed;
     std::set<std::string> seen;

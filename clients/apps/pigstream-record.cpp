@@ -153,10 +153,9 @@ int main(int argc, char** argv) {
   const auto part_list = split_list(parts);
   const auto output_list = split_list(outputs);
   for (const auto& p : part_list) {
-    if (p != "joints" && p != "segments" && p != "angles" && p != "markers" &&
-        p != "nexus_bones") {
-      return clients::fail(kProgram,
-                           "--parts: unknown part '" + p + "' (joints, segments, angles, nexus_bones, markers)");
+    if (p != "joints" && p != "segments" && p != "angles" && p != "markers" && p != "nexus_bones") {
+      return clients::fail(kProgram, "--parts: unknown part '" + p +
+                                         "' (joints, segments, angles, nexus_bones, markers)");
     }
   }
   if (!out_c3d_path.empty()) {
@@ -180,8 +179,7 @@ int main(int argc, char** argv) {
   }
   // Without --out, JSON Lines go to stdout, unless --out-c3d is the output.
   std::ostream null_out(nullptr);
-  std::ostream& out =
-      !out_path.empty() ? file : (out_c3d_path.empty() ? std::cout : null_out);
+  std::ostream& out = !out_path.empty() ? file : (out_c3d_path.empty() ? std::cout : null_out);
   std::unique_ptr<clients::C3dRecorder> c3d;
   if (!out_c3d_path.empty()) {
     clients::C3dRecorder::Options o;
@@ -298,10 +296,10 @@ int main(int argc, char** argv) {
             }
             const auto h = j.find("head_offset_rad");
             const auto applied = j.find("head_offset_applied");
-            c3d->calibration(j.value("subject", std::string()), m,
-                             h != j.end() && h->is_number() ? std::optional(h->get<double>())
-                                                            : std::nullopt,
-                             applied != j.end() && applied->is_boolean() && applied->get<bool>());
+            c3d->calibration(
+                j.value("subject", std::string()), m,
+                h != j.end() && h->is_number() ? std::optional(h->get<double>()) : std::nullopt,
+                applied != j.end() && applied->is_boolean() && applied->get<bool>());
           }
         } else if (type == "markers") {
           ++stats.markers;

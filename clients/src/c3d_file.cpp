@@ -1,9 +1,9 @@
 #include "pigstream/clients/c3d_file.hpp"
 
-#include <cerrno>
-#include <cstring>
 #include <fcntl.h>
 #include <unistd.h>
+#include <cerrno>
+#include <cstring>
 
 namespace pigstream::clients {
 
@@ -29,8 +29,8 @@ Status C3dFileSink::write_at(std::uint64_t offset, std::span<const std::uint8_t>
   if (fd_ < 0) return Status::Error("'" + path_ + "' is closed");
   std::size_t done = 0;
   while (done < bytes.size()) {
-    const ssize_t n = ::pwrite(fd_, bytes.data() + done, bytes.size() - done,
-                               static_cast<off_t>(offset + done));
+    const ssize_t n =
+        ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(offset + done));
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) return Status::Error("writing '" + path_ + "': " + std::strerror(errno));
     done += static_cast<std::size_t>(n);

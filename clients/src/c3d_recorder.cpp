@@ -52,7 +52,8 @@ std::optional<double> C3dRecorder::rate_hz() const {
   }
   if (first_seen_ && last_seen_) {
     const double df = static_cast<double>(last_seen_->first - first_seen_->first);
-    const double dt = std::chrono::duration<double>(last_seen_->second - first_seen_->second).count();
+    const double dt =
+        std::chrono::duration<double>(last_seen_->second - first_seen_->second).count();
     if (df >= 10 && dt >= 1.0) return snap_rate(df / dt);
   }
   return earlier_rate_hz_;

@@ -75,9 +75,9 @@ void bones_from_kinematics(const Kinematics& k, Bones& out) {
   struct Arm {
     Segment clavicle, humerus, radius, hand;
   };
-  for (const Arm& a : {Arm{Segment::LClavicle, Segment::LHumerus, Segment::LRadius, Segment::LHand},
-                       Arm{Segment::RClavicle, Segment::RHumerus, Segment::RRadius,
-                           Segment::RHand}}) {
+  for (const Arm& a :
+       {Arm{Segment::LClavicle, Segment::LHumerus, Segment::LRadius, Segment::LHand},
+        Arm{Segment::RClavicle, Segment::RHumerus, Segment::RRadius, Segment::RHand}}) {
     // Clavicle origin SJC, humerus origin EJC, radius origin WJC (docs/model.md).
     if (k.has(a.clavicle) && k.has(Segment::Thorax)) {
       set(a.clavicle, origin(a.clavicle), (origin(Segment::Thorax) - origin(a.clavicle)).norm());

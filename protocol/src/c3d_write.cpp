@@ -334,8 +334,7 @@ void append_c3d_frame(const C3dLayout& l, std::span<const C3dPoint> points,
                       std::vector<std::uint8_t>& out) {
   out.reserve(out.size() + points.size() * 16);
   for (const C3dPoint& q : points) {
-    const bool ok =
-        q.valid && std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z);
+    const bool ok = q.valid && std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z);
     // Readers take (0, 0, 0) for invalid whatever the residual: a valid origin is nudged.
     const bool origin = ok && q.x == 0.0f && q.y == 0.0f && q.z == 0.0f;
     Bytes::append_f32(l.processor, ok ? q.x : 0.0f, out);

@@ -23,9 +23,9 @@ const protocol::PartsFilter kAllParts{};
 
 bool same_parts(const protocol::PartsFilter& a, const protocol::PartsFilter& b) {
   return a.joints == b.joints && a.segments == b.segments && a.angles == b.angles &&
-         a.nexus_bones == b.nexus_bones &&
-         a.named_only == b.named_only && a.joint_only == b.joint_only &&
-         a.segment_only == b.segment_only && a.angle_only == b.angle_only;
+         a.nexus_bones == b.nexus_bones && a.named_only == b.named_only &&
+         a.joint_only == b.joint_only && a.segment_only == b.segment_only &&
+         a.angle_only == b.angle_only;
 }
 
 bool Subscription::wants(std::string_view subject) const {

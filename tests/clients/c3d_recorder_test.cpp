@@ -192,7 +192,7 @@ TEST_F(C3dRecorderTest, CheckpointsLeaveAFileOfTheFramesWrittenSoFar) {
     ASSERT_TRUE(r->kinematics(kinematics(fr)).ok());
   }
   ASSERT_TRUE(r->checkpoint().ok());
-  EXPECT_EQ(read().frame_count, 20u);  // without finish(): what a killed recorder leaves
+  EXPECT_EQ(read().frame_count, 20u);         // without finish(): what a killed recorder leaves
   ASSERT_TRUE(r->markers(markers(21)).ok());  // half a frame: flush writes it
   ASSERT_TRUE(r->flush().ok());
   EXPECT_EQ(read().frame_count, 21u);

@@ -72,9 +72,9 @@ std::vector<std::string> lines(const std::string& s) {
 TEST(Process, HelpListsTheOptionsAndExitsZero) {
   const Ran r = run_process("--help");
   EXPECT_EQ(r.status, 0);
-  for (const char* opt : {"--static", "--trial", "--vsk", "--marker-diameter", "--measure",
-                          "--head-offset", "--progression", "--out", "--out-c3d",
-                          "--c3d-format", "--nexus-bones"}) {
+  for (const char* opt :
+       {"--static", "--trial", "--vsk", "--marker-diameter", "--measure", "--head-offset",
+        "--progression", "--out", "--out-c3d", "--c3d-format", "--nexus-bones"}) {
     EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
   }
 }
@@ -175,8 +175,8 @@ TEST(Process, MovingStaticIsRefusedUnlessForced) {
 
 pigstream::protocol::C3dFile parse_c3d_file(const fs::path& p) {
   const std::string bytes = slurp(p);
-  auto f = pigstream::protocol::parse_c3d(std::span(
-      reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
+  auto f = pigstream::protocol::parse_c3d(
+      std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()));
   EXPECT_TRUE(f.ok()) << p << ": " << f.status().message();
   return f.ok() ? std::move(f).value() : pigstream::protocol::C3dFile{};
 }
@@ -245,8 +245,8 @@ TEST(Process, OutC3dHoldsTheTrialsMarkersAndTheResultsReadBackToTheJsonlValues) 
   EXPECT_EQ(m.get(pigstream::core::Measure::RElbowWidth), 92.0);
   const auto calibration = nlohmann::json::parse(l[0]);
   ASSERT_TRUE(head);
-  EXPECT_EQ(*head, static_cast<double>(
-                       static_cast<float>(calibration["head_offset_rad"].get<double>())));
+  EXPECT_EQ(*head,
+            static_cast<double>(static_cast<float>(calibration["head_offset_rad"].get<double>())));
 
   std::size_t nulls = 0;
   for (std::size_t fr = 0; fr < 323; ++fr) {

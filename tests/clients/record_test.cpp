@@ -2,9 +2,9 @@
 // line received and exits 0, --seconds ends a quiet session, reconnects after a server
 // restart, bad arguments fail in one line. Replays go over TCP where counts must be exact.
 #include "harness.hpp"
-#include "programs.hpp"
 #include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/c3d_write.hpp"
+#include "programs.hpp"
 #include "refdata.hpp"
 
 #include <nlohmann/json.hpp>
@@ -47,8 +47,8 @@ pigstream::core::Result<pigstream::protocol::C3dFile> read_c3d(const fs::path& p
 }
 
 // The C3D point `label` of C3D frame index `i`, as stored; nullopt when invalid.
-std::optional<std::array<double, 3>> c3d_point(const pigstream::protocol::C3dFile& f,
-                                               std::size_t i, const std::string& label) {
+std::optional<std::array<double, 3>> c3d_point(const pigstream::protocol::C3dFile& f, std::size_t i,
+                                               const std::string& label) {
   const auto p = f.point_index(label);
   if (!p) return std::nullopt;
   const std::size_t idx = i * f.point_count() + *p;
@@ -273,8 +273,7 @@ TEST(Record, OutC3dStoppedAtRandomMomentsAlwaysReadsBack) {
 TEST(Record, OutC3dIsAValidFileWhileTheServerIsGone) {
   auto s = start_session("c3d_shutdown");
   ASSERT_TRUE(s.server);
-  Program rec(kRecord,
-              {"--ports-file", s.ports_file(), "--out-c3d", (s.dir / "rec.c3d").string()},
+  Program rec(kRecord, {"--ports-file", s.ports_file(), "--out-c3d", (s.dir / "rec.c3d").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
   std::string err;

@@ -72,9 +72,8 @@ struct Stat {
 
 // The segments whose Nexus bones pigstream relates to its own frames.
 constexpr Segment kBoneSegments[] = {
-    Segment::Head,     Segment::Thorax,  Segment::LClavicle, Segment::RClavicle,
-    Segment::LHumerus, Segment::RHumerus, Segment::LRadius,  Segment::RRadius,
-    Segment::LHand,    Segment::RHand,
+    Segment::Head,     Segment::Thorax,  Segment::LClavicle, Segment::RClavicle, Segment::LHumerus,
+    Segment::RHumerus, Segment::LRadius, Segment::RRadius,   Segment::LHand,     Segment::RHand,
 };
 
 double angle_between_deg(const Vec3& a, const Vec3& b) {
@@ -151,8 +150,8 @@ void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinema
       const Mat3 nexus_axes = nexus::R_lab_segment_from_bone(seg, R_lab_bone);
       double worst = 0;
       for (int i = 0; i < 3; ++i) {
-        worst = std::max(worst, angle_between_deg(ours[f].at(seg).R_lab_segment.col(i),
-                                                  nexus_axes.col(i)));
+        worst = std::max(
+            worst, angle_between_deg(ours[f].at(seg).R_lab_segment.col(i), nexus_axes.col(i)));
       }
       s.add(worst);
       // The bone points as we write them: every point of the arm bones; the head's origin
@@ -162,8 +161,8 @@ void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinema
       const nexus::BonePoints& b = bones.at(seg);
       const Vec3* nexus_points[4] = {&*O[f], &*A[f], &*L[f], &*P[f]};
       if (seg == Segment::Head) {
-        points.add((nexus::head_bone_origin(ours[f].at(seg), (*A[f] - *O[f]).norm()) - *O[f])
-                       .norm());
+        points.add(
+            (nexus::head_bone_origin(ours[f].at(seg), (*A[f] - *O[f]).norm()) - *O[f]).norm());
       } else if (seg == Segment::Thorax) {
         points.add((b.p_lab_O - *O[f]).norm());
       } else {

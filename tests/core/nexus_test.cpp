@@ -56,7 +56,8 @@ TEST(NexusBones, HeadBoneOriginSitsBehindAndBelowTheHeadOriginInTheHeadFrame) {
     SegmentPose head;
     head.origin = Vec3(100, -20, 1650);
     head.R_lab_segment = random_rotation(rng);
-    const Vec3 local = head.R_lab_segment.transpose() * (head_bone_origin(head, 155.0) - head.origin);
+    const Vec3 local =
+        head.R_lab_segment.transpose() * (head_bone_origin(head, 155.0) - head.origin);
     ASSERT_NEAR(local.x(), -0.84 * 155.0, 1e-9);
     ASSERT_NEAR(local.y(), 0.0, 1e-9);
     ASSERT_NEAR(local.z(), -0.3 * 155.0, 1e-9);
@@ -92,10 +93,10 @@ Kinematics left_arm() {
     k.segment_valid.set(static_cast<std::size_t>(s));
   };
   put(Segment::Thorax, Vec3(0, 0, 1400));
-  put(Segment::LClavicle, Vec3(0, 180, 1400));    // SJC
-  put(Segment::LHumerus, Vec3(0, 180, 1120));     // EJC
-  put(Segment::LRadius, Vec3(0, 180, 870));       // WJC
-  put(Segment::LHand, Vec3(0, 180, 830));         // HO
+  put(Segment::LClavicle, Vec3(0, 180, 1400));  // SJC
+  put(Segment::LHumerus, Vec3(0, 180, 1120));   // EJC
+  put(Segment::LRadius, Vec3(0, 180, 870));     // WJC
+  put(Segment::LHand, Vec3(0, 180, 830));       // HO
   return k;
 }
 

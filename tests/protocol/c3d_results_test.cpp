@@ -60,9 +60,10 @@ TEST(ResultsC3d, AnglesAndJointCentresAreTypeGroupsLikeNexus) {
 
 TEST(ResultsC3d, ProcessingHoldsThePresentMeasurementsAndTheHeadOffset) {
   const C3dLayout l = results_layout(spec());
-  const std::vector<std::pair<std::string, double>> want = {
-      {"LShoulderOffset", 40}, {"RHandThickness", 17}, {"HeadOffset", 0.29},
-      {"HeadOffsetApplied", 1}};
+  const std::vector<std::pair<std::string, double>> want = {{"LShoulderOffset", 40},
+                                                            {"RHandThickness", 17},
+                                                            {"HeadOffset", 0.29},
+                                                            {"HeadOffsetApplied", 1}};
   EXPECT_EQ(l.processing, want);
 }
 
@@ -95,8 +96,8 @@ TEST(ResultsC3d, PointsWithoutKinematicsAreInvalidAndBonesFollowNexus) {
 
 TEST(ResultsC3d, MarkerPointsLeaveOutTypeGroupsBonesAndOurOutputs) {
   C3dFile f;
-  f.labels = {"T:LFHD", "T:LHipAngles", "T:PELO", "T:PELA", "T:PELL", "T:PELP", "T:LSJC",
-              "T:CentreOfMass", "T:*12", "T:LKNO", "T:Force1"};
+  f.labels = {"T:LFHD", "T:LHipAngles",   "T:PELO", "T:PELA", "T:PELL",  "T:PELP",
+              "T:LSJC", "T:CentreOfMass", "T:*12",  "T:LKNO", "T:Force1"};
   for (const auto& l : f.labels) f.names.push_back(l.substr(2));
   f.parameters["POINT"]["ANGLES"] = C3dParameter{-1, {}, {}, {"LHipAngles"}};
   f.parameters["POINT"]["MODELED_MARKERS"] = C3dParameter{-1, {}, {}, {"T:CentreOfMass"}};

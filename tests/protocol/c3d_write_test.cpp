@@ -83,8 +83,8 @@ TEST_P(C3dWriteFormats, ReadsBackToTheSameValuesLabelsGroupsAndParameters) {
   const C3dParameter* groups = f->parameter("POINT", "TYPE_GROUPS");
   ASSERT_NE(groups, nullptr);
   EXPECT_EQ(groups->dims, (std::vector<std::uint8_t>{20, 2, 2}));
-  EXPECT_EQ(groups->strings, (std::vector<std::string>{"ANGLES", "ANGLE", "MODELED_MARKERS",
-                                                       "MODELED_MARKER"}));
+  EXPECT_EQ(groups->strings,
+            (std::vector<std::string>{"ANGLES", "ANGLE", "MODELED_MARKERS", "MODELED_MARKER"}));
   std::optional<double> head;
   const core::Measurements m = measurements_from_processing(*f, &head);
   EXPECT_EQ(m.get(core::Measure::LShoulderOffset), 50.0);

@@ -30,9 +30,9 @@ class C3dRecorder {
 
   struct Options {
     std::string path;
-    std::string subject;             // empty: the first subject seen
-    std::optional<double> rate_hz;   // empty: learnt from the stream's frame numbers and times
-    std::string version;             // MANUFACTURER:VERSION_LABEL
+    std::string subject;            // empty: the first subject seen
+    std::optional<double> rate_hz;  // empty: learnt from the stream's frame numbers and times
+    std::string version;            // MANUFACTURER:VERSION_LABEL
   };
   struct Counters {
     std::uint64_t frames = 0;         // C3D frames written
@@ -92,7 +92,7 @@ class C3dRecorder {
     std::optional<double> head_offset_rad;
     bool head_offset_applied = false;
   };
-  Calibration calibration_;                       // the recorded subject's
+  Calibration calibration_;                        // the recorded subject's
   std::map<std::string, Calibration> candidates_;  // before a subject is chosen (a few)
   // Rate learning: the first and the latest (frame, time) and (frame, arrival).
   std::optional<std::pair<std::int64_t, double>> first_time_, last_time_;

@@ -1,6 +1,6 @@
 // Nexus conventions, named. This part: how the "bones" Nexus stores in its C3D files (points
-// XXXO, XXXA, XXXL, XXXP per segment) relate to pigstream's segment frames (docs/model.md,
-// "Nexus's bones"). Pure functions over values: no allocation, no state, thread-safe.
+// XXXO, XXXA, XXXL, XXXP per segment) relate to pigstream's segment frames
+// (docs/nexus-bones.md). Pure functions over values: no allocation, no state, thread-safe.
 // tests/core/nexus_test.cpp pins each relation; tests/core/golden_test.cpp checks them
 // against Nexus's own files.
 #pragma once

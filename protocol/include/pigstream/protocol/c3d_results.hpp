@@ -17,8 +17,8 @@
 namespace pigstream::protocol {
 
 struct ResultsC3dSpec {
-  std::string subject;        // SUBJECTS:NAMES; empty: none
-  bool prefix_labels = true;  // labels "subject:NAME" (when `subject` is not empty)
+  std::string subject;                     // SUBJECTS:NAMES; empty: none
+  bool prefix_labels = true;               // labels "subject:NAME" (when `subject` is not empty)
   std::vector<std::string> marker_labels;  // unprefixed marker labels, in file order
   double rate_hz = 100;
   std::int64_t first_frame = 1;

@@ -19,9 +19,9 @@ namespace pigstream::protocol {
 enum class C3dProcessor : std::uint8_t { Intel = 84, Dec = 85, Mips = 86 };
 
 // Limits of the format as this writer uses it.
-inline constexpr std::size_t kMaxC3dWritePoints = 65535;      // header word
-inline constexpr std::size_t kMaxC3dLabelChars = 64;          // one label or group name
-inline constexpr std::size_t kMaxC3dParameterBlocks = 255;    // the section's block count byte
+inline constexpr std::size_t kMaxC3dWritePoints = 65535;         // header word
+inline constexpr std::size_t kMaxC3dLabelChars = 64;             // one label or group name
+inline constexpr std::size_t kMaxC3dParameterBlocks = 255;       // the section's block count byte
 inline constexpr std::uint64_t kMaxC3dWriteFrames = 0xFFFFFFFF;  // TRIAL:ACTUAL_END_FIELD
 inline constexpr std::int64_t kMaxC3dFirstFrame = 0x7FFFFFFF;
 
