@@ -69,24 +69,25 @@ void C3dRecorder::learn_rate(std::int64_t frame, std::optional<double> time,
   if (frame > first_seen_->first) last_seen_.emplace(frame, now);
 }
 
+template <class Set>
+Status C3dRecorder::take(const std::string& subject, std::int64_t frame, std::optional<double> time,
+                         Clock::time_point now, Set&& set) {
+  if (finished_ || !adopt(subject)) return Status::Ok();
+  auto accepted = accept(frame);
+  if (!accepted || !*accepted) return accepted.status();
+  learn_rate(frame, time, now);
+  set(pending_[frame]);
+  return after_insert(frame);
+}
+
 Status C3dRecorder::markers(const protocol::MarkerMessage& m, Clock::time_point now) {
-  if (finished_ || !adopt(m.subject)) return Status::Ok();
-  const std::int64_t f = m.frame.frame;
-  auto take = accept(f);
-  if (!take || !*take) return take.status();
-  learn_rate(f, m.frame.time, now);
-  pending_[f].markers = m.frame;
-  return after_insert(f);
+  return take(m.subject, m.frame.frame, m.frame.time, now,
+              [&](Pending& p) { p.markers = m.frame; });
 }
 
 Status C3dRecorder::kinematics(const protocol::KinematicsMessage& k, Clock::time_point now) {
-  if (finished_ || !adopt(k.subject)) return Status::Ok();
-  const std::int64_t f = k.kinematics.frame;
-  auto take = accept(f);
-  if (!take || !*take) return take.status();
-  learn_rate(f, k.kinematics.time, now);
-  pending_[f].kinematics = k.kinematics;
-  return after_insert(f);
+  return take(k.subject, k.kinematics.frame, k.kinematics.time, now,
+              [&](Pending& p) { p.kinematics = k.kinematics; });
 }
 
 void C3dRecorder::calibration(const std::string& subject, const core::Measurements& m,

@@ -40,6 +40,28 @@ Session start_session(const std::string& name) {
 
 bool subscribed(const Program& p) { return p.err().find("subscribed to") != std::string::npos; }
 
+// Streams the synthetic session (1700 frames) over TCP and waits until the server has handed
+// every frame to its subscribers; then SIGINTs `rec` and expects exit 0.
+void replay_synthetic_then_stop(const Session& s, Program& rec) {
+  std::string err;
+  ASSERT_EQ(run_program(kReplay,
+                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
+                         "--speed", "8"},
+                        s.dir, "replay", 60s, &err),
+            0)
+      << err;
+  // Every frame has been handed to the subscriber sockets; then stop the recorder at once
+  // (its periodic flush has not necessarily run).
+  ASSERT_TRUE(eventually([&] {
+    const auto v =
+        metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
+    return v && *v >= 1700;
+  }));
+  pigstream::testing::sleep_for_ms(200);
+  rec.signal(SIGINT);
+  ASSERT_EQ(rec.wait(10s), 0) << rec.err();
+}
+
 pigstream::core::Result<pigstream::protocol::C3dFile> read_c3d(const fs::path& p) {
   const std::string bytes = read_text(p);
   return pigstream::protocol::parse_c3d(
@@ -99,23 +121,8 @@ TEST(Record, SigintWritesEveryLineReceivedAndExitsZero) {
                (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
-  std::string err;
-  ASSERT_EQ(run_program(kReplay,
-                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
-                         "--speed", "8"},
-                        s.dir, "replay", 60s, &err),
-            0)
-      << err;
-  // Every frame has been handed to the subscriber sockets; then stop the recorder at once
-  // (its periodic flush has not necessarily run).
-  ASSERT_TRUE(eventually([&] {
-    const auto v =
-        metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
-    return v && *v >= 1700;
-  }));
-  pigstream::testing::sleep_for_ms(200);
-  rec.signal(SIGINT);
-  ASSERT_EQ(rec.wait(10s), 0) << rec.err();
+  replay_synthetic_then_stop(s, rec);
+  if (HasFatalFailure()) return;
   const std::string text = read_text(s.dir / "rec.jsonl");
   ASSERT_FALSE(text.empty());
   EXPECT_EQ(text.back(), '\n');
@@ -198,21 +205,8 @@ TEST(Record, OutC3dHoldsEveryFrameOfTheSessionWithItsMarkersAndResults) {
                (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
-  std::string err;
-  ASSERT_EQ(run_program(kReplay,
-                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
-                         "--speed", "8"},
-                        s.dir, "replay", 60s, &err),
-            0)
-      << err;
-  ASSERT_TRUE(eventually([&] {
-    const auto v =
-        metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
-    return v && *v >= 1700;
-  }));
-  pigstream::testing::sleep_for_ms(200);
-  rec.signal(SIGINT);
-  ASSERT_EQ(rec.wait(10s), 0) << rec.err();
+  replay_synthetic_then_stop(s, rec);
+  if (HasFatalFailure()) return;
   const auto c3d = read_c3d(s.dir / "rec.c3d");
   ASSERT_TRUE(c3d.ok()) << c3d.status().message();
   // The static take (300 frames) then the trial (1400), appended: frames from 1.

@@ -71,6 +71,10 @@ class C3dRecorder {
   C3dRecorder(Options o, std::unique_ptr<C3dFileSink> sink)
       : options_(std::move(o)), subject_(options_.subject), sink_(std::move(sink)) {}
   bool adopt(const std::string& subject);
+  // A message of `subject` for `frame`: accepted, learnt from, stored by `set`, written.
+  template <class Set>
+  core::Status take(const std::string& subject, std::int64_t frame, std::optional<double> time,
+                    Clock::time_point now, Set&& set);
   void learn_rate(std::int64_t frame, std::optional<double> time, Clock::time_point now);
   core::Status after_insert(std::int64_t frame);
   // Whether a message for `frame` is taken (a new sequence is started when it goes back).
