@@ -18,14 +18,8 @@ trial=$refdata/$5
 vsk=$refdata/$6
 tools=${PIGSTREAM_TOOLS:-$refdata/../tools}
 
-skip() {
-  if [ "${CI:-}" = true ]; then
-    echo "FAIL (CI=true): $*" >&2
-    exit 1
-  fi
-  echo "SKIP: $*" >&2
-  exit 77
-}
+# shellcheck source=../support/skip.sh
+. "$(dirname "$0")/../support/skip.sh"
 for f in "$static" "$trial" "$vsk"; do
   [ -f "$f" ] || skip "reference file $f not found (set PIGSTREAM_REFDATA)"
 done

@@ -17,14 +17,8 @@ vsk_rel=$5
 shift 5
 tools=${PIGSTREAM_TOOLS:-$refdata/../tools}
 
-skip() {
-  if [ "${CI:-}" = true ]; then
-    echo "FAIL (CI=true): $*" >&2
-    exit 1
-  fi
-  echo "SKIP: $*" >&2
-  exit 77
-}
+# shellcheck source=../support/skip.sh
+. "$(dirname "$0")/../support/skip.sh"
 for f in "$refdata/$static_rel" "$refdata/$trial_rel" "$refdata/$vsk_rel"; do
   [ -f "$f" ] || skip "reference file $f not found (set PIGSTREAM_REFDATA)"
 done
