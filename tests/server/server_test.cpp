@@ -638,6 +638,42 @@ TEST(ServerSubscribers, SubscribeFiltersSubjectsPartsAndRate) {
   }
 }
 
+TEST(ServerSubscribers, NexusBonesGoOnlyToTheSubscriberThatAskedForThem) {
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  const auto& ports = server->ports();
+  std::shared_ptr<LineClient> raw_plain, raw_bones;
+  auto plain = tcp_collector(ports.subscribe_tcp, &raw_plain);
+  auto bones = tcp_collector(ports.subscribe_tcp, &raw_bones);
+  ASSERT_TRUE(plain && bones);
+  // The same parts but for nexus_bones: the two must not share one encoding of a frame.
+  ASSERT_TRUE(raw_plain->send(R"({"type":"subscribe","parts":["angles"]})"
+                              "\n"));
+  ASSERT_TRUE(raw_bones->send(R"({"type":"subscribe","parts":["angles","nexus_bones"]})"
+                              "\n"));
+  ASSERT_TRUE(
+      eventually([&] { return plain->count("subscribed") + bones->count("subscribed") == 2; }));
+  UdpSender udp(ports.ingest_udp);
+  for (int n = 1; n <= 20; ++n) {
+    ASSERT_TRUE(udp.send(marker_message("S01", n)));
+    pigstream::testing::sleep_for_us(5000);
+  }
+  ASSERT_TRUE(eventually([&] {
+    return plain->count("kinematics", frame_key("S01", 20)) == 1 &&
+           bones->count("kinematics", frame_key("S01", 20)) == 1;
+  }));
+  for (const auto& l : plain->of_type("kinematics")) {
+    EXPECT_EQ(l.find("\"nexus_bones\""), std::string::npos) << l;
+  }
+  const auto with = bones->of_type("kinematics");
+  ASSERT_FALSE(with.empty());
+  for (const auto& l : with) {
+    EXPECT_NE(l.find("\"nexus_bones\":{\"HEDO\""), std::string::npos) << l;
+    EXPECT_NE(l.find("\"angles\""), std::string::npos);
+    EXPECT_EQ(l.find("\"joints\""), std::string::npos);
+  }
+}
+
 // Estimated quantile (upper bucket bound) of the latency histogram in /metrics.
 double latency_quantile(const std::string& metrics, double q,
                         const std::string& name = "pigstream_latency_seconds") {
