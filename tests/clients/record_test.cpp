@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <csignal>
+#include <fstream>
 #include <random>
 
 namespace fs = std::filesystem;
@@ -176,6 +177,18 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
     GTEST_SKIP() << "could not restart: " << second.err();
   ASSERT_TRUE(
       eventually([&] { return rec.err().find("reconnected to") != std::string::npos; }, 20s))
+      << rec.err();
+  // "reconnected to" is logged at connect: wait until the second server has registered the
+  // subscriber, or the first frames of the replay could reach no one.
+  std::ifstream ports2_in(ports2);
+  const auto http2 = nlohmann::json::parse(ports2_in, nullptr, false).value("http", 0);
+  ASSERT_GT(http2, 0) << "no http port in " << ports2;
+  ASSERT_TRUE(eventually(
+      [&] {
+        return metric(static_cast<std::uint16_t>(http2),
+                      "pigstream_subscribers{transport=\"tcp\"}") == 1.0;
+      },
+      20s))
       << rec.err();
   std::string err;
   ASSERT_EQ(run_program(kReplay,
