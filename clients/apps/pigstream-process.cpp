@@ -94,7 +94,7 @@ int main(int argc, char** argv) {
       "progression", po::value(&progression_text)->value_name("POLICY"),
       "auto (default: from the whole trial, as Nexus), facing, travel, +X, -X, +Y, -Y")(
       "force-lock", po::bool_switch(&opt.force_lock),
-      "lock the calibration even if it looks untrustworthy")(
+      "lock even when the static breaks the lock limits")(
       "out", po::value(&opt.out_path)->value_name("FILE.jsonl"), "output file (default stdout)")(
       "nexus-bones", po::bool_switch(&opt.nexus_bones),
       "add the segments as the bone points Nexus writes (\"nexus_bones\": HEDO HEDA HEDL HEDP "
@@ -102,6 +102,7 @@ int main(int argc, char** argv) {
               "also write the trial's markers and the results as a C3D file, laid out as Nexus's")(
       "c3d-format", po::value(&c3d_format_text)->value_name("intel|dec|mips"),
       "processor format of --out-c3d (default intel: little-endian float)");
+  clients::add_limit_options(desc);
   po::variables_map vm;
   try {
     po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
@@ -139,44 +140,34 @@ int main(int argc, char** argv) {
     opt.marker_diameter = marker_diameter;
   }
 
+  auto limits = clients::limits_from_options(vm);
+  if (!limits) return fail(limits.status().message(), 2);
+
   // Measurements, by precedence.
   core::Measurements measures;
-  std::bitset<core::kMeasureCount> given;
   for (const auto& m : opt.measures) {
-    if (auto st = clients::apply_measure_arg(m, measures, given); !st) return fail(st.message(), 2);
+    if (auto st = clients::apply_measure_arg(m, measures); !st) return fail(st.message(), 2);
   }
   if (opt.marker_diameter) {
     measures.set(core::Measure::MarkerDiameter, *opt.marker_diameter);
-    given.set(static_cast<std::size_t>(core::Measure::MarkerDiameter));
   }
   auto static_file = read_c3d(opt.static_path);
   if (!static_file) return fail(static_file.status().message(), 1);
   auto trial_file = read_c3d(opt.trial_path);
   if (!trial_file) return fail(trial_file.status().message(), 1);
-  std::vector<std::pair<std::string, core::Measurements>> sources;
+  std::vector<clients::MeasurementSource> sources{{"--measure", measures}};
   if (!opt.vsk_path.empty()) {
     auto bytes = read_bytes(opt.vsk_path);
     if (!bytes) return fail(bytes.status().message(), 1);
     auto vsk = protocol::parse_vsk(
         std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
     if (!vsk) return fail(opt.vsk_path + ": " + vsk.status().message(), 1);
-    sources.emplace_back("--vsk", vsk->measurements);
+    sources.push_back({"--vsk", vsk->measurements});
   }
-  sources.emplace_back("the static trial's PROCESSING",
-                       protocol::measurements_from_processing(*static_file));
-  sources.emplace_back("the trial's PROCESSING",
-                       protocol::measurements_from_processing(*trial_file));
-  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
-    const auto m = static_cast<core::Measure>(i);
-    if (given.test(i)) continue;
-    for (const auto& [where, source] : sources) {
-      if (source.has(m)) {
-        measures.set(m, source.get(m));
-        spdlog::debug("{} = {} from {}", core::name(m), source.get(m), where);
-        break;
-      }
-    }
-  }
+  sources.push_back(
+      {"the static trial's PROCESSING", protocol::measurements_from_processing(*static_file)});
+  sources.push_back({"the trial's PROCESSING", protocol::measurements_from_processing(*trial_file)});
+  measures = clients::first_given(sources);
   if (auto missing = measures.first_missing()) {
     return fail("required measurement " + std::string(core::name(*missing)) +
                     " not found (give --measure, --vsk, or a C3D with a PROCESSING group)",
@@ -198,6 +189,7 @@ int main(int argc, char** argv) {
   config.measurements = measures;
   config.head_offset = opt.head_offset;
   config.progression = opt.progression;
+  config.limits = *limits;
   core::Pipeline pipeline(config);
   core::Kinematics k;
   pipeline.start_calibration();
@@ -208,6 +200,7 @@ int main(int argc, char** argv) {
         opt.static_path + ": " + calibration.status().message() + " (--force-lock to lock anyway)",
         1);
   }
+  clients::log_calibration_warnings(opt.static_path, calibration->quality);
   if (opt.progression == core::ProgressionPolicy::Auto) {
     const auto axis = core::progression_from_trial(trial_frames);
     if (axis) {

@@ -180,6 +180,19 @@ std::string calibration_summary(const std::string& body) {
          "), progression " + text("progression");
 }
 
+// The lock answer's quality warnings, one warning line each on stderr.
+void log_quality_warnings(const std::string& body, std::string_view what) {
+  const auto j = nlohmann::json::parse(body, nullptr, false);
+  if (!j.is_object() || !j.contains("quality") || !j["quality"].is_object()) return;
+  const auto& w = j["quality"].find("warnings");
+  if (w == j["quality"].end() || !w->is_array()) return;
+  for (const auto& item : *w) {
+    if (!item.is_object()) continue;
+    spdlog::warn("calibration on {}: {}: {}", what, item.value("code", std::string("?")),
+                 item.value("message", std::string()));
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -221,9 +234,10 @@ int main(int argc, char** argv) {
       "rate", po::value(&o.default_rate)->default_value(o.default_rate),
       "frame rate for JSON Lines without times (Hz)")(
       "no-control", "do not use the control API (measurements, calibration)")(
-      "force-lock", "lock the calibration even if the server finds it untrustworthy")(
+      "force-lock", "lock even when the static breaks the lock limits")(
       "connect-timeout", po::value(&o.connect_timeout)->default_value(o.connect_timeout),
       "seconds to keep trying the first TCP connection");
+  clients::add_limit_options(desc);
   po::options_description hidden;
   hidden.add_options()("file", po::value(&o.file));
   po::positional_options_description pos;
@@ -280,16 +294,21 @@ int main(int argc, char** argv) {
            : (transport == clients::Transport::Tcp ? ports.ingest_tcp : ports.ingest_udp);
   o.http_port = http_port ? static_cast<std::uint16_t>(http_port) : ports.http;
 
+  std::optional<core::CalibrationLimits> limits;
+  if (auto l = clients::limits_from_options(vm); !l) {
+    return clients::fail(kProgram, l.status().message());
+  } else if (l->any()) {
+    limits = *l;
+  }
+
   // Measurements given on the command line.
   core::Measurements cli_measures;
-  std::bitset<core::kMeasureCount> cli_given;
   for (const auto& m : o.measures) {
-    if (auto st = clients::apply_measure_arg(m, cli_measures, cli_given); !st.ok())
+    if (auto st = clients::apply_measure_arg(m, cli_measures); !st.ok())
       return clients::fail(kProgram, st.message());
   }
   if (o.marker_diameter) {
     cli_measures.set(core::Measure::MarkerDiameter, *o.marker_diameter);
-    cli_given.set(static_cast<std::size_t>(core::Measure::MarkerDiameter));
   }
   std::optional<protocol::VskFile> vsk;
   if (!o.vsk.empty()) {
@@ -311,17 +330,10 @@ int main(int argc, char** argv) {
   Take trial;
   if (o.synthetic) {
     clients::SyntheticOptions so;
-    for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
-      const auto k = static_cast<core::Measure>(i);
-      if (cli_given.test(i))
-        so.measurements.set(k, cli_measures.get(k));
-      else if (vsk && vsk->measurements.has(k))
-        so.measurements.set(k, vsk->measurements.get(k));
-    }
-    if (const auto missing = so.measurements.first_missing()) {
-      return clients::fail(kProgram, "--synthetic needs every measurement; " +
-                                         std::string(core::name(*missing)) + " is zero");
-    }
+    std::vector<clients::MeasurementSource> sources{{"--measure", cli_measures}};
+    if (vsk) sources.push_back({"--vsk", vsk->measurements});
+    sources.push_back({"the synthetic subject", so.measurements});
+    so.measurements = clients::first_given(sources);
     const clients::SyntheticSubject subject(so);
     static_take = clients::synthetic_static_take(subject);
     trial = clients::synthetic_trial_take(subject);
@@ -347,18 +359,11 @@ int main(int argc, char** argv) {
   }
 
   // Measurements: --measure, --vsk, the static's PROCESSING, the trial's PROCESSING.
-  core::Measurements measures;
-  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
-    const auto k = static_cast<core::Measure>(i);
-    if (cli_given.test(i))
-      measures.set(k, cli_measures.get(k));
-    else if (vsk && vsk->measurements.has(k))
-      measures.set(k, vsk->measurements.get(k));
-    else if (static_take && static_take->measurements.has(k))
-      measures.set(k, static_take->measurements.get(k));
-    else if (trial.measurements.has(k))
-      measures.set(k, trial.measurements.get(k));
-  }
+  std::vector<clients::MeasurementSource> sources{{"--measure", cli_measures}};
+  if (vsk) sources.push_back({"--vsk", vsk->measurements});
+  if (static_take) sources.push_back({"the static's PROCESSING", static_take->measurements});
+  sources.push_back({"the trial's PROCESSING", trial.measurements});
+  const core::Measurements measures = clients::first_given(sources);
   if (const auto missing = measures.first_missing(); missing && !o.no_control) {
     spdlog::warn(
         "measurement {} not given (--measure, --vsk or the C3D's PROCESSING group): the outputs "
@@ -376,7 +381,7 @@ int main(int argc, char** argv) {
                trial.frames.size(), trial.rate_hz, subject, o.host, ingest_port, o.transport);
 
   if (!o.no_control) {
-    const auto body = clients::measurements_body(measures, o.head_offset, o.progression);
+    const auto body = clients::measurements_body(measures, o.head_offset, o.progression, limits);
     if (auto r = clients::put_measurements(http, subject, body); !r)
       return clients::fail(kProgram, r.status().message(), 1);
     spdlog::info("measurements and policies set (head offset {}, progression {})", o.head_offset,
@@ -397,6 +402,7 @@ int main(int argc, char** argv) {
     if (!locked)
       return clients::fail(kProgram, "calibration not locked: " + locked.status().message(), 1);
     spdlog::info("calibration locked: {}", calibration_summary(*locked));
+    log_quality_warnings(*locked, static_take->source);
   }
   replayer.stream(trial, o.loop, "trial");
   spdlog::info("done: {} frames sent to '{}'{}", replayer.totals().frames, subject,

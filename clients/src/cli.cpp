@@ -8,6 +8,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -20,6 +21,46 @@ namespace {
 std::atomic<bool> g_stop{false};
 extern "C" void on_stop_signal(int) { g_stop.store(true); }
 }  // namespace
+
+void add_limit_options(boost::program_options::options_description& desc) {
+  namespace po = boost::program_options;
+  desc.add_options()("min-static-frames", po::value<std::int64_t>()->value_name("N"),
+                     "refuse to lock a static with fewer frames (default: off)")(
+      "max-head-motion", po::value<double>()->value_name("MM"),
+      "refuse to lock when a head marker moved more (RMS about its mean; default: off)")(
+      "max-thorax-motion", po::value<double>()->value_name("MM"),
+      "refuse to lock when a thorax marker moved more (default: off)")(
+      "max-arm-motion", po::value<double>()->value_name("MM"),
+      "refuse to lock when an arm marker moved more (default: off)");
+}
+
+core::Result<core::CalibrationLimits> limits_from_options(
+    const boost::program_options::variables_map& vm) {
+  core::CalibrationLimits l;
+  if (vm.count("min-static-frames")) {
+    const auto n = vm["min-static-frames"].as<std::int64_t>();
+    if (n < 1) return core::Status::Error("--min-static-frames must be 1 or more");
+    l.min_frames = n;
+  }
+  const std::pair<const char*, std::optional<double>*> mm[] = {
+      {"max-head-motion", &l.max_head_motion_mm},
+      {"max-thorax-motion", &l.max_thorax_motion_mm},
+      {"max-arm-motion", &l.max_arm_motion_mm}};
+  for (const auto& [flag, slot] : mm) {
+    if (!vm.count(flag)) continue;
+    const double v = vm[flag].as<double>();
+    if (!std::isfinite(v) || v < 0)
+      return core::Status::Error(std::string("--") + flag + " must be a number of mm >= 0");
+    *slot = v;
+  }
+  return l;
+}
+
+void log_calibration_warnings(std::string_view what, const core::CalibrationQuality& q) {
+  for (const auto& w : q.warnings) {
+    spdlog::warn("calibration on {}: {}: {}", what, core::name(w.code), w.message);
+  }
+}
 
 void setup_logging(std::string_view program) {
   auto logger = spdlog::stderr_color_mt(std::string(program));

@@ -29,11 +29,12 @@ core::Result<std::string> call(const HttpClient& c, std::string_view method,
 }  // namespace
 
 std::string measurements_body(const core::Measurements& m, std::string_view head_offset_policy,
-                              std::string_view progression_policy) {
+                              std::string_view progression_policy,
+                              const std::optional<core::CalibrationLimits>& limits) {
   nlohmann::json j = nlohmann::json::object();
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
     const auto k = static_cast<core::Measure>(i);
-    if (m.has(k)) j[std::string(core::name(k))] = m.get(k);
+    if (const auto v = m.get(k)) j[std::string(core::name(k))] = *v;  // 0 is a value
   }
   // A head offset given as a number goes as a number.
   const auto policy = core::head_offset_policy_from_text(head_offset_policy);
@@ -43,6 +44,13 @@ std::string measurements_body(const core::Measurements& m, std::string_view head
     j["HeadOffsetPolicy"] = std::string(head_offset_policy);
   }
   j["ProgressionPolicy"] = std::string(progression_policy);
+  if (limits) {
+    auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+    j["CalibrationLimits"] = {{"min_frames", opt(limits->min_frames)},
+                              {"max_head_motion_mm", opt(limits->max_head_motion_mm)},
+                              {"max_thorax_motion_mm", opt(limits->max_thorax_motion_mm)},
+                              {"max_arm_motion_mm", opt(limits->max_arm_motion_mm)}};
+  }
   return j.dump();
 }
 

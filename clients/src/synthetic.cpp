@@ -76,14 +76,14 @@ Offsets offsets_of(const core::Measurements& m) {
   Offsets o{};
   o.md = md;
   using core::Measure;
-  o.shoulder[0] = m.get(Measure::LShoulderOffset) + md / 2;
-  o.shoulder[1] = m.get(Measure::RShoulderOffset) + md / 2;
-  o.elbow[0] = (m.get(Measure::LElbowWidth) + md) / 2;
-  o.elbow[1] = (m.get(Measure::RElbowWidth) + md) / 2;
-  o.wrist[0] = (m.get(Measure::LWristWidth) + md) / 2;
-  o.wrist[1] = (m.get(Measure::RWristWidth) + md) / 2;
-  o.hand[0] = (m.get(Measure::LHandThickness) + md) / 2;
-  o.hand[1] = (m.get(Measure::RHandThickness) + md) / 2;
+  o.shoulder[0] = m.get(Measure::LShoulderOffset).value_or(0.0) + md / 2;
+  o.shoulder[1] = m.get(Measure::RShoulderOffset).value_or(0.0) + md / 2;
+  o.elbow[0] = (m.get(Measure::LElbowWidth).value_or(0.0) + md) / 2;
+  o.elbow[1] = (m.get(Measure::RElbowWidth).value_or(0.0) + md) / 2;
+  o.wrist[0] = (m.get(Measure::LWristWidth).value_or(0.0) + md) / 2;
+  o.wrist[1] = (m.get(Measure::RWristWidth).value_or(0.0) + md) / 2;
+  o.hand[0] = (m.get(Measure::LHandThickness).value_or(0.0) + md) / 2;
+  o.hand[1] = (m.get(Measure::RHandThickness).value_or(0.0) + md) / 2;
   return o;
 }
 
@@ -121,7 +121,8 @@ std::size_t SyntheticSubject::trial_frame_count() const {
 
 SyntheticPose SyntheticSubject::static_pose(std::size_t index) const {
   const auto frame = static_cast<std::int64_t>(index) + 1;
-  return pose_at(0.0, frame, static_cast<double>(index) / options_.rate_hz);
+  const double time = static_cast<double>(index) / options_.rate_hz;
+  return pose_at(0.0, frame, time, 2.0 * kPi * options_.static_motion_hz * time);
 }
 
 SyntheticPose SyntheticSubject::trial_pose(std::size_t index) const {
@@ -143,7 +144,8 @@ double SyntheticSubject::travel_switch_time() const {
   return -1.0;
 }
 
-SyntheticPose SyntheticSubject::pose_at(double t, std::int64_t frame, double time) const {
+SyntheticPose SyntheticSubject::pose_at(double t, std::int64_t frame, double time,
+                                        std::optional<double> static_motion) const {
   const SyntheticBody& b = options_.body;
   SyntheticPose pose;
   pose.frame = frame;
@@ -172,7 +174,8 @@ SyntheticPose SyntheticSubject::pose_at(double t, std::int64_t frame, double tim
 
   // Head: pitched in the static (head offset), turns and nods in place.
   const double head_yaw = (t > 4.0 && t < 7.0) ? rad(35) * std::sin(2 * kPi * (t - 4.0) / 3.0) : 0;
-  const double head_pitch = options_.static_head_pitch_rad + rad(12) * bump(t, 1.0, 3.0);
+  const double nod = static_motion ? options_.static_head_nod_rad * std::sin(*static_motion) : 0.0;
+  const double head_pitch = options_.static_head_pitch_rad + rad(12) * bump(t, 1.0, 3.0) + nod;
   const double head_roll = rad(6) * bump(t, 5.0, 7.0);
   pose.head.R_lab_segment = R_lab_thorax * rot_z(head_yaw) * rot_y(head_pitch) * rot_x(head_roll);
   const Vec3 p_lab_neck = p_lab_thorax + R_lab_thorax * Vec3(-40, 0, 110);
@@ -193,6 +196,11 @@ SyntheticPose SyntheticSubject::pose_at(double t, std::int64_t frame, double tim
   arm[0].wrist = 15 * bump(t, 2.0, 5.0);
   arm[1].wrist = -10 * bump(t, 3.0, 6.0);
   for (int s = 0; s < 2; ++s) arm[s].clavicle = 0.15 * (arm[s].abduction - 15);
+  if (static_motion) {
+    const double swing = options_.static_arm_swing_deg * std::sin(*static_motion);
+    arm[0].flexion += swing;
+    arm[1].flexion -= swing;
+  }
 
   for (int s = 0; s < 2; ++s) {
     const double side = side_sign(s);

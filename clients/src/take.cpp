@@ -1,6 +1,7 @@
 // Loading takes to replay: C3D, JSON Lines marker recordings, the synthetic subject.
 #include "pigstream/clients/take.hpp"
 
+#include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -190,8 +191,22 @@ Take synthetic_take(const SyntheticSubject& s, bool is_static) {
 Take synthetic_static_take(const SyntheticSubject& s) { return synthetic_take(s, true); }
 Take synthetic_trial_take(const SyntheticSubject& s) { return synthetic_take(s, false); }
 
-core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
-                               std::bitset<core::kMeasureCount>& given) {
+core::Measurements first_given(std::span<const MeasurementSource> sources) {
+  core::Measurements out;
+  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
+    const auto m = static_cast<core::Measure>(i);
+    for (const auto& source : sources) {
+      if (const auto v = source.measurements.get(m)) {
+        out.set(m, *v);
+        spdlog::debug("{} = {} from {}", core::name(m), *v, source.name);
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+core::Status apply_measure_arg(std::string_view arg, core::Measurements& m) {
   const auto eq = arg.find('=');
   if (eq == std::string_view::npos || eq == 0) {
     return core::Status::Error("--measure '" + std::string(arg) + "': expected NAME=VALUE");
@@ -220,10 +235,7 @@ core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
         "--measure: unknown measurement '" + name +
         "' (LShoulderOffset, RElbowWidth, ShoulderOffset, MarkerDiameter, ...)");
   }
-  for (const auto t : targets) {
-    m.set(t, value);
-    given.set(static_cast<std::size_t>(t));
-  }
+  for (const auto t : targets) m.set(t, value);
   return {};
 }
 

@@ -5,6 +5,7 @@
 
 #include "pigstream/core/rotation.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace pigstream::core {
@@ -49,8 +50,9 @@ inline bool frame_from(const Vec3& primary, const Vec3& secondary, Mat3& R_lab) 
   return true;
 }
 
+// (measurement + md) / 2; a measurement of 0 gives md / 2 (no division by it).
 inline double offset_mm(const Measurements& m, Measure which, double md) {
-  return (m.get(which) + md) / 2.0;
+  return (m.get(which).value_or(0.0) + md) / 2.0;
 }
 
 // Which markers are usable this frame: present and finite.
@@ -186,7 +188,7 @@ FixedValues fixed_values(const Measurements& m) {
     f.elbow_ok[s] = m.has(ew[s]);
     f.wrist_ok[s] = m.has(ww[s]);
     f.hand_ok[s] = m.has(ht[s]);
-    f.shoulder_offset[s] = f.shoulder_ok[s] ? m.get(so[s]) + md / 2.0 : 0.0;
+    f.shoulder_offset[s] = f.shoulder_ok[s] ? *m.get(so[s]) + md / 2.0 : 0.0;
     f.elbow_offset[s] = f.elbow_ok[s] ? offset_mm(m, ew[s], md) : 0.0;
     f.wrist_offset[s] = f.wrist_ok[s] ? offset_mm(m, ww[s], md) : 0.0;
     f.hand_offset[s] = f.hand_ok[s] ? offset_mm(m, ht[s], md) : 0.0;
@@ -224,6 +226,29 @@ std::optional<double> head_offset_angle(const MarkerFrame& in) {
   const double a = std::atan2(R(2, 0), R(2, 2));
   if (!std::isfinite(a)) return std::nullopt;
   return a;
+}
+
+Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous) {
+  if (a == Angle::LElbow || a == Angle::RElbow) {
+    // Nexus writes (beta, 0, 0): the other solution only changes x.
+    const double p = unwrap_deg(principal.x(), previous.x());
+    const double o = unwrap_deg(180.0 - principal.x(), previous.x());
+    return {std::abs(o - previous.x()) < std::abs(p - previous.x()) ? o : p, principal.y(),
+            principal.z()};
+  }
+  // The component holding beta: x for the Shoulder, y for the others (pig-upper-body
+  // conventions table: Thorax, Head, Neck, Spine, Wrist).
+  const int beta = (a == Angle::LShoulder || a == Angle::RShoulder) ? 0 : 1;
+  Vec3 p, o;
+  double dp = 0.0, d_o = 0.0;
+  for (int i = 0; i < 3; ++i) {
+    const double other = i == beta ? 180.0 - principal[i] : principal[i] + 180.0;
+    p[i] = unwrap_deg(principal[i], previous[i]);
+    o[i] = unwrap_deg(other, previous[i]);
+    dp = std::max(dp, std::abs(p[i] - previous[i]));
+    d_o = std::max(d_o, std::abs(o[i] - previous[i]));
+  }
+  return d_o < dp ? o : p;
 }
 
 std::optional<Vec3> thorax_facing(const MarkerFrame& in) {

@@ -27,6 +27,9 @@ constexpr std::string_view kMeasureVskNames[kMeasureCount] = {
     "LeftShoulderOffset", "RightShoulderOffset", "LeftElbowWidth",
     "RightElbowWidth",    "LeftWristWidth",      "RightWristWidth",
     "LeftHandThickness",  "RightHandThickness",  "MarkerDiameter"};
+constexpr std::string_view kWarningNames[] = {
+    "few_frames",     "head_motion",        "thorax_motion", "arm_motion",
+    "marker_missing", "head_offset_spread", "no_head"};
 constexpr std::string_view kStateNames[] = {"uncalibrated", "calibrating", "tracking"};
 constexpr std::string_view kAxisNames[] = {"+X", "-X", "+Y", "-Y"};
 constexpr std::string_view kProgressionNames[] = {"auto", "facing", "travel", "+X",
@@ -53,6 +56,13 @@ std::string_view name(ProgressionPolicy p) {
   return kProgressionNames[static_cast<std::size_t>(p)];
 }
 
+std::string_view name(CalibrationWarningCode c) {
+  return kWarningNames[static_cast<std::size_t>(c)];
+}
+std::optional<CalibrationWarningCode> calibration_warning_from_name(std::string_view s) {
+  return find<CalibrationWarningCode>(kWarningNames, s);
+}
+
 std::optional<Marker> marker_from_name(std::string_view s) { return find<Marker>(kMarkerNames, s); }
 std::optional<Joint> joint_from_name(std::string_view s) { return find<Joint>(kJointNames, s); }
 std::optional<Segment> segment_from_name(std::string_view s) {
@@ -68,13 +78,8 @@ std::optional<Measure> measure_from_name(std::string_view s) {
   return find<Measure>(kMeasureVskNames, s);
 }
 
-bool Measurements::has(Measure m) const {
-  const double v = get(m);
-  return std::isfinite(v) && v != 0.0;
-}
-
 double Measurements::marker_diameter() const {
-  return has(Measure::MarkerDiameter) ? get(Measure::MarkerDiameter) : kDefaultMarkerDiameterMm;
+  return get(Measure::MarkerDiameter).value_or(kDefaultMarkerDiameterMm);
 }
 
 std::optional<Measure> Measurements::first_missing() const {

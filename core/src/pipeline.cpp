@@ -10,17 +10,52 @@
 
 #include <cmath>
 #include <limits>
+#include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace pigstream::core {
 namespace {
 
-// Markers a calibration must see in most frames (RBAK and the pelvis are optional).
-constexpr Marker kRequiredMarkers[] = {
-    Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD, Marker::C7,   Marker::T10,
-    Marker::CLAV, Marker::STRN, Marker::LSHO, Marker::RSHO, Marker::LELB, Marker::RELB,
-    Marker::LWRA, Marker::LWRB, Marker::RWRA, Marker::RWRB, Marker::LFIN, Marker::RFIN};
+// Marker groups of the calibration's quality and limits (RBAK and the pelvis are
+// optional and in no group).
+constexpr Marker kHeadMarkers[] = {Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD};
+constexpr Marker kThoraxMarkers[] = {Marker::C7, Marker::T10, Marker::CLAV, Marker::STRN};
+constexpr Marker kArmMarkers[] = {Marker::LSHO, Marker::RSHO, Marker::LELB, Marker::RELB,
+                                  Marker::LWRA, Marker::LWRB, Marker::RWRA, Marker::RWRB,
+                                  Marker::LFIN, Marker::RFIN};
+
+struct MarkerGroup {
+  std::span<const Marker> markers;
+  const char* name;  // "head" ...
+};
+constexpr MarkerGroup kHead{kHeadMarkers, "head"};
+constexpr MarkerGroup kThorax{kThoraxMarkers, "thorax"};
+constexpr MarkerGroup kArms{kArmMarkers, "arm"};
+constexpr MarkerGroup kGroups[] = {kHead, kThorax, kArms};
+
+// What the outputs lose when a marker is missing, for the marker_missing sentence.
+const char* needed_by(Marker m) {
+  switch (m) {
+    case Marker::LFHD:
+    case Marker::RFHD:
+    case Marker::LBHD:
+    case Marker::RBHD:
+      return "the head";
+    case Marker::C7:
+    case Marker::T10:
+    case Marker::CLAV:
+    case Marker::STRN:
+      return "the thorax and everything attached to it";
+    case Marker::LFIN:
+      return "the left hand";
+    case Marker::RFIN:
+      return "the right hand";
+    default:
+      return (name(m).front() == 'L') ? "the left arm" : "the right arm";
+  }
+}
 
 constexpr std::int64_t kMaxJumpBack = 1000;
 
@@ -68,16 +103,128 @@ struct Scatter {
   double rms() const { return n ? std::sqrt(m2.sum() / static_cast<double>(n)) : 0.0; }
 };
 
+// Running mean and variance of a scalar (Welford).
+struct ScalarScatter {
+  std::uint64_t n = 0;
+  double mean = 0.0, m2 = 0.0;
+  void add(double v) {
+    ++n;
+    const double d = v - mean;
+    mean += d / static_cast<double>(n);
+    m2 += d * (v - mean);
+  }
+  double rms() const { return n ? std::sqrt(m2 / static_cast<double>(n)) : 0.0; }
+};
+
 // What a calibration keeps per static frame: the horizontal thorax facing.
 struct FacingSample {
   float x = 0, y = 0;
   bool valid = false;
 };
 
-std::string fmt_mm(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.1f", v);
+std::string fmt(const char* format, double v) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, format, v);
   return buf;
+}
+std::string fmt_mm(double v) { return fmt("%.1f", v); }
+
+// The group's marker with the largest RMS motion (nullptr when none was seen).
+const Marker* most_moved(const MarkerGroup& g, const CalibrationQuality& q) {
+  const Marker* worst = nullptr;
+  double worst_rms = -1.0;
+  for (const Marker& m : g.markers) {
+    const auto& rms = q.markers[static_cast<std::size_t>(m)].rms_motion_mm;
+    if (rms && *rms > worst_rms) {
+      worst_rms = *rms;
+      worst = &m;
+    }
+  }
+  return worst;
+}
+
+double rms_of(const CalibrationQuality& q, Marker m) {
+  return q.markers[static_cast<std::size_t>(m)].rms_motion_mm.value_or(0.0);
+}
+
+// Quality warnings of a static (thresholds: Pipeline::k...Warning, docs/model.md).
+void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
+  auto warn = [&](CalibrationWarningCode code, std::string message) {
+    q.warnings.push_back(CalibrationWarning{code, std::move(message)});
+  };
+  if (q.frames_used < Pipeline::kFewFramesWarning) {
+    warn(CalibrationWarningCode::FewFrames,
+         "only " + std::to_string(q.frames_used) + " static frame" +
+             (q.frames_used == 1 ? "" : "s") + " (fewer than " +
+             std::to_string(Pipeline::kFewFramesWarning) +
+             "): the calibration rests on little data");
+  }
+  struct GroupWarning {
+    const MarkerGroup& group;
+    double threshold;
+    CalibrationWarningCode code;
+    const char* consequence;
+  };
+  const GroupWarning group_warnings[] = {
+      {kHead, Pipeline::kHeadMotionWarningMm, CalibrationWarningCode::HeadMotion,
+       "the head offset averages over that motion"},
+      {kThorax, Pipeline::kThoraxMotionWarningMm, CalibrationWarningCode::ThoraxMotion,
+       "the facing direction averages over that motion"},
+      {kArms, Pipeline::kArmMotionWarningMm, CalibrationWarningCode::ArmMotion,
+       "no locked value depends on the arms, but the subject did not hold still"},
+  };
+  for (const auto& g : group_warnings) {
+    const Marker* m = most_moved(g.group, q);
+    if (!m || !(rms_of(q, *m) > g.threshold)) continue;
+    warn(g.code, std::string(g.group.name) + " marker " + std::string(name(*m)) + " moved " +
+                     fmt_mm(rms_of(q, *m)) + " mm RMS about its mean (over " +
+                     fmt_mm(g.threshold) + " mm): " + g.consequence);
+  }
+  for (const MarkerGroup& g : kGroups) {
+    for (Marker m : g.markers) {
+      const auto missing = q.markers[static_cast<std::size_t>(m)].frames_missing;
+      if (missing == 0) continue;
+      warn(CalibrationWarningCode::MarkerMissing,
+           std::string(name(m)) + " is missing in " + std::to_string(missing) + " of " +
+               std::to_string(q.frames_used) + " static frames (" + needed_by(m) +
+               " outputs are null where it is missing)");
+    }
+  }
+  if (q.head_offset_spread_rad && *q.head_offset_spread_rad > Pipeline::kHeadOffsetSpreadWarningRad) {
+    warn(CalibrationWarningCode::HeadOffsetSpread,
+         "the per-frame head offset spreads " + fmt("%.4f", *q.head_offset_spread_rad) +
+             " rad RMS (over " + fmt("%.4f", Pipeline::kHeadOffsetSpreadWarningRad) +
+             " rad): the head moved during the static");
+  }
+  if (!q.head_offset_spread_rad && !head_offset_needed) {
+    warn(CalibrationWarningCode::NoHead,
+         "no static frame has LFHD RFHD LBHD RBHD: the head offset could not be computed "
+         "(reported as 0, not applied)");
+  }
+}
+
+// The first limit `q` breaks, as a lock refusal; ok when none.
+Status check_limits(const CalibrationLimits& limits, const CalibrationQuality& q) {
+  if (limits.min_frames && q.frames_used < *limits.min_frames) {
+    return Status::Error("lock: only " + std::to_string(q.frames_used) +
+                         " static frames (the subject's limits need at least " +
+                         std::to_string(*limits.min_frames) + ")");
+  }
+  const std::pair<const MarkerGroup*, std::optional<double>> motion[] = {
+      {&kHead, limits.max_head_motion_mm},
+      {&kThorax, limits.max_thorax_motion_mm},
+      {&kArms, limits.max_arm_motion_mm}};
+  for (const auto& [group, limit] : motion) {
+    if (!limit) continue;
+    const Marker* m = most_moved(*group, q);
+    if (m && rms_of(q, *m) > *limit) {
+      return Status::Error("lock: the subject moved during calibration (" +
+                           std::string(group->name) + " marker " + std::string(name(*m)) +
+                           " RMS motion " + fmt_mm(rms_of(q, *m)) + " mm > limit " +
+                           fmt_mm(*limit) + " mm)");
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -115,8 +262,8 @@ struct Pipeline::Impl {
   std::size_t cal_frames = 0;
   std::array<std::uint64_t, kMarkerCount> cal_present{};
   std::array<Scatter, kMarkerCount> cal_scatter{};
-  double head_sum = 0.0;
-  std::uint64_t head_count = 0;
+  ScalarScatter cal_head_angle;      // per-frame head offset angles
+  std::uint64_t cal_thorax_frames = 0;  // frames with C7 T10 CLAV STRN
   std::optional<Vec3> cal_c7_first, cal_c7_last;
 
   // Sequencing and live progression.
@@ -124,6 +271,11 @@ struct Pipeline::Impl {
   std::int64_t last_frame = 0;
   std::optional<Vec3> seq_c7_first;
   std::optional<Axis> seq_travel;
+  std::optional<Axis> seq_facing;  // thorax facing of the sequence's first frame with one
+
+  // Angle continuity within the sequence: the last triple written per angle.
+  std::array<Vec3, kAngleCount> prev_angles{};
+  std::bitset<kAngleCount> prev_valid;
   std::optional<Axis> last_progression;
   std::optional<Axis> offline_progression;
 
@@ -136,8 +288,8 @@ struct Pipeline::Impl {
     std::vector<FacingSample>().swap(cal_facing);  // no calibration storage kept when idle
     cal_present.fill(0);
     cal_scatter.fill(Scatter{});
-    head_sum = 0.0;
-    head_count = 0;
+    cal_head_angle = ScalarScatter{};
+    cal_thorax_frames = 0;
     cal_c7_first.reset();
     cal_c7_last.reset();
   }
@@ -161,9 +313,13 @@ struct Pipeline::Impl {
       case ProgressionPolicy::Travel:
         return seq_travel;
       case ProgressionPolicy::Auto:
+        // Live: the sequence's own facing from its first frames, the axis of travel once
+        // known (announced when it differs), the calibration's facing before either.
+        if (!calibration) return std::nullopt;
         if (offline_progression) return offline_progression;
         if (seq_travel) return seq_travel;
-        return calibration ? calibration->facing : std::nullopt;
+        if (seq_facing) return seq_facing;
+        return calibration->facing;
     }
     return std::nullopt;
   }
@@ -196,9 +352,10 @@ struct Pipeline::Impl {
         cal_scatter[i].add(in.at(m));
       }
     }
-    if (auto a = head_offset_angle(in)) {
-      head_sum += *a;
-      ++head_count;
+    if (auto a = head_offset_angle(in)) cal_head_angle.add(*a);
+    if (usable(in, Marker::C7) && usable(in, Marker::T10) && usable(in, Marker::CLAV) &&
+        usable(in, Marker::STRN)) {
+      ++cal_thorax_frames;
     }
     if (usable(in, Marker::C7)) {
       if (!cal_c7_first) cal_c7_first = in.at(Marker::C7);
@@ -239,12 +396,17 @@ struct Pipeline::Impl {
       ++counters.sequences;
       seq_c7_first.reset();
       seq_travel.reset();
+      seq_facing.reset();
+      prev_valid.reset();
     }
     last_frame = in.frame;
     return true;
   }
 
-  void track_travel(const MarkerFrame& in) {
+  void track_progression(const MarkerFrame& in) {
+    if (!seq_facing) {
+      if (auto f = thorax_facing(in)) seq_facing = snap_to_axis(*f);
+    }
     if (seq_travel || !usable(in, Marker::C7)) return;
     if (!seq_c7_first) {
       seq_c7_first = in.at(Marker::C7);
@@ -253,42 +415,50 @@ struct Pipeline::Impl {
     seq_travel = travel_axis(*seq_c7_first, in.at(Marker::C7));
   }
 
+  CalibrationQuality quality() const {
+    CalibrationQuality q;
+    q.frames_used = static_cast<std::int64_t>(cal_frames);
+    for (std::size_t i = 0; i < kMarkerCount; ++i) {
+      q.markers[i].frames_missing = static_cast<std::int64_t>(cal_frames - cal_present[i]);
+      if (cal_scatter[i].n) q.markers[i].rms_motion_mm = cal_scatter[i].rms();
+    }
+    if (cal_head_angle.n) q.head_offset_spread_rad = cal_head_angle.rms();
+    add_warnings(q, config.head_offset.mode == HeadOffsetPolicy::Mode::Auto);
+    return q;
+  }
+
+  // Nexus's head offset: the head frame built from each head marker's mean position
+  // over the static frames where it is present; nullopt without a frame with all four.
+  std::optional<double> head_offset_from_means() const {
+    if (cal_head_angle.n == 0) return std::nullopt;
+    MarkerFrame means;
+    for (Marker m : kHeadMarkers) means.set(m, cal_scatter[static_cast<std::size_t>(m)].mean);
+    return head_offset_angle(means);
+  }
+
   Result<Calibration> lock(bool force) {
     if (state != State::Calibrating) {
       return Status::Error("lock: no calibration in progress (start one first)");
     }
     if (cal_frames == 0) return Status::Error("lock: no static frames were collected");
-    if (!force) {
-      if (cal_frames < kMinCalibrationFrames) {
-        return Status::Error("lock: only " + std::to_string(cal_frames) +
-                             " static frames (at least " + std::to_string(kMinCalibrationFrames) +
-                             " needed)");
-      }
-      for (Marker m : kRequiredMarkers) {
-        const auto present = cal_present[static_cast<std::size_t>(m)];
-        if (present * 2 <= cal_frames) {
-          return Status::Error("lock: marker " + std::string(name(m)) + " is missing in " +
-                               std::to_string(cal_frames - present) + " of " +
-                               std::to_string(cal_frames) + " static frames");
-        }
-      }
-      for (Marker m : kRequiredMarkers) {
-        const double rms = cal_scatter[static_cast<std::size_t>(m)].rms();
-        if (rms > kMaxCalibrationMotionMm) {
-          return Status::Error("lock: the subject moved during calibration (marker " +
-                               std::string(name(m)) + " RMS motion " + fmt_mm(rms) + " mm > " +
-                               fmt_mm(kMaxCalibrationMotionMm) + " mm)");
-        }
-      }
+    if (cal_thorax_frames == 0) {
+      return Status::Error(
+          "lock: no static frame has C7 T10 CLAV STRN (the facing direction needs them)");
     }
-    if (config.head_offset.mode == HeadOffsetPolicy::Mode::Auto && head_count == 0) {
+    const std::optional<double> head = head_offset_from_means();
+    if (config.head_offset.mode == HeadOffsetPolicy::Mode::Auto && !head) {
       return Status::Error(
           "lock: head offset policy auto needs static frames with LFHD RFHD LBHD RBHD");
     }
+    CalibrationQuality q = quality();
+    if (!force) {
+      if (Status st = check_limits(config.limits, q); !st.ok()) return st;
+    }
     Calibration c;
     c.config = config;
-    computed_head_offset = head_count ? head_sum / static_cast<double>(head_count) : 0.0;
+    computed_head_offset = head.value_or(0.0);
     c.frames_used = static_cast<std::int64_t>(cal_frames);
+    c.quality = std::move(q);
     if (cal_c7_first && cal_c7_last) c.facing = travel_axis(*cal_c7_first, *cal_c7_last);
     if (!c.facing) {
       c.facing = middle_facing(cal_facing.size(), [&](std::size_t i) -> std::optional<Vec3> {
@@ -297,7 +467,7 @@ struct Pipeline::Impl {
         return Vec3(s.x, s.y, 0.0);
       });
     }
-    calibration = c;
+    calibration = std::move(c);
     apply_policies();
     state = State::Tracking;
     refresh_fixed();
@@ -306,11 +476,29 @@ struct Pipeline::Impl {
     return *calibration;
   }
 
+  // Angle continuity (continuous_angle_deg) against the sequence's last written triples.
+  // Head and Thorax restart from the principal solution when the progression changes.
+  void continue_angles(Kinematics& out, bool progression_changed) {
+    if (progression_changed) {
+      for (Angle a : {Angle::LHead, Angle::RHead, Angle::LThorax, Angle::RThorax}) {
+        prev_valid.reset(static_cast<std::size_t>(a));
+      }
+    }
+    for (std::size_t i = 0; i < kAngleCount; ++i) {
+      if (!out.angle_valid.test(i)) continue;
+      Vec3& v = out.angles_deg[i];
+      if (prev_valid.test(i)) v = continuous_angle_deg(static_cast<Angle>(i), v, prev_angles[i]);
+      prev_angles[i] = v;
+    }
+    prev_valid |= out.angle_valid;
+  }
+
   // The calibration's head offset and policies follow the configured policies.
   void apply_policies() {
     if (!calibration) return;
     calibration->config.head_offset = config.head_offset;
     calibration->config.progression = config.progression;
+    calibration->config.limits = config.limits;
     const auto mode = config.head_offset.mode;
     calibration->head_offset_rad =
         mode == HeadOffsetPolicy::Mode::Given ? config.head_offset.given_rad : computed_head_offset;
@@ -360,8 +548,8 @@ Status Pipeline::import_calibration(const Calibration& c) {
     return Status::Error("calibration: head offset is not a finite angle in [-pi, pi]");
   }
   for (std::size_t i = 0; i < kMeasureCount; ++i) {
-    const double v = c.config.measurements.mm[i];
-    if (!std::isfinite(v) || v < 0) {
+    const auto v = c.config.measurements.mm[i];
+    if (v && (!std::isfinite(*v) || *v < 0)) {
       return Status::Error("calibration: measurement " +
                            std::string(name(static_cast<Measure>(i))) +
                            " is negative or not finite");
@@ -391,7 +579,7 @@ FrameOutcome Pipeline::process(const MarkerFrame& in, Kinematics& out) {
   FrameOutcome o;
   ++s.counters.frames_in;
   if (!s.sequence(in, o)) return o;
-  s.track_travel(in);
+  s.track_progression(in);
   if (s.state == State::Calibrating) s.collect(in);
   compute_kinematics(in, s.fixed, s.params(), out);
   ++s.counters.frames_processed;
@@ -399,6 +587,7 @@ FrameOutcome Pipeline::process(const MarkerFrame& in, Kinematics& out) {
   o.processed = true;
   o.progression_changed = out.progression != s.last_progression;
   s.last_progression = out.progression;
+  s.continue_angles(out, o.progression_changed);
   return o;
 }
 

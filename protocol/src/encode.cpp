@@ -125,9 +125,74 @@ void append_measurements(const core::Measurements& m, std::string& out) {
     out.push_back('"');
     out.append(core::name(static_cast<core::Measure>(i)));
     out.append("\":");
-    append_double(m.mm[i], out);
+    if (m.mm[i]) {
+      append_double(*m.mm[i], out);
+    } else {
+      out.append("null");
+    }
   }
   out.push_back('}');
+}
+
+namespace {
+void append_optional_double(const std::optional<double>& v, std::string& out) {
+  if (v) {
+    append_double(*v, out);
+  } else {
+    out.append("null");
+  }
+}
+}  // namespace
+
+void append_limits(const core::CalibrationLimits& l, std::string& out) {
+  out.append("{\"min_frames\":");
+  if (l.min_frames) {
+    append_int(*l.min_frames, out);
+  } else {
+    out.append("null");
+  }
+  out.append(",\"max_head_motion_mm\":");
+  append_optional_double(l.max_head_motion_mm, out);
+  out.append(",\"max_thorax_motion_mm\":");
+  append_optional_double(l.max_thorax_motion_mm, out);
+  out.append(",\"max_arm_motion_mm\":");
+  append_optional_double(l.max_arm_motion_mm, out);
+  out.push_back('}');
+}
+
+void append_quality(const core::CalibrationQuality& q, std::string& out) {
+  out.append("{\"frames_used\":");
+  append_int(q.frames_used, out);
+  out.append(",\"markers\":{");
+  bool first = true;
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+    const auto m = static_cast<core::Marker>(i);
+    const auto& mq = q.markers[i];
+    // The optional markers (RBAK, pelvis) only when the static had them.
+    const bool optional_marker = m == core::Marker::RBAK || i >= static_cast<std::size_t>(core::Marker::LASI);
+    if (optional_marker && !mq.rms_motion_mm) continue;
+    if (!first) out.push_back(',');
+    first = false;
+    out.push_back('"');
+    out.append(core::name(m));
+    out.append("\":{\"frames_missing\":");
+    append_int(mq.frames_missing, out);
+    out.append(",\"rms_motion_mm\":");
+    append_optional_double(mq.rms_motion_mm, out);
+    out.push_back('}');
+  }
+  out.append("},\"head_offset_spread_rad\":");
+  append_optional_double(q.head_offset_spread_rad, out);
+  out.append(",\"warnings\":[");
+  for (std::size_t i = 0; i < q.warnings.size(); ++i) {
+    if (i) out.push_back(',');
+    out.append("{\"code\":\"");
+    out.append(core::name(q.warnings[i].code));
+    out.append("\",\"message\":");
+    append_string(q.warnings[i].message, out);
+    out.push_back('}');
+  }
+  out.append("]}");
 }
 
 }  // namespace detail
@@ -270,6 +335,8 @@ void encode_calibration(std::string_view subject, const core::Calibration& c,
   append_optional_axis(c.facing, out);
   out.append(",\"frames_used\":");
   append_int(c.frames_used, out);
+  out.append(",\"quality\":");
+  append_quality(c.quality, out);
   out.push_back('}');
 }
 

@@ -19,6 +19,11 @@ void append_vec3(const core::Vec3& v, std::string& out);   // [x,y,z]
 void append_head(std::string_view type, std::string_view subject, std::string& out);
 void append_optional_axis(std::optional<core::Axis> a, std::string& out);  // "+X" or null
 void append_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out);
-void append_measurements(const core::Measurements& m, std::string& out);  // {"LShoulderOffset":..}
+// {"LShoulderOffset":50,...}: every measurement, null where absent.
+void append_measurements(const core::Measurements& m, std::string& out);
+// {"min_frames":10,"max_head_motion_mm":null,...}: null where a limit is off.
+void append_limits(const core::CalibrationLimits& l, std::string& out);
+// {"frames_used":..,"markers":{..},"head_offset_spread_rad":..,"warnings":[..]}
+void append_quality(const core::CalibrationQuality& q, std::string& out);
 
 }  // namespace pigstream::protocol::detail

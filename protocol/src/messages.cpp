@@ -71,6 +71,86 @@ std::optional<core::HeadOffsetPolicy> head_policy_from_json(const json& v) {
   return std::nullopt;
 }
 
+// A limit value: null (off) or a finite number >= 0 (integer for min_frames).
+std::optional<std::string> limits_from_json(const json& v, core::CalibrationLimits& out) {
+  core::CalibrationLimits l;
+  if (v.is_null()) {
+    out = l;
+    return std::nullopt;
+  }
+  if (!v.is_object()) return "must be an object of limits or null";
+  for (const auto& [key, value] : v.items()) {
+    if (value.is_null()) continue;
+    if (key == "min_frames") {
+      if (!value.is_number_integer() || value.get<std::int64_t>() < 1) {
+        return "\"min_frames\" must be an integer >= 1 or null (got " + value.dump().substr(0, 40) +
+               ")";
+      }
+      l.min_frames = value.get<std::int64_t>();
+      continue;
+    }
+    std::optional<double>* slot = key == "max_head_motion_mm"     ? &l.max_head_motion_mm
+                                  : key == "max_thorax_motion_mm" ? &l.max_thorax_motion_mm
+                                  : key == "max_arm_motion_mm"    ? &l.max_arm_motion_mm
+                                                                  : nullptr;
+    if (!slot) {
+      return "unknown limit \"" + key.substr(0, 40) +
+             "\" (expected min_frames, max_head_motion_mm, max_thorax_motion_mm, "
+             "max_arm_motion_mm)";
+    }
+    if (!value.is_number() || !std::isfinite(value.get<double>()) || value.get<double>() < 0) {
+      return "\"" + key + "\" must be a number of mm >= 0 or null (got " +
+             value.dump().substr(0, 40) + ")";
+    }
+    *slot = value.get<double>();
+  }
+  out = l;
+  return std::nullopt;
+}
+
+std::optional<std::string> quality_from_json(const json& v, core::CalibrationQuality& out) {
+  if (!v.is_object()) return "must be an object";
+  core::CalibrationQuality q;
+  auto n = v.find("frames_used");
+  if (n == v.end() || !n->is_number_integer() || n->get<std::int64_t>() < 0) {
+    return "missing or bad \"frames_used\"";
+  }
+  q.frames_used = n->get<std::int64_t>();
+  for (auto& mq : q.markers) mq.frames_missing = q.frames_used;
+  auto m = v.find("markers");
+  if (m == v.end() || !m->is_object()) return "missing \"markers\" object";
+  for (const auto& [key, value] : m->items()) {
+    auto marker = core::marker_from_name(key);
+    if (!marker) return "unknown marker \"" + key.substr(0, 40) + "\"";
+    auto missing = value.is_object() ? value.find("frames_missing") : value.end();
+    auto rms = value.is_object() ? value.find("rms_motion_mm") : value.end();
+    if (missing == value.end() || !missing->is_number_integer() || rms == value.end() ||
+        !(rms->is_null() || rms->is_number())) {
+      return "bad marker entry \"" + key + "\"";
+    }
+    auto& mq = q.markers[static_cast<std::size_t>(*marker)];
+    mq.frames_missing = missing->get<std::int64_t>();
+    if (rms->is_number()) mq.rms_motion_mm = rms->get<double>();
+  }
+  auto spread = v.find("head_offset_spread_rad");
+  if (spread != v.end() && spread->is_number()) q.head_offset_spread_rad = spread->get<double>();
+  auto w = v.find("warnings");
+  if (w == v.end() || !w->is_array()) return "missing \"warnings\" array";
+  for (const auto& item : *w) {
+    auto code = item.is_object() ? item.find("code") : item.end();
+    auto message = item.is_object() ? item.find("message") : item.end();
+    if (code == item.end() || !code->is_string() || message == item.end() ||
+        !message->is_string()) {
+      return "bad warning entry";
+    }
+    auto c = core::calibration_warning_from_name(code->get_ref<const std::string&>());
+    if (!c) return "unknown warning code " + code->dump().substr(0, 40);
+    q.warnings.push_back(core::CalibrationWarning{*c, message->get<std::string>()});
+  }
+  out = std::move(q);
+  return std::nullopt;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------- subscribe
@@ -219,6 +299,10 @@ std::string encode_calibration_state(std::string_view subject, const core::Calib
   append_optional_axis(c.facing, out);
   out.append(",\"frames_used\":");
   append_int(c.frames_used, out);
+  out.append(",\"limits\":");
+  append_limits(c.config.limits, out);
+  out.append(",\"quality\":");
+  append_quality(c.quality, out);
   out.push_back('}');
   return out;
 }
@@ -274,6 +358,15 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
   auto n = j.find("frames_used");
   if (n == j.end() || !n->is_number_integer()) return fail("missing or bad \"frames_used\"");
   c.frames_used = n->get<std::int64_t>();
+  // Absent in state files written before the limits and the quality existed.
+  if (auto l = j.find("limits"); l != j.end()) {
+    if (auto e = limits_from_json(*l, c.config.limits)) return fail("bad \"limits\": " + *e);
+  }
+  if (auto q = j.find("quality"); q != j.end()) {
+    if (auto e = quality_from_json(*q, c.quality)) return fail("bad \"quality\": " + *e);
+  } else {
+    c.quality.frames_used = c.frames_used;
+  }
   if (subject) *subject = s->get<std::string>();
   return c;
 }
@@ -282,8 +375,14 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
 
 void SubjectUpdate::apply(core::SubjectConfig& cfg) const {
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
-    if (measurements[i]) cfg.measurements.mm[i] = *measurements[i];
+    if (!measurements[i]) continue;
+    if (*measurements[i]) {
+      cfg.measurements.set(static_cast<core::Measure>(i), **measurements[i]);
+    } else {
+      cfg.measurements.clear(static_cast<core::Measure>(i));
+    }
   }
+  if (limits) cfg.limits = *limits;
   if (head_offset) cfg.head_offset = *head_offset;
   if (progression) cfg.progression = *progression;
 }
@@ -303,8 +402,8 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
   for (const auto& [key, value] : j.items()) {
     if (key == "v") continue;
     if (auto m = core::measure_from_name(key)) {
-      if (value.is_null()) {
-        u.measurements[static_cast<std::size_t>(*m)] = 0.0;
+      if (value.is_null()) {  // clears it: absent
+        u.measurements[static_cast<std::size_t>(*m)] = std::optional<double>();
         continue;
       }
       if (!value.is_number()) {
@@ -333,6 +432,10 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
             value.dump().substr(0, 40) + ")");
       }
       u.progression = *p;
+    } else if (key == "CalibrationLimits") {
+      core::CalibrationLimits l;
+      if (auto e = limits_from_json(value, l)) return Status::Error("\"CalibrationLimits\" " + *e);
+      u.limits = l;
     } else if (key == "up_axis") {
       const std::string v = value.is_string() ? value.get<std::string>() : "";
       if (v == "Z" || v == "z") {
@@ -357,7 +460,8 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       return Status::Error(
           "unknown key \"" + key.substr(0, 60) +
           "\" (expected measurement names such as LShoulderOffset or "
-          "LeftShoulderOffset, HeadOffsetPolicy, ProgressionPolicy, up_axis, units)");
+          "LeftShoulderOffset, HeadOffsetPolicy, ProgressionPolicy, CalibrationLimits, up_axis, "
+          "units)");
     }
   }
   return u;

@@ -57,10 +57,19 @@ json measurements_json(const core::Measurements& m) {
   json out = json::object();
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
     const auto which = static_cast<core::Measure>(i);
-    out[std::string(core::name(which))] = m.get(which);
+    const auto v = m.get(which);
+    out[std::string(core::name(which))] = v ? json(*v) : json(nullptr);  // absent: null
   }
   out["MarkerDiameter"] = m.marker_diameter();
   return out;
+}
+
+json limits_json(const core::CalibrationLimits& l) {
+  auto opt = [](const auto& v) { return v ? json(*v) : json(nullptr); };
+  return json{{"min_frames", opt(l.min_frames)},
+              {"max_head_motion_mm", opt(l.max_head_motion_mm)},
+              {"max_thorax_motion_mm", opt(l.max_thorax_motion_mm)},
+              {"max_arm_motion_mm", opt(l.max_arm_motion_mm)}};
 }
 
 json input_json(const core::InputConvention& c) {
@@ -85,6 +94,7 @@ json subject_json(Hub& hub, Subject& s) {
       {"measurements", measurements_json(cfg.measurements)},
       {"HeadOffsetPolicy", policy_json(cfg.head_offset)},
       {"ProgressionPolicy", core::name(cfg.progression)},
+      {"CalibrationLimits", limits_json(cfg.limits)},
       {"progression", progression ? json(core::name(*progression)) : json(nullptr)},
       {"input", input_json(s.input ? *s.input : hub.options().input)},
       {"calibration", calibration},

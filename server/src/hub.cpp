@@ -201,6 +201,11 @@ core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
                                std::to_string(options_.max_subjects) + " reached");
   }
   auto s = std::make_shared<Subject>(std::string(name), asio::make_strand(ioc_.get_executor()));
+  if (options_.calibration_limits.any()) {
+    core::SubjectConfig cfg = s->pipeline.config();
+    cfg.limits = options_.calibration_limits;
+    s->pipeline.configure(cfg);
+  }
   subjects_.emplace(s->name, s);
   spdlog::info("subject {} created ({}); {} subject(s)", s->name, why, subjects_.size());
   std::vector<std::shared_ptr<Subscription>> subs;

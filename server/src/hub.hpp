@@ -31,6 +31,7 @@ struct HubOptions {
   std::size_t max_subjects = 64;
   core::InputConvention input;      // default input convention (--up-axis, --units)
   std::filesystem::path state_dir;  // empty: calibrations are not persisted
+  core::CalibrationLimits calibration_limits;  // new subjects' lock limits (--lock-*)
 };
 
 // One subscriber's choice (immutable after creation except `cancelled`).

@@ -4,6 +4,8 @@
 #include <nlohmann/json.hpp>
 
 #include <charconv>
+#include <cmath>
+#include <optional>
 #include <fstream>
 #include <sstream>
 #include <vector>
@@ -39,7 +41,22 @@ constexpr FlagInfo kFlags[] = {
     {"threads", "threads for ingest, subject pipelines and HTTP (default 1)"},
     {"subscriber-threads", "threads writing to subscribers (default 1)"},
     {"log-level", "trace, debug, info (default), warn, error, critical, off"},
+    {"lock-min-frames", "default lock limit: refuse statics with fewer frames (default off)"},
+    {"lock-max-head-motion", "default lock limit: head markers' RMS motion, mm (default off)"},
+    {"lock-max-thorax-motion", "default lock limit: thorax markers' RMS motion, mm (default off)"},
+    {"lock-max-arm-motion", "default lock limit: arm markers' RMS motion, mm (default off)"},
 };
+
+core::Status parse_mm(const std::string& flag, const std::string& text, std::optional<double>& out) {
+  double v = 0;
+  const char* end = text.data() + text.size();
+  auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end || text.empty() || !std::isfinite(v) || v < 0) {
+    return core::Status::Error("--" + flag + ": expected a number of mm >= 0, got '" + text + "'");
+  }
+  out = v;
+  return core::Status::Ok();
+}
 
 template <class T>
 core::Status parse_uint(const std::string& flag, const std::string& text, T lo, T hi, T& out) {
@@ -106,6 +123,17 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     for (const char* l : kLevels) known = known || v == l;
     if (!known) return core::Status::Error("--log-level: unknown level '" + v + "'");
     o.log_level = v;
+  } else if (flag == "lock-min-frames") {
+    std::int64_t n = 0;
+    auto st = parse_uint<std::int64_t>(flag, v, 1, std::int64_t{1} << 40, n);
+    if (st.ok()) o.calibration_limits.min_frames = n;
+    return st;
+  } else if (flag == "lock-max-head-motion") {
+    return parse_mm(flag, v, o.calibration_limits.max_head_motion_mm);
+  } else if (flag == "lock-max-thorax-motion") {
+    return parse_mm(flag, v, o.calibration_limits.max_thorax_motion_mm);
+  } else if (flag == "lock-max-arm-motion") {
+    return parse_mm(flag, v, o.calibration_limits.max_arm_motion_mm);
   } else {
     return core::Status::Error("unknown option '" + flag + "'");
   }
@@ -132,10 +160,10 @@ core::Status apply_config(Options& o, const std::string& path) {
     std::string text;
     if (value.is_string()) {
       text = value.get<std::string>();
-    } else if (value.is_number_unsigned() || value.is_number_integer()) {
+    } else if (value.is_number()) {
       text = value.dump();
     } else {
-      return core::Status::Error("--config: key '" + key + "' must be a string or an integer");
+      return core::Status::Error("--config: key '" + key + "' must be a string or a number");
     }
     if (auto st = set_option(o, flag, text); !st.ok()) {
       return core::Status::Error("--config " + path + ": " + st.message());

@@ -25,7 +25,7 @@ struct Server::Impl {
         signals(ioc, SIGINT, SIGTERM),
         hub(ioc,
             HubOptions{options.max_subjects, options.input,
-                       std::filesystem::path(options.state_dir)},
+                       std::filesystem::path(options.state_dir), options.calibration_limits},
             metrics) {}
 
   Options options;

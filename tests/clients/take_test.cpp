@@ -123,27 +123,59 @@ TEST(ClipTake, KeepsTheInclusiveFrameRange) {
   EXPECT_FALSE(clients::clip_take(take, 8, std::nullopt).ok());
 }
 
+std::size_t count_given(const core::Measurements& m) {
+  std::size_t n = 0;
+  for (const auto& v : m.mm) n += v.has_value();
+  return n;
+}
+
 TEST(MeasureArg, AcceptsBothSpellingsAndTheBothSidesShorthand) {
   core::Measurements m;
-  std::bitset<core::kMeasureCount> given;
-  ASSERT_TRUE(clients::apply_measure_arg("LShoulderOffset=50", m, given).ok());
-  ASSERT_TRUE(clients::apply_measure_arg("RightElbowWidth=70.5", m, given).ok());
-  ASSERT_TRUE(clients::apply_measure_arg("WristWidth=40", m, given).ok());
+  ASSERT_TRUE(clients::apply_measure_arg("LShoulderOffset=50", m).ok());
+  ASSERT_TRUE(clients::apply_measure_arg("RightElbowWidth=70.5", m).ok());
+  ASSERT_TRUE(clients::apply_measure_arg("WristWidth=40", m).ok());
   EXPECT_EQ(m.get(core::Measure::LShoulderOffset), 50);
   EXPECT_EQ(m.get(core::Measure::RElbowWidth), 70.5);
   EXPECT_EQ(m.get(core::Measure::LWristWidth), 40);
   EXPECT_EQ(m.get(core::Measure::RWristWidth), 40);
-  EXPECT_EQ(given.count(), 4u);
+  EXPECT_EQ(count_given(m), 4u);
+}
+
+TEST(MeasureArg, AZeroIsAGivenValue) {
+  core::Measurements m;
+  ASSERT_TRUE(clients::apply_measure_arg("LShoulderOffset=0", m).ok());
+  ASSERT_TRUE(clients::apply_measure_arg("WristWidth=0", m).ok());
+  EXPECT_TRUE(m.has(core::Measure::LShoulderOffset));
+  EXPECT_EQ(m.get(core::Measure::LShoulderOffset), 0.0);
+  EXPECT_EQ(m.get(core::Measure::RWristWidth), 0.0);
+  EXPECT_FALSE(m.has(core::Measure::RShoulderOffset));
 }
 
 TEST(MeasureArg, RejectsUnknownNamesAndBadNumbers) {
   core::Measurements m;
-  std::bitset<core::kMeasureCount> given;
-  EXPECT_FALSE(clients::apply_measure_arg("Height=1800", m, given).ok());
-  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=abc", m, given).ok());
-  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=-3", m, given).ok());
-  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset", m, given).ok());
-  EXPECT_EQ(given.count(), 0u);
+  EXPECT_FALSE(clients::apply_measure_arg("Height=1800", m).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=abc", m).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=-3", m).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset", m).ok());
+  EXPECT_EQ(count_given(m), 0u);
+}
+
+TEST(MeasurementPrecedence, FirstSourceThatGivesAMeasurementWinsAndAZeroCounts) {
+  using core::Measure;
+  core::Measurements cli, vsk, processing;
+  cli.set(Measure::LShoulderOffset, 0);  // given as 0: wins over the VSK's 45
+  vsk.set(Measure::LShoulderOffset, 45);
+  vsk.set(Measure::LWristWidth, 0);  // a VSK zero: wins over PROCESSING's 61
+  processing.set(Measure::LWristWidth, 61);
+  processing.set(Measure::RWristWidth, 65);  // only here
+  const std::vector<clients::MeasurementSource> sources{
+      {"--measure", cli}, {"--vsk", vsk}, {"PROCESSING", processing}};
+  const core::Measurements m = clients::first_given(sources);
+  EXPECT_EQ(m.get(Measure::LShoulderOffset), 0.0);
+  EXPECT_EQ(m.get(Measure::LWristWidth), 0.0);
+  EXPECT_EQ(m.get(Measure::RWristWidth), 65.0);
+  EXPECT_FALSE(m.has(Measure::RShoulderOffset));  // no source: absent
+  EXPECT_EQ(m.first_missing(), Measure::RShoulderOffset);
 }
 
 TEST(WsUrl, ParsesHostPortAndPath) {

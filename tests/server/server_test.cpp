@@ -209,7 +209,7 @@ std::string measurements_body(const core::Measurements& m) {
     body.push_back('"');
     body.append(core::name(which));
     body.append("\":");
-    protocol::append_double(m.get(which), body);
+    protocol::append_double(*m.get(which), body);
   }
   body.append(R"(,"HeadOffsetPolicy":"off","ProgressionPolicy":"auto"})");
   return body;
@@ -434,7 +434,7 @@ TEST(ServerReplay, TwoSubjectsOnSeparateBridgesEachMatchTheirOwnPipeline) {
     }
   }
   t2.config.measurements.set(core::Measure::LElbowWidth,
-                             t.config.measurements.get(core::Measure::LElbowWidth) + 5);
+                             *t.config.measurements.get(core::Measure::LElbowWidth) + 5);
   const Expected want1 = expected_output(t, "S01");
   const Expected want2 = expected_output(t2, "S02");
 

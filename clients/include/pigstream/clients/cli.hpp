@@ -3,6 +3,7 @@
 #pragma once
 
 #include "pigstream/core/status.hpp"
+#include "pigstream/core/types.hpp"
 
 #include <boost/program_options.hpp>
 
@@ -45,6 +46,17 @@ std::optional<int> parse_command_line(
     const boost::program_options::options_description& hidden,
     const boost::program_options::positional_options_description& positional,
     boost::program_options::variables_map& vm);
+
+// The lock limits as options (off unless given): --min-static-frames N,
+// --max-head-motion MM, --max-thorax-motion MM, --max-arm-motion MM.
+void add_limit_options(boost::program_options::options_description& desc);
+// The limits given in `vm`; an error names a value out of range.
+core::Result<core::CalibrationLimits> limits_from_options(
+    const boost::program_options::variables_map& vm);
+
+// Logs each quality warning of a calibration as one warning line on stderr
+// ("calibration: CODE: sentence"); `what` names the static.
+void log_calibration_warnings(std::string_view what, const core::CalibrationQuality& q);
 
 // A progress line on stderr: redrawn in place (at most 10 times a second) on a terminal,
 // silent otherwise (callers log a one-line summary at the end). Not thread-safe.

@@ -7,6 +7,7 @@
 #include "pigstream/core/types.hpp"
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -34,9 +35,11 @@ class HttpClient {
 };
 
 // The body of PUT /api/subjects/{name}/measurements: the present measurements and the
-// policies as text ("off"|"auto"|radians, "auto"|"facing"|"travel"|"+X"...).
+// policies as text ("off"|"auto"|radians, "auto"|"facing"|"travel"|"+X"...), and the
+// lock limits when given (they replace the subject's; absent: the subject's stay).
 std::string measurements_body(const core::Measurements& m, std::string_view head_offset_policy,
-                              std::string_view progression_policy);
+                              std::string_view progression_policy,
+                              const std::optional<core::CalibrationLimits>& limits = {});
 
 // Control calls; a non-2xx answer is an error carrying the server's {"error":...} text.
 // On success they return the answer's body.

@@ -17,6 +17,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 
 namespace pigstream::clients {
 
@@ -40,6 +41,12 @@ struct SyntheticOptions {
   // The head's pitch about its own Y axis while standing (the lab's Y in the static);
   // the head offset the calibration finds is its negative.
   double static_head_pitch_rad = -0.2;
+  // Motion during the static (0: still): a nod about the head's Y axis (amplitude, rad)
+  // and a swing of both arms' flexion (amplitude, deg), sinusoids at static_motion_hz
+  // (whole periods over the static, so the mean pose is the still one).
+  double static_head_nod_rad = 0;
+  double static_arm_swing_deg = 0;
+  double static_motion_hz = 1;
   double start_x_mm = 2000;  // where the subject stands facing +X
   double walk_speed_mm_s = 800;
   bool pelvis = true;  // emit LASI RASI SACR LPSI RPSI
@@ -82,7 +89,9 @@ class SyntheticSubject {
   double travel_switch_time() const;
 
  private:
-  SyntheticPose pose_at(double t_trial, std::int64_t frame, double time) const;
+  // `static_motion`: the phase (rad) of the static's motion; nullopt in the trial.
+  SyntheticPose pose_at(double t_trial, std::int64_t frame, double time,
+                        std::optional<double> static_motion = std::nullopt) const;
   SyntheticOptions options_;
 };
 

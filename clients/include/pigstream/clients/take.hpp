@@ -12,6 +12,7 @@
 #include <bitset>
 #include <filesystem>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -23,7 +24,7 @@ struct Take {
   std::string subject;                    // the subject named in the file (empty if none)
   double rate_hz = 0;                     // 0 when unknown (JSON Lines without times)
   std::vector<core::MarkerFrame> frames;  // time set on every frame (seconds)
-  core::Measurements measurements;        // from the C3D's PROCESSING group (absent = 0)
+  core::Measurements measurements;        // from the C3D's PROCESSING group (0 is a value)
   std::optional<double> head_offset_rad;  // PROCESSING HeadOffset, if any
 };
 
@@ -49,9 +50,18 @@ core::Status clip_take(Take& take, std::optional<std::int64_t> from,
 Take synthetic_static_take(const SyntheticSubject& s);
 Take synthetic_trial_take(const SyntheticSubject& s);
 
+// One source of subject measurements, for first_given().
+struct MeasurementSource {
+  std::string name;  // "--measure", "--vsk", "the static's PROCESSING", ...
+  core::Measurements measurements;
+};
+// The measurement precedence of every program (docs/clients.md): each measurement from
+// the first source that gives it, in the order given; a 0 is a value, so it wins like any
+// other. Logs at debug level where each one came from.
+core::Measurements first_given(std::span<const MeasurementSource> sources);
+
 // Command-line measurements: "LShoulderOffset=50", "LeftShoulderOffset=50" (VSK
-// spelling) or "ShoulderOffset=50" (both sides). Sets them in `m` and marks `given`.
-core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
-                               std::bitset<core::kMeasureCount>& given);
+// spelling) or "ShoulderOffset=50" (both sides). Sets them in `m` (0 is a value).
+core::Status apply_measure_arg(std::string_view arg, core::Measurements& m);
 
 }  // namespace pigstream::clients

@@ -4,6 +4,7 @@
 
 #include "pigstream/core/types.hpp"
 
+#include <cmath>
 #include <optional>
 
 namespace pigstream::core {
@@ -41,6 +42,22 @@ struct ModelParams {
 // valid bits); frame/time/state/progression of `out` are set from `in` and `params`.
 void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const ModelParams& params,
                         Kinematics& out);
+
+// Angle continuity, as Nexus writes angles (docs/model.md). `principal` is the frame's
+// triple as compute_kinematics writes it (degrees), `previous` the triple written for the
+// sequence's previous frame. The two Cardan solutions of the rotation are the principal
+// one and (alpha + 180, 180 - beta, gamma + 180) in the output's components; each
+// component of each is shifted by the multiple of 360 nearest the previous value, and the
+// one whose largest component difference from `previous` is smaller is returned (ties:
+// principal). The elbow (beta, 0, 0) has only its x component. No allocation.
+Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous);
+
+// The value v + k * 360 nearest `ref`.
+inline double unwrap_deg(double v, double ref) {
+  const double d = v - ref;
+  if (d >= -180.0 && d <= 180.0) return v;
+  return v - 360.0 * std::nearbyint(d / 360.0);
+}
 
 // Y rotation (radians) of the head in the YXZ decomposition used for the head offset;
 // nullopt when a head marker is missing.

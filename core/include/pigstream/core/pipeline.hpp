@@ -39,11 +39,12 @@ class Pipeline {
  public:
   // Calibration frames kept at most (beyond it, further static frames are ignored).
   static constexpr std::size_t kMaxCalibrationFrames = 120000;
-  // Lock refuses fewer static frames than this (unless forced).
-  static constexpr std::size_t kMinCalibrationFrames = 10;
-  // Lock refuses when a required marker's RMS distance from its mean position over the
-  // static frames exceeds this (mm): the subject moved (unless forced). docs/model.md.
-  static constexpr double kMaxCalibrationMotionMm = 20.0;
+  // Quality warning thresholds (docs/model.md); warnings never refuse a lock.
+  static constexpr std::int64_t kFewFramesWarning = 10;          // few_frames below this
+  static constexpr double kHeadMotionWarningMm = 10.0;           // head_motion above
+  static constexpr double kThoraxMotionWarningMm = 10.0;         // thorax_motion above
+  static constexpr double kArmMotionWarningMm = 20.0;            // arm_motion above
+  static constexpr double kHeadOffsetSpreadWarningRad = 0.0175;  // head_offset_spread above
 
   explicit Pipeline(SubjectConfig config = {});
   ~Pipeline();
@@ -58,9 +59,13 @@ class Pipeline {
   State state() const;
   // Begins collecting static frames (drops any previous calibration); new sequence.
   void start_calibration();
-  // Locks what was collected. Refuses, with the reason, too few frames, a required
-  // marker missing in most frames, or a subject that moved, unless `force`.
-  // On success the state is tracking and a new sequence starts.
+  // Locks what was collected (any number of frames >= 1, any motion) and reports its
+  // quality. Refuses, with the reason, only what cannot be computed (no calibration in
+  // progress, no frame, no frame with the four head markers under head offset policy
+  // auto, no frame with C7 T10 CLAV STRN for the facing), and, unless `force`, a static
+  // that breaks the limits of config().limits. On success the state is tracking, a new
+  // sequence starts, and the head offset is the angle of the head frame built from each
+  // head marker's mean position over the frames where it is present.
   Result<Calibration> lock(bool force = false);
   // Back to uncalibrated, calibration dropped, new sequence.
   void reset();
@@ -74,7 +79,8 @@ class Pipeline {
   // policies ignore it. Kept until changed or reset().
   void set_offline_progression(std::optional<Axis> axis);
 
-  // Runs one frame. `out` is overwritten when the frame is processed.
+  // Runs one frame. `out` is overwritten when the frame is processed. Angles are written
+  // continuous within a sequence (continuous_angle_deg).
   FrameOutcome process(const MarkerFrame& in, Kinematics& out);
 
   const PipelineCounters& counters() const;

@@ -1,16 +1,19 @@
 // Value types shared by the whole model: markers in, kinematics out, subject
 // measurements, policies and the locked calibration. All are plain values with fixed
-// size (no heap) unless noted; none is thread-safe to mutate concurrently.
+// size (no heap) unless noted (CalibrationQuality); none is thread-safe to mutate concurrently.
 #pragma once
 
 #include <Eigen/Core>
 
 #include <array>
 #include <bitset>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <string>
 #include <string_view>
+#include <vector>
 
 namespace pigstream::core {
 
@@ -174,14 +177,23 @@ std::string_view name(Measure m);  // "LShoulderOffset"
 // Accepts both spellings: "LShoulderOffset" and the VSK's "LeftShoulderOffset".
 std::optional<Measure> measure_from_name(std::string_view s);
 
-// Subject measurements in mm. A zero (or non-finite) value counts as absent;
-// MarkerDiameter falls back to 14 mm.
+// Subject measurements in mm. A measurement is absent only when no source gave it; a
+// zero is a value (a WristWidth of 0 is real). MarkerDiameter, when absent, is 14 mm.
 struct Measurements {
-  std::array<double, kMeasureCount> mm{};
+  std::array<std::optional<double>, kMeasureCount> mm{};
 
-  bool has(Measure m) const;
-  double get(Measure m) const { return mm[static_cast<std::size_t>(m)]; }
-  void set(Measure m, double v) { mm[static_cast<std::size_t>(m)] = v; }
+  bool has(Measure m) const { return mm[static_cast<std::size_t>(m)].has_value(); }
+  std::optional<double> get(Measure m) const { return mm[static_cast<std::size_t>(m)]; }
+  // A non-finite value clears the measurement (absent).
+  void set(Measure m, double v) {
+    auto& slot = mm[static_cast<std::size_t>(m)];
+    if (std::isfinite(v)) {
+      slot = v;
+    } else {
+      slot.reset();
+    }
+  }
+  void clear(Measure m) { mm[static_cast<std::size_t>(m)].reset(); }
   double marker_diameter() const;
   // The first required measurement (all but MarkerDiameter) that is absent.
   std::optional<Measure> first_missing() const;
@@ -203,10 +215,61 @@ enum class ProgressionPolicy : std::uint8_t { Auto, Facing, Travel, PosX, NegX, 
 std::string_view name(ProgressionPolicy p);  // "auto" "facing" "travel" "+X" ...
 std::optional<ProgressionPolicy> progression_policy_from_name(std::string_view s);
 
+// Operator's strictness for a lock (all off unless set). A lock that breaks a limit set
+// here is refused with the reason unless forced. Motion: the largest RMS distance of a
+// group's markers from their mean positions over the static (docs/model.md).
+struct CalibrationLimits {
+  std::optional<std::int64_t> min_frames;
+  std::optional<double> max_head_motion_mm;    // LFHD RFHD LBHD RBHD
+  std::optional<double> max_thorax_motion_mm;  // C7 T10 CLAV STRN
+  std::optional<double> max_arm_motion_mm;     // LSHO..RFIN
+  bool any() const {
+    return min_frames || max_head_motion_mm || max_thorax_motion_mm || max_arm_motion_mm;
+  }
+  friend bool operator==(const CalibrationLimits&, const CalibrationLimits&) = default;
+};
+
 struct SubjectConfig {
   Measurements measurements;
   HeadOffsetPolicy head_offset;
   ProgressionPolicy progression = ProgressionPolicy::Auto;
+  CalibrationLimits limits;
+};
+
+// Stable codes of the calibration's quality warnings (docs/model.md gives thresholds).
+enum class CalibrationWarningCode : std::uint8_t {
+  FewFrames,         // few_frames
+  HeadMotion,        // head_motion
+  ThoraxMotion,      // thorax_motion
+  ArmMotion,         // arm_motion
+  MarkerMissing,     // marker_missing (one warning per marker)
+  HeadOffsetSpread,  // head_offset_spread
+  NoHead,            // no_head: no frame with the four head markers (offset not computed)
+};
+std::string_view name(CalibrationWarningCode c);  // "few_frames" ...
+std::optional<CalibrationWarningCode> calibration_warning_from_name(std::string_view s);
+
+struct CalibrationWarning {
+  CalibrationWarningCode code = CalibrationWarningCode::FewFrames;
+  std::string message;  // one human sentence
+  friend bool operator==(const CalibrationWarning&, const CalibrationWarning&) = default;
+};
+
+// One marker over the static frames.
+struct MarkerQuality {
+  std::int64_t frames_missing = 0;      // static frames where it was absent or not finite
+  std::optional<double> rms_motion_mm;  // RMS distance from its mean position; nullopt: never seen
+  friend bool operator==(const MarkerQuality&, const MarkerQuality&) = default;
+};
+
+// How good a static was (docs/model.md). Holds heap storage (the warnings).
+struct CalibrationQuality {
+  std::int64_t frames_used = 0;
+  std::array<MarkerQuality, kMarkerCount> markers{};
+  // RMS of the per-frame head offset angle about its mean (rad); nullopt: no head frame.
+  std::optional<double> head_offset_spread_rad;
+  std::vector<CalibrationWarning> warnings;
+  friend bool operator==(const CalibrationQuality&, const CalibrationQuality&) = default;
 };
 
 // A locked calibration, exported and imported as a value (the server persists it).
@@ -216,6 +279,7 @@ struct Calibration {
   bool head_offset_applied = false;  // whether dynamic frames rotate the head by it
   std::optional<Axis> facing;        // progression from the calibration's facing direction
   std::int64_t frames_used = 0;      // static frames that entered the calibration
+  CalibrationQuality quality;        // of the static (empty for an imported old state file)
 };
 
 }  // namespace pigstream::core

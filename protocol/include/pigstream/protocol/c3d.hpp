@@ -59,7 +59,7 @@ struct LabelMap {
 std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map = {});
 
 // Subject measurements from the PROCESSING group (e.g. LShoulderOffset, MarkerDiameter);
-// absent ones stay zero. HeadOffset, when present, into `head_offset_rad`.
+// absent ones stay absent, a 0 is a value. HeadOffset, when present, into `head_offset_rad`.
 core::Measurements measurements_from_processing(const C3dFile& file,
                                                 std::optional<double>* head_offset_rad = nullptr);
 

@@ -104,12 +104,17 @@ void encode_dropped(std::uint64_t count, std::uint64_t total, std::string& out);
 // ---------------------------------------------------------------- control API
 
 // Body of PUT /api/subjects/{name}/measurements: a partial update. Keys: the measurement
-// names in either spelling ("LShoulderOffset" or "LeftShoulderOffset"; mm, >= 0, 0 or null
-// = absent), "HeadOffsetPolicy" ("off" | "auto" | radians), "ProgressionPolicy" ("auto" |
-// "facing" | "travel" | "+X" ...), "up_axis" ("Z" | "Y"), "units" ("mm" | "m"), "v" (1).
-// Fields absent from the body leave the subject's value unchanged.
+// names in either spelling ("LShoulderOffset" or "LeftShoulderOffset"; mm, >= 0; 0 is a
+// value, null clears it), "HeadOffsetPolicy" ("off" | "auto" | radians),
+// "ProgressionPolicy" ("auto" | "facing" | "travel" | "+X" ...), "CalibrationLimits"
+// ({"min_frames","max_head_motion_mm","max_thorax_motion_mm","max_arm_motion_mm"}, each
+// null or absent = off; the object replaces the subject's limits; null turns all off),
+// "up_axis" ("Z" | "Y"), "units" ("mm" | "m"), "v" (1). Fields absent from the body leave
+// the subject's value unchanged.
 struct SubjectUpdate {
-  std::array<std::optional<double>, core::kMeasureCount> measurements;
+  // Outer nullopt: not in the body; inner nullopt: null (clear).
+  std::array<std::optional<std::optional<double>>, core::kMeasureCount> measurements;
+  std::optional<core::CalibrationLimits> limits;
   std::optional<core::HeadOffsetPolicy> head_offset;
   std::optional<core::ProgressionPolicy> progression;
   std::optional<core::UpAxis> up_axis;

@@ -14,7 +14,7 @@ namespace pigstream::protocol {
 
 struct VskFile {
   std::map<std::string, double> parameters;  // every numeric parameter by its name
-  core::Measurements measurements;           // LeftShoulderOffset... mapped; absent = 0
+  core::Measurements measurements;           // LeftShoulderOffset... mapped (0 is a value)
   std::optional<double> head_offset_rad;     // HeadOffset
 };
 

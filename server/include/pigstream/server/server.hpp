@@ -32,6 +32,7 @@ struct Options {
   int threads = 1;                        // ingest, pipelines and HTTP (one io_context)
   int subscriber_threads = 1;             // subscriber sessions' writes (a second io_context)
   std::string log_level = "info";
+  core::CalibrationLimits calibration_limits;  // --lock-min-frames, --lock-max-*-motion
 };
 
 // Parses the command line (and --config FILE; flags given on the command line win).
