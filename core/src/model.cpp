@@ -230,11 +230,10 @@ std::optional<double> head_offset_angle(const MarkerFrame& in) {
 
 Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous) {
   if (a == Angle::LElbow || a == Angle::RElbow) {
-    // Nexus writes (beta, 0, 0): the other solution only changes x.
-    const double p = unwrap_deg(principal.x(), previous.x());
-    const double o = unwrap_deg(180.0 - principal.x(), previous.x());
-    return {std::abs(o - previous.x()) < std::abs(p - previous.x()) ? o : p, principal.y(),
-            principal.z()};
+    // Nexus writes (beta, 0, 0) and hides alpha and gamma, which differ by 180 between the
+    // two solutions: the continuous one is the unfolded flexion compute_kinematics takes
+    // with atan2 (beyond 90 deg), only unwrapped.
+    return {unwrap_deg(principal.x(), previous.x()), principal.y(), principal.z()};
   }
   // The component holding beta: x for the Shoulder, y for the others (pig-upper-body
   // conventions table: Thorax, Head, Neck, Spine, Wrist).

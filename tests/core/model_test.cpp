@@ -110,7 +110,7 @@ TEST(FixedValues, OffsetsAddHalfTheMarkerDiameter) {
 
 TEST(FixedValues, AbsentMeasurementDisablesOnlyItsOffset) {
   Measurements m = testpose::measurements();
-  m.set(Measure::RWristWidth, 0);
+  m.clear(Measure::RWristWidth);
   const FixedValues f = fixed_values(m);
   EXPECT_FALSE(f.wrist_ok[1]);
   EXPECT_FALSE(f.side_ok[1]);
@@ -201,6 +201,30 @@ TEST(Segments, WristJointCentresOffsetPerpendicularToBarAndForearm) {
     EXPECT_LT(std::abs(k.at(wjc).y()), std::abs(wri.y()));
   }
   expect_vec(k.at(Joint::RWJC), mirror(k.at(Joint::LWJC)));
+}
+
+TEST(Segments, ZeroWristWidthPutsTheWristJointCentreHalfAMarkerFromTheBarMidpoint) {
+  Measurements m = testpose::measurements();
+  m.set(Measure::LWristWidth, 0);
+  m.set(Measure::RWristWidth, 0);
+  m.set(Measure::LHandThickness, 0);
+  m.set(Measure::LShoulderOffset, 0);
+  const FixedValues fixed = fixed_values(m);
+  EXPECT_TRUE(fixed.wrist_ok[0] && fixed.wrist_ok[1] && fixed.side_ok[0]);
+  EXPECT_EQ(fixed.wrist_offset[0], 7.0);  // (0 + 14) / 2
+  const MarkerFrame f = testpose::frame();
+  const Kinematics k = run(f, params_plus_x(), m);
+  for (int s = 0; s < 2; ++s) {
+    const Joint wjc = s == 0 ? Joint::LWJC : Joint::RWJC;
+    const Vec3 wri = (f.at(s == 0 ? Marker::LWRA : Marker::RWRA) +
+                      f.at(s == 0 ? Marker::LWRB : Marker::RWRB)) /
+                     2;
+    ASSERT_TRUE(k.has(wjc));
+    EXPECT_NEAR((k.at(wjc) - wri).norm(), 7.0, 1e-9);
+  }
+  // Every output of the zero-measurement side is computed and finite.
+  EXPECT_TRUE(k.has(Joint::LSJC) && k.has(Segment::LHand) && k.has(Angle::LWrist));
+  EXPECT_TRUE(k.at(Segment::LHand).origin.allFinite());
 }
 
 TEST(Segments, HumerusRadiusAndHandFollowTheirDefinitions) {
@@ -485,7 +509,7 @@ TEST(Gaps, NonFiniteMarkerCountsAsOccluded) {
 
 TEST(Gaps, MissingElbowWidthNullsTheArmBelowTheShoulderOnThatSideOnly) {
   Measurements m = testpose::measurements();
-  m.set(Measure::LElbowWidth, 0);
+  m.clear(Measure::LElbowWidth);
   const Kinematics k = run(testpose::frame(), params_plus_x(), m);
   EXPECT_TRUE(k.has(Joint::LSJC));
   EXPECT_TRUE(k.has(Segment::LClavicle));
@@ -595,6 +619,77 @@ TEST(Progression, SnapToAxisPicksTheLargerHorizontalComponent) {
   EXPECT_EQ(R_lab_progression(Axis::PosY) * Vec3::UnitX(), Vec3::UnitY());
   EXPECT_EQ(R_lab_progression(Axis::NegY) * Vec3::UnitX(), -Vec3::UnitY());
   EXPECT_EQ(R_lab_progression(Axis::NegX) * Vec3::UnitX(), -Vec3::UnitX());
+}
+
+}  // namespace
+}  // namespace pigstream::core
+
+namespace pigstream::core {
+namespace {
+
+// The rotation an output triple stands for, rebuilt through the conventions table:
+// continuity must only ever pick another writing of the same rotation.
+Mat3 thorax_rotation_of(const Vec3& left_deg) {
+  const Vec3 r = left_deg / kDegPerRad;
+  return rotation_cardan_yxz(Vec3(r.x(), r.y(), -r.z()));
+}
+
+double max_abs_diff(const Vec3& a, const Vec3& b) { return (a - b).cwiseAbs().maxCoeff(); }
+
+TEST(Continuity, UnwrapsThroughPlusMinus180) {
+  // Thorax z turning steadily through 180: the principal wraps to -179, the written
+  // value keeps going (181, 182, ...), the rotation unchanged.
+  Vec3 prev(10, 5, 170);
+  for (int i = 1; i <= 30; ++i) {
+    const double z = 170 + i;
+    const Vec3 principal(10, 5, wrap_deg(z));
+    const Vec3 written = continuous_angle_deg(Angle::LThorax, principal, prev);
+    EXPECT_NEAR(written.z(), z, 1e-9) << i;
+    EXPECT_NEAR(written.x(), 10, 1e-9);
+    EXPECT_TRUE(thorax_rotation_of(written).isApprox(thorax_rotation_of(principal), 1e-12));
+    prev = written;
+  }
+}
+
+TEST(Continuity, StaysOnTheOtherBranchThroughGimbal) {
+  // A thorax rotation whose beta passes through 90 deg and comes back beyond it: the
+  // arcsine folds beta back below 90 and flips alpha and gamma by 180; continuity writes
+  // beta 91, 92, ... with alpha and gamma unflipped, the same rotation.
+  Vec3 prev;
+  for (int i = 0; i <= 40; ++i) {
+    const double beta = 70.5 + i;  // 70.5 .. 110.5 deg (never exactly 90)
+    const Vec3 truth_rad(0.3, beta / kDegPerRad, -0.2);
+    const Mat3 R = rotation_cardan_yxz(truth_rad);
+    const Vec3 c = cardan_yxz(R) * kDegPerRad;
+    const Vec3 principal(c.x(), c.y(), -c.z());  // LThorax (alpha, beta, -gamma)
+    const Vec3 written = i == 0 ? principal : continuous_angle_deg(Angle::LThorax, principal, prev);
+    EXPECT_NEAR(written.y(), beta, 1e-6) << "beta " << beta;
+    EXPECT_NEAR(written.x(), 0.3 * kDegPerRad, 1e-6) << "beta " << beta;
+    EXPECT_TRUE(thorax_rotation_of(written).isApprox(R, 1e-9)) << "beta " << beta;
+    prev = written;
+  }
+}
+
+TEST(Continuity, PicksByTheLargestComponentDifference) {
+  // Principal (0, 80, 0) against previous (170, 100, 175): the other solution
+  // (180, 100, 180) differs by at most 10, the principal by 175.
+  const Vec3 w = continuous_angle_deg(Angle::LThorax, Vec3(0, 80, 0), Vec3(170, 100, 175));
+  EXPECT_LT(max_abs_diff(w, Vec3(180, 100, 180)), 1e-12);
+  // The shoulder's beta is its x component.
+  const Vec3 s = continuous_angle_deg(Angle::LShoulder, Vec3(80, 0, 0), Vec3(100, 170, 175));
+  EXPECT_LT(max_abs_diff(s, Vec3(100, 180, 180)), 1e-12);
+  // A sum of differences would pick differently here; the rule does not: principal
+  // (0, 0, 0), previous (100, 80, 100) -> other (180, 180, 180) has largest diff 100,
+  // principal 100: a tie keeps the principal.
+  EXPECT_LT(max_abs_diff(continuous_angle_deg(Angle::LNeck, Vec3(0, 0, 0), Vec3(100, 80, 100)),
+                         Vec3(0, 0, 0)),
+            1e-12);
+}
+
+TEST(Continuity, ElbowFlexionIsOnlyUnwrapped) {
+  EXPECT_EQ(continuous_angle_deg(Angle::LElbow, Vec3(95, 0, 0), Vec3(89, 0, 0)), Vec3(95, 0, 0));
+  EXPECT_EQ(continuous_angle_deg(Angle::RElbow, Vec3(-178, 0, 0), Vec3(179, 0, 0)),
+            Vec3(182, 0, 0));
 }
 
 }  // namespace

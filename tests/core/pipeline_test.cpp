@@ -127,8 +127,31 @@ TEST(Pipeline, LockFacingComesFromTheThoraxOfTheStatic) {
   EXPECT_EQ(calibrate(p, 50, turned).facing, Axis::PosY);  // 50 deg from +X: nearer +Y
 }
 
-TEST(Pipeline, LockRefusesTooFewFramesUnlessForced) {
-  Pipeline p(config());
+bool has_warning(const Calibration& c, CalibrationWarningCode code,
+                 std::string_view fragment = {}) {
+  for (const auto& w : c.quality.warnings) {
+    if (w.code == code && w.message.find(fragment) != std::string::npos) return true;
+  }
+  return false;
+}
+
+TEST(Pipeline, LockAcceptsASingleFrameAndWarnsOfFewFrames) {
+  Pipeline p(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
+  p.start_calibration();
+  feed_static(p, 1, 1);
+  auto r = p.lock();
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(p.state(), State::Tracking);
+  EXPECT_EQ(r->quality.frames_used, 1);
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::FewFrames, "only 1 static frame"));
+  EXPECT_NEAR(r->head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
+  EXPECT_EQ(r->quality.head_offset_spread_rad, 0.0);
+}
+
+TEST(Pipeline, MinFramesLimitRefusesUnlessForced) {
+  SubjectConfig cfg = config();
+  cfg.limits.min_frames = 10;
+  Pipeline p(cfg);
   p.start_calibration();
   feed_static(p, 1, 3);
   auto r = p.lock();
@@ -140,7 +163,7 @@ TEST(Pipeline, LockRefusesTooFewFramesUnlessForced) {
   EXPECT_EQ(p.state(), State::Tracking);
 }
 
-TEST(Pipeline, LockRefusesAMarkerMissingInMostFramesAndNamesIt) {
+TEST(Pipeline, AMarkerMissingInMostFramesLocksWithAWarningThatNamesIt) {
   Pipeline p(config());
   p.start_calibration();
   Kinematics k;
@@ -150,28 +173,148 @@ TEST(Pipeline, LockRefusesAMarkerMissingInMostFramesAndNamesIt) {
     p.process(f, k);
   }
   auto r = p.lock();
-  ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("RELB is missing in 30 of 40"), std::string::npos)
-      << r.status().message();
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->quality.markers[static_cast<std::size_t>(Marker::RELB)].frames_missing, 30);
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::MarkerMissing, "RELB is missing in 30 of 40"));
 }
 
-TEST(Pipeline, LockRefusesAMovingSubjectAndNamesTheMarker) {
-  Pipeline p(config());
+TEST(Pipeline, AFingerMarkerMissingThroughoutLocksAndOnlyThatHandIsNull) {
+  Pipeline p(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
   p.start_calibration();
   Kinematics k;
-  for (int i = 0; i < 40; ++i) {
+  for (int i = 0; i < 30; ++i) {
     MarkerFrame f = testpose::frame(i + 1);
-    f.set(Marker::LFIN, f.at(Marker::LFIN) + Vec3(0, 0, (i % 2) ? 30.0 : -30.0));  // RMS 30 mm
+    f.clear(Marker::RFIN);
     p.process(f, k);
   }
   auto r = p.lock();
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  const auto& rfin = r->quality.markers[static_cast<std::size_t>(Marker::RFIN)];
+  EXPECT_EQ(rfin.frames_missing, 30);
+  EXPECT_FALSE(rfin.rms_motion_mm);
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::MarkerMissing, "RFIN"));
+  MarkerFrame f = testpose::frame(100);
+  f.clear(Marker::RFIN);
+  p.process(f, k);
+  EXPECT_FALSE(k.has(Segment::RHand) || k.has(Angle::RWrist));
+  EXPECT_TRUE(k.has(Segment::LHand) && k.has(Angle::RElbow) && k.has(Angle::LHead));
+}
+
+TEST(Pipeline, AMovingSubjectLocksWithWarningsAndMotionLimitsRefuseUnlessForced) {
+  auto feed_moving = [](Pipeline& p) {
+    p.start_calibration();
+    Kinematics k;
+    for (int i = 0; i < 40; ++i) {
+      MarkerFrame f = testpose::frame(i + 1);
+      f.set(Marker::LFIN, f.at(Marker::LFIN) + Vec3(0, 0, (i % 2) ? 30.0 : -30.0));  // RMS 30
+      f.set(Marker::LFHD, f.at(Marker::LFHD) + Vec3(0, 0, (i % 2) ? 12.0 : -12.0));  // RMS 12
+      p.process(f, k);
+    }
+  };
+  Pipeline p(config());
+  feed_moving(p);
+  auto r = p.lock();
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_NEAR(*r->quality.markers[static_cast<std::size_t>(Marker::LFIN)].rms_motion_mm, 30, 1e-9);
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::ArmMotion, "LFIN moved 30.0 mm"));
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::HeadMotion, "LFHD moved 12.0 mm"));
+
+  SubjectConfig strict = config();
+  strict.limits.max_arm_motion_mm = 20;
+  p.configure(strict);
+  feed_moving(p);
+  r = p.lock();
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("moved"), std::string::npos) << r.status().message();
   EXPECT_NE(r.status().message().find("LFIN"), std::string::npos) << r.status().message();
   EXPECT_TRUE(p.lock(true).ok());
+
+  strict.limits = {};
+  strict.limits.max_head_motion_mm = 10;
+  p.configure(strict);
+  feed_moving(p);
+  r = p.lock();
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("head marker LFHD"), std::string::npos)
+      << r.status().message();
+  strict.limits.max_head_motion_mm = 15;  // within the limit: locks without force
+  p.configure(strict);
+  EXPECT_TRUE(p.lock().ok());
 }
 
-TEST(Pipeline, SmallSwayIsAccepted) {
+TEST(Pipeline, LockRefusesOnlyWhatCannotBeComputedEvenWhenForced) {
+  Pipeline p(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
+  p.start_calibration();
+  Kinematics k;
+  for (int i = 0; i < 20; ++i) {
+    MarkerFrame f = testpose::frame(i + 1);
+    f.clear(i % 2 ? Marker::LFHD : Marker::RBHD);  // never all four head markers at once
+    p.process(f, k);
+  }
+  auto r = p.lock(true);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("LFHD RFHD LBHD RBHD"), std::string::npos);
+  // Policy off: the same static locks (the offset is reported unknown).
+  p.configure(config());
+  r = p.lock();
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::NoHead));
+  EXPECT_FALSE(r->quality.head_offset_spread_rad);
+
+  p.start_calibration();
+  for (int i = 0; i < 20; ++i) {
+    MarkerFrame f = testpose::frame(i + 1);
+    f.clear(Marker::STRN);
+    p.process(f, k);
+  }
+  r = p.lock(true);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("C7 T10 CLAV STRN"), std::string::npos);
+}
+
+TEST(Pipeline, HeadOffsetComesFromTheMarkerMeansNotTheMeanOfPerFrameAngles) {
+  Pipeline p(config(ProgressionPolicy::Auto, {HeadOffsetPolicy::Mode::Auto, 0}));
+  p.start_calibration();
+  Kinematics k;
+  // The head pitched by a different amount in each frame, LBHD lost in the frames where
+  // it is pitched most (as a marker hidden by a nod): per-frame angles never see those.
+  std::array<Vec3, 4> sum;
+  sum.fill(Vec3::Zero());
+  std::array<int, 4> count{};
+  double per_frame_sum = 0;
+  int per_frame_n = 0;
+  const Marker head[4] = {Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD};
+  for (int i = 0; i < 30; ++i) {
+    const double pitch = 0.05 * std::sin(0.7 * i) + (i % 3 == 1 ? 0.4 : 0.0);
+    MarkerFrame f = testpose::frame(i + 1);
+    const Vec3 pivot(-25, 0, 1600);
+    for (Marker m : head) f.set(m, pivot + rotation_y(pitch) * (f.at(m) - pivot));
+    if (i % 3 == 1) f.clear(Marker::LBHD);
+    for (int j = 0; j < 4; ++j) {
+      if (f.has(head[j])) {
+        sum[j] += f.at(head[j]);
+        ++count[j];
+      }
+    }
+    if (auto a = head_offset_angle(f)) {
+      per_frame_sum += *a;
+      ++per_frame_n;
+    }
+    p.process(f, k);
+  }
+  MarkerFrame means;
+  for (int j = 0; j < 4; ++j) means.set(head[j], sum[j] / count[j]);
+  const double expected = *head_offset_angle(means);
+  const auto r = p.lock();
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_NEAR(r->head_offset_rad, expected, 1e-12);
+  EXPECT_GT(std::abs(r->head_offset_rad - per_frame_sum / per_frame_n), 1e-3);
+  ASSERT_TRUE(r->quality.head_offset_spread_rad);
+  EXPECT_GT(*r->quality.head_offset_spread_rad, Pipeline::kHeadOffsetSpreadWarningRad);
+  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::HeadOffsetSpread));
+}
+
+TEST(Pipeline, SmallSwayIsAcceptedWithoutWarnings) {
   Pipeline p(config());
   p.start_calibration();
   Kinematics k;
@@ -179,7 +322,9 @@ TEST(Pipeline, SmallSwayIsAccepted) {
     const Vec3 sway(5 * std::sin(i * 0.3), 4 * std::cos(i * 0.2), 0);
     p.process(testpose::moved(testpose::frame(i + 1), Mat3::Identity(), sway), k);
   }
-  EXPECT_TRUE(p.lock().ok());
+  auto r = p.lock();
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->quality.warnings.empty()) << r->quality.warnings.front().message;
 }
 
 TEST(Pipeline, LockWithoutCalibrationOrFramesIsAnError) {
@@ -263,6 +408,55 @@ TEST(Pipeline, AutoProgressionSwitchesToTheAxisOfTravelAfter800mm) {
   ASSERT_TRUE(p.lock().ok());
   p.process(walked(1, 0), k);
   EXPECT_EQ(k.progression, Axis::PosX);
+}
+
+TEST(Pipeline, AutoProgressionStartsEachSequenceWithTheDirectionTheThoraxFaces) {
+  // Calibrated facing +X; the trial faces -X from its first frame and walks -X: -X from
+  // the first frame, and no switch at 800 mm (the travel axis is the same).
+  Pipeline p(config());
+  calibrate(p);
+  Kinematics k;
+  int changes = 0;
+  for (int i = 0; i < 150; ++i) {
+    const MarkerFrame f = testpose::moved(testpose::frame(2000 + i), rotation_z(kPi),
+                                          Vec3(-10.0 * i, 0, 0));
+    const FrameOutcome o = p.process(f, k);
+    if (i > 0 && o.progression_changed) ++changes;
+    EXPECT_EQ(k.progression, Axis::NegX) << "frame " << i;
+  }
+  EXPECT_EQ(changes, 0);
+  EXPECT_NEAR(k.at(Angle::LThorax).z(), 0.0, 1e-9);  // facing its progression
+  // Standing (or on a treadmill) facing +Y: keeps +Y.
+  p.start_calibration();
+  feed_static(p, 1, 20);
+  ASSERT_TRUE(p.lock().ok());
+  for (int i = 0; i < 300; ++i) {
+    const Vec3 sway(20 * std::sin(i * 0.1), 0, 0);
+    p.process(testpose::moved(testpose::frame(100 + i), rotation_z(kPi / 2), sway), k);
+    EXPECT_EQ(k.progression, Axis::PosY) << "frame " << i;
+  }
+}
+
+TEST(Pipeline, AnglesStayContinuousThroughPlusMinus180AndRestartPerSequence) {
+  // A subject turning steadily about the vertical, progression fixed +X: Thorax z goes
+  // past 180 instead of wrapping to -180.
+  Pipeline p(config(ProgressionPolicy::PosX));
+  Kinematics k;
+  double prev = 0;
+  for (int i = 0; i <= 300; ++i) {
+    const double yaw = 2.0 * i / kDegPerRad;  // 0 .. 600 deg
+    p.process(testpose::moved(testpose::frame(5000 + i), rotation_z(yaw), Vec3::Zero()), k);
+    ASSERT_TRUE(k.has(Angle::RThorax));
+    const double z = k.at(Angle::RThorax).z();
+    if (i > 0) {
+      EXPECT_NEAR(z - prev, 2.0, 1e-6) << "frame " << i;
+    }
+    prev = z;
+  }
+  EXPECT_NEAR(prev, 600.0, 1e-6);
+  // A new sequence (jump back) starts from the principal solution again.
+  p.process(testpose::moved(testpose::frame(1), rotation_z(kPi + 0.1), Vec3::Zero()), k);
+  EXPECT_NEAR(k.at(Angle::RThorax).z(), wrap_deg(180 + 0.1 * kDegPerRad), 1e-6);
 }
 
 TEST(Pipeline, TravelPolicyHasNoProgressionUntilTravelled) {

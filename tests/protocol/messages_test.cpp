@@ -198,13 +198,37 @@ TEST(EncodeCalibration, WritesTheInterfacesShape) {
   EXPECT_EQ(j["progression"], "-Y");
   EXPECT_EQ(j["marker_diameter_mm"], 14);
   EXPECT_EQ(j["measurements"]["RElbowWidth"], 80.5);
-  EXPECT_EQ(j["measurements"]["LWristWidth"], 0);
+  EXPECT_TRUE(j["measurements"]["LWristWidth"].is_null());  // absent: null, never 0
   EXPECT_EQ(j["measurements"].size(), core::kMeasureCount);
   EXPECT_EQ(j["locked"], true);
   EXPECT_EQ(j["head_offset_policy"], "auto");
   EXPECT_EQ(j["progression_policy"], "facing");
   EXPECT_EQ(j["facing"], "+X");
   EXPECT_EQ(j["frames_used"], 560);
+  ASSERT_TRUE(j["quality"].is_object());
+}
+
+TEST(EncodeCalibration, CarriesTheQualityWithStableWarningCodes) {
+  core::Calibration c = sample_calibration();
+  c.quality.frames_used = 1;
+  c.quality.markers[static_cast<std::size_t>(core::Marker::LFHD)].rms_motion_mm = 23.5;
+  c.quality.markers[static_cast<std::size_t>(core::Marker::RFIN)].frames_missing = 1;
+  c.quality.head_offset_spread_rad = 0.01;
+  c.quality.warnings.push_back({core::CalibrationWarningCode::FewFrames, "only 1 static frame"});
+  c.quality.warnings.push_back({core::CalibrationWarningCode::MarkerMissing, "RFIN is missing"});
+  std::string out;
+  encode_calibration("S01", c, core::Axis::PosX, out);
+  const json q = json::parse(out)["quality"];
+  EXPECT_EQ(q["frames_used"], 1);
+  EXPECT_EQ(q["markers"]["LFHD"]["rms_motion_mm"], 23.5);
+  EXPECT_EQ(q["markers"]["RFIN"]["frames_missing"], 1);
+  EXPECT_TRUE(q["markers"]["RFIN"]["rms_motion_mm"].is_null());  // never seen
+  EXPECT_FALSE(q["markers"].contains("LASI"));                   // optional, never seen
+  EXPECT_EQ(q["head_offset_spread_rad"], 0.01);
+  ASSERT_EQ(q["warnings"].size(), 2u);
+  EXPECT_EQ(q["warnings"][0]["code"], "few_frames");
+  EXPECT_EQ(q["warnings"][1]["code"], "marker_missing");
+  EXPECT_EQ(q["warnings"][1]["message"], "RFIN is missing");
 }
 
 TEST(EncodeCalibration, ProgressionNullWhileThereIsNone) {
@@ -661,7 +685,29 @@ TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
   std::uniform_real_distribution<double> u(0.0, 200.0);
   for (int i = 0; i < 300; ++i) {
     core::Calibration c;
-    for (auto& v : c.config.measurements.mm) v = (rng() % 5 == 0) ? 0.0 : u(rng);
+    for (auto& v : c.config.measurements.mm) {
+      const auto pick = rng() % 6;
+      v = pick == 0 ? std::optional<double>() : pick == 1 ? 0.0 : u(rng);  // absent, 0, value
+    }
+    if (rng() % 2) c.config.limits.min_frames = static_cast<std::int64_t>(rng() % 100 + 1);
+    if (rng() % 2) c.config.limits.max_arm_motion_mm = u(rng);
+    c.quality.frames_used = static_cast<std::int64_t>(rng() % 1000);
+    for (auto& mq : c.quality.markers) {
+      mq.frames_missing = static_cast<std::int64_t>(rng() % 10);
+      if (rng() % 8) mq.rms_motion_mm = u(rng) / 7.0;
+    }
+    // Optional markers (RBAK, pelvis) never seen are left out of the file and read back
+    // as missing in every frame.
+    for (auto m : {core::Marker::RBAK, core::Marker::LASI, core::Marker::RASI, core::Marker::SACR,
+                   core::Marker::LPSI, core::Marker::RPSI}) {
+      auto& mq = c.quality.markers[static_cast<std::size_t>(m)];
+      if (!mq.rms_motion_mm) mq.frames_missing = c.quality.frames_used;
+    }
+    if (rng() % 2) c.quality.head_offset_spread_rad = u(rng) / 1000.0;
+    if (rng() % 2) {
+      c.quality.warnings.push_back({core::CalibrationWarningCode::HeadMotion, "head \"moved\""});
+      c.quality.warnings.push_back({core::CalibrationWarningCode::MarkerMissing, "RFIN ..."});
+    }
     c.config.head_offset.mode = static_cast<core::HeadOffsetPolicy::Mode>(rng() % 3);
     if (c.config.head_offset.mode == core::HeadOffsetPolicy::Mode::Given) {
       c.config.head_offset.given_rad = u(rng) / 100.0 - 1.0;
@@ -685,7 +731,23 @@ TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
     EXPECT_EQ(back->head_offset_applied, c.head_offset_applied);
     EXPECT_EQ(back->facing, c.facing);
     EXPECT_EQ(back->frames_used, c.frames_used);
+    EXPECT_EQ(back->config.limits, c.config.limits);
+    EXPECT_EQ(back->quality, c.quality);
   }
+}
+
+TEST(CalibrationState, StateFilesWithoutQualityOrLimitsStillLoad) {
+  core::Calibration c;
+  c.frames_used = 12;
+  std::string text = encode_calibration_state("S01", c);
+  const auto cut = text.find(",\"limits\":");
+  ASSERT_NE(cut, std::string::npos);
+  text = text.substr(0, cut) + "}";
+  auto back = decode_calibration_state(text);
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_FALSE(back->config.limits.any());
+  EXPECT_EQ(back->quality.frames_used, 12);
+  EXPECT_TRUE(back->quality.warnings.empty());
 }
 
 TEST(CalibrationState, RejectsDamagedFiles) {
@@ -725,7 +787,7 @@ TEST(SubjectUpdate, AcceptsBothSpellingsPoliciesAndConventions) {
   u->apply(cfg);
   EXPECT_EQ(cfg.measurements.get(core::Measure::LShoulderOffset), 50);
   EXPECT_EQ(cfg.measurements.get(core::Measure::RShoulderOffset), 51.5);
-  EXPECT_EQ(cfg.measurements.get(core::Measure::LElbowWidth), 0);   // cleared
+  EXPECT_EQ(cfg.measurements.get(core::Measure::LElbowWidth), 0.0);  // a zero is a value
   EXPECT_EQ(cfg.measurements.get(core::Measure::RWristWidth), 60);  // untouched
   EXPECT_EQ(cfg.measurements.marker_diameter(), 16);
   EXPECT_EQ(cfg.head_offset.mode, core::HeadOffsetPolicy::Mode::Auto);
@@ -734,6 +796,34 @@ TEST(SubjectUpdate, AcceptsBothSpellingsPoliciesAndConventions) {
   u->apply(conv);
   EXPECT_EQ(conv.up, core::UpAxis::Y);
   EXPECT_EQ(conv.units, core::Units::Metres);
+}
+
+TEST(SubjectUpdate, NullClearsAMeasurementAndLimitsReplaceTheSubjects) {
+  auto u = decode_subject_update(
+      R"({"LElbowWidth":null,"CalibrationLimits":{"min_frames":20,"max_head_motion_mm":15}})");
+  ASSERT_TRUE(u.ok()) << u.status().message();
+  core::SubjectConfig cfg;
+  cfg.measurements.set(core::Measure::LElbowWidth, 80);
+  cfg.limits.max_arm_motion_mm = 30;
+  u->apply(cfg);
+  EXPECT_FALSE(cfg.measurements.has(core::Measure::LElbowWidth));
+  EXPECT_EQ(cfg.limits.min_frames, 20);
+  EXPECT_EQ(cfg.limits.max_head_motion_mm, 15.0);
+  EXPECT_FALSE(cfg.limits.max_arm_motion_mm);  // replaced as a whole
+  auto off = decode_subject_update(R"({"CalibrationLimits":null})");
+  ASSERT_TRUE(off.ok());
+  off->apply(cfg);
+  EXPECT_FALSE(cfg.limits.any());
+  for (const char* bad : {R"({"CalibrationLimits":{"min_frames":0}})",
+                          R"({"CalibrationLimits":{"min_frames":2.5}})",
+                          R"({"CalibrationLimits":{"max_head_motion_mm":-1}})",
+                          R"({"CalibrationLimits":{"max_leg_motion_mm":1}})",
+                          R"({"CalibrationLimits":5})"}) {
+    auto r = decode_subject_update(bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.status().message().find("CalibrationLimits"), std::string::npos)
+        << r.status().message();
+  }
 }
 
 TEST(SubjectUpdate, HeadOffsetPolicyMayBeANumberOrNumericText) {

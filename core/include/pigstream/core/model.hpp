@@ -49,7 +49,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
 // one and (alpha + 180, 180 - beta, gamma + 180) in the output's components; each
 // component of each is shifted by the multiple of 360 nearest the previous value, and the
 // one whose largest component difference from `previous` is smaller is returned (ties:
-// principal). The elbow (beta, 0, 0) has only its x component. No allocation.
+// principal). The elbow (its flexion already unfolded by atan2) is only unwrapped.
+// No allocation.
 Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous);
 
 // The value v + k * 360 nearest `ref`.
