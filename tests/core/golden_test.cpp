@@ -81,9 +81,7 @@ double angle_between_deg(const Vec3& a, const Vec3& b) {
 }
 
 // Compares every output Nexus wrote in `ref` with `ours` (one Kinematics per C3D frame).
-// `angles_from` limits the Head/Thorax angle comparison to frames at or after it.
-void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinematics>& ours,
-                          std::size_t progression_angles_from = 0) {
+void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinematics>& ours) {
   ASSERT_EQ(ours.size(), ref.frame_count);
   const auto n = ref.frame_count;
   auto check_pos = [&](const std::string& what, const std::vector<std::optional<Vec3>>& nexus,
@@ -181,19 +179,19 @@ void expect_matches_nexus(const protocol::C3dFile& ref, const std::vector<Kinema
   }
   for (std::size_t ai = 0; ai < kAngleCount; ++ai) {
     const Angle a = static_cast<Angle>(ai);
-    const bool needs_progression =
-        a == Angle::LHead || a == Angle::RHead || a == Angle::LThorax || a == Angle::RThorax;
     const auto nexus = nexus_point(ref, std::string(name(a)));
     Stat s;
-    for (std::size_t f = needs_progression ? progression_angles_from : 0; f < n; ++f) {
+    for (std::size_t f = 0; f < n; ++f) {
       if (!nexus[f]) continue;
       if (!ours[f].has(a)) {
         ++s.missing;
         continue;
       }
+      // As written, without wrapping the difference (pigcheck.py --exact-angles): Nexus
+      // keeps angles continuous, so a 360 deg or branch difference is an error.
       double worst = 0;
       for (int c = 0; c < 3; ++c) {
-        worst = std::max(worst, std::abs(wrap_deg(ours[f].at(a)[c] - (*nexus[f])[c])));
+        worst = std::max(worst, std::abs(ours[f].at(a)[c] - (*nexus[f])[c]));
       }
       s.add(worst);
     }
@@ -211,13 +209,13 @@ struct PipelineRun {
 
 // Calibrates on `stat`, then runs `trial` through the pipeline; offline progression
 // (Nexus's whole-trial rule) unless `live`.
-PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile& trial,
-                         SubjectConfig cfg, bool live = false) {
+PipelineRun run_pipeline(const std::vector<MarkerFrame>& static_frames,
+                         const protocol::C3dFile& trial, SubjectConfig cfg, bool live = false) {
   PipelineRun r;
   Pipeline p(cfg);
   Kinematics k;
   p.start_calibration();
-  for (const auto& f : protocol::marker_frames(stat)) p.process(f, k);
+  for (const auto& f : static_frames) p.process(f, k);
   auto c = p.lock();
   EXPECT_TRUE(c.ok()) << c.status().message();
   if (!c.ok()) return r;
@@ -229,6 +227,11 @@ PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile&
     r.frames.push_back(k);
   }
   return r;
+}
+
+PipelineRun run_pipeline(const protocol::C3dFile& stat, const protocol::C3dFile& trial,
+                         SubjectConfig cfg, bool live = false) {
+  return run_pipeline(protocol::marker_frames(stat), trial, std::move(cfg), live);
 }
 
 SubjectConfig config_with(const Measurements& m,
@@ -304,35 +307,133 @@ TEST(Golden, Sample2HeadOffsetMatchesTheVsk) {
   EXPECT_NEAR(*vsk_head, 0.290629, 1e-6);
   const auto file = load_c3d(path);
   const PipelineRun r = run_pipeline(file, file, config_with(m));
-  EXPECT_NEAR(r.calibration.head_offset_rad, *vsk_head, 0.0005);
+  // Nexus's head offset: the head frame of the marker means (the mean of per-frame
+  // angles, 0.2906277, is 1.3e-6 away).
+  EXPECT_NEAR(r.calibration.head_offset_rad, *vsk_head, 1e-6);
   EXPECT_FALSE(r.calibration.head_offset_applied);  // policy off reports it only
+  // The offset Nexus applied to its head bone, read back from HEDO/HEDA/HEDL/HEDP against
+  // the head frame without offset, averaged over the frames.
+  const auto frames = protocol::marker_frames(file);
+  const auto O = nexus_point(file, "HEDO"), A = nexus_point(file, "HEDA");
+  double sum = 0;
+  std::size_t n = 0;
+  FixedValues fixed = fixed_values(m);
+  ModelParams params;  // policy off: the head frame without offset
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    if (!O[f] || !A[f]) continue;
+    Kinematics k;
+    compute_kinematics(frames[f], fixed, params, k);
+    if (!k.has(Segment::Head)) continue;
+    const Mat3& R = k.at(Segment::Head).R_lab_segment;
+    const Vec3 x_nexus = R.transpose() * (*A[f] - *O[f]).normalized();  // in our head frame
+    // Ours rotated by +offset about Y: X' = (cos o, 0, -sin o).
+    sum += std::atan2(-x_nexus.z(), x_nexus.x());
+    ++n;
+  }
+  ASSERT_GT(n, 100u);
+  EXPECT_NEAR(r.calibration.head_offset_rad, sum / static_cast<double>(n), 1e-6);
 }
 
-TEST_F(GoldenTestFiles, LiveReplaySwitchesToNexusProgressionAfter800mmAndMatchesFromThen) {
+TEST(Golden, EveryPublicStaticWithAHeadOffsetGivesNexussOffsetWithin1e6Rad) {
+  // Sample_2 is the only public static whose VSK holds a non-zero (applied) offset; the
+  // others hold 0 because Nexus did not compute one (policy off there).
+  struct Case {
+    const char* c3d;
+    const char* vsk;
+  };
+  std::size_t with_offset = 0;
+  for (const Case& c : {Case{"cadop-pyCGM/Sample_2/RoboStatic.c3d", "cadop-pyCGM/Sample_2/RoboSM.vsk"},
+                        Case{"cadop-pyCGM/Test_Files/Static_trial.c3d", "cadop-pyCGM/Test_Files/Test.vsk"},
+                        Case{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d",
+                             "cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk"},
+                        Case{"cadop-pyCGM/ROM/Sample_Static.c3d", "cadop-pyCGM/ROM/Sample_SM.vsk"}}) {
+    PIGSTREAM_REQUIRE_REFDATA(path, c.c3d);
+    PIGSTREAM_REQUIRE_REFDATA(vsk_path, c.vsk);
+    std::optional<double> vsk_head;
+    const auto m = vsk_measurements(vsk_path, &vsk_head);
+    if (!vsk_head || *vsk_head == 0.0) continue;
+    ++with_offset;
+    const auto file = load_c3d(path);
+    const PipelineRun r = run_pipeline(file, file, config_with(m, HeadOffsetPolicy::Mode::Auto));
+    EXPECT_NEAR(r.calibration.head_offset_rad, *vsk_head, 1e-6) << c.c3d;
+  }
+  EXPECT_EQ(with_offset, 1u);
+}
+
+TEST_F(GoldenTestFiles, LiveAutoProgressionMatchesNexusOnEveryFrame) {
+  // The static faces +X, the walk -X: the live rule starts the trial's sequence with the
+  // direction the thorax faces in its first frame (-X), which is also the axis of travel,
+  // so there is no switch and every frame equals Nexus's whole-trial progression.
   const PipelineRun r = run_pipeline(stat, trial, config_with(measurements), /*live=*/true);
   ASSERT_EQ(r.frames.size(), trial.frame_count);
-  // Where C7 first moved more than 800 mm horizontally from its first valid position.
-  const auto frames = protocol::marker_frames(trial);
-  std::optional<Vec3> first;
-  std::size_t expected_switch = frames.size();
-  for (std::size_t i = 0; i < frames.size() && expected_switch == frames.size(); ++i) {
-    if (!frames[i].has(Marker::C7)) continue;
-    const Vec3 c7 = frames[i].at(Marker::C7);
-    if (!first) first = c7;
-    if (std::hypot(c7.x() - first->x(), c7.y() - first->y()) > 800.0) expected_switch = i;
-  }
-  ASSERT_LT(expected_switch, frames.size());
-  std::size_t changes = 0;
+  EXPECT_EQ(r.calibration.facing, Axis::PosX);
   for (std::size_t i = 0; i < r.frames.size(); ++i) {
-    EXPECT_EQ(r.frames[i].progression, i < expected_switch ? Axis::PosX : Axis::NegX)
-        << "frame " << i;
-    if (i > 0 && r.outcomes[i].progression_changed) {
-      ++changes;
-      EXPECT_EQ(i, expected_switch);
+    EXPECT_EQ(r.frames[i].progression, Axis::NegX) << "frame " << i;
+    if (i > 0) {
+      EXPECT_FALSE(r.outcomes[i].progression_changed) << "frame " << i;
     }
   }
-  EXPECT_EQ(changes, 1u);
-  expect_matches_nexus(trial, r.frames, expected_switch);
+  expect_matches_nexus(trial, r.frames);
+}
+
+TEST_F(GoldenTestFiles, OneFrameStaticLocksAndTheWalkMatchesNexus) {
+  // One frame cut from the middle of Static_trial: locks without force (warning
+  // few_frames) and, with the same policies as the full static, the walk matches Nexus.
+  const auto all = protocol::marker_frames(stat);
+  const std::vector<MarkerFrame> one{all[all.size() / 2]};
+  const PipelineRun r = run_pipeline(one, trial, config_with(measurements));
+  ASSERT_EQ(r.calibration.quality.frames_used, 1);
+  bool few = false;
+  for (const auto& w : r.calibration.quality.warnings) few |= w.code == CalibrationWarningCode::FewFrames;
+  EXPECT_TRUE(few);
+  EXPECT_EQ(r.calibration.facing, Axis::PosX);
+  expect_matches_nexus(trial, r.frames);
+}
+
+TEST_F(GoldenTestFiles, StaticQualityFiguresMatchAnIndependentComputation) {
+  // Two-pass mean and RMS distance (not the pipeline's running Welford sums), per marker
+  // over the frames where it is present; the per-frame head angle spread likewise.
+  const auto frames = protocol::marker_frames(stat);
+  const PipelineRun r = run_pipeline(stat, stat, config_with(measurements));
+  const CalibrationQuality& q = r.calibration.quality;
+  ASSERT_EQ(q.frames_used, static_cast<std::int64_t>(frames.size()));
+  for (std::size_t mi = 0; mi < kMarkerCount; ++mi) {
+    const Marker m = static_cast<Marker>(mi);
+    Vec3 sum = Vec3::Zero();
+    std::int64_t n = 0;
+    for (const auto& f : frames) {
+      if (f.has(m) && f.at(m).allFinite()) {
+        sum += f.at(m);
+        ++n;
+      }
+    }
+    EXPECT_EQ(q.markers[mi].frames_missing, static_cast<std::int64_t>(frames.size()) - n)
+        << name(m);
+    if (n == 0) {
+      EXPECT_FALSE(q.markers[mi].rms_motion_mm) << name(m);
+      continue;
+    }
+    const Vec3 mean = sum / static_cast<double>(n);
+    double ss = 0;
+    for (const auto& f : frames) {
+      if (f.has(m) && f.at(m).allFinite()) ss += (f.at(m) - mean).squaredNorm();
+    }
+    ASSERT_TRUE(q.markers[mi].rms_motion_mm) << name(m);
+    EXPECT_NEAR(*q.markers[mi].rms_motion_mm, std::sqrt(ss / static_cast<double>(n)), 1e-9)
+        << name(m);
+  }
+  std::vector<double> angles;
+  for (const auto& f : frames) {
+    if (auto a = head_offset_angle(f)) angles.push_back(*a);
+  }
+  ASSERT_FALSE(angles.empty());
+  double mean = 0;
+  for (double a : angles) mean += a / static_cast<double>(angles.size());
+  double ss = 0;
+  for (double a : angles) ss += (a - mean) * (a - mean);
+  ASSERT_TRUE(q.head_offset_spread_rad);
+  EXPECT_NEAR(*q.head_offset_spread_rad, std::sqrt(ss / static_cast<double>(angles.size())), 1e-12);
+  ::testing::Test::RecordProperty("warnings", static_cast<int>(q.warnings.size()));
 }
 
 TEST_F(GoldenTestFiles, RealMarkerGapsNullOnlyTheirDependents) {
