@@ -163,13 +163,31 @@ TEST(Process, WritesTheCalibrationLineThenOneKinematicsLinePerTrialFrame) {
   EXPECT_NE(l[1].find("\"progression\":\"-X\""), std::string::npos);
 }
 
-TEST(Process, MovingStaticIsRefusedUnlessForced) {
-  // The walking trial as a "static": the lock refuses it, --force-lock takes it.
+TEST(Process, MovingStaticLocksWithWarningsOnStderrAndLimitsRefuseUnlessForced) {
+  // The walking trial as a "static": Nexus would process it, so the lock takes it and
+  // says why it is a poor static; with an operator's limit it is refused, --force-lock
+  // takes it anyway.
   PIGSTREAM_REQUIRE_REFDATA(trial, "cadop-pyCGM/Test_Files/Movement_trial.c3d");
   const Ran r = run_process("--static " + q(trial) + " --trial " + q(trial));
-  EXPECT_NE(r.status, 0);
-  EXPECT_NE(r.err.find("moved"), std::string::npos) << r.err;
-  EXPECT_EQ(run_process("--static " + q(trial) + " --trial " + q(trial) + " --force-lock").status,
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("head_motion: head marker"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("arm_motion: arm marker"), std::string::npos) << r.err;
+  EXPECT_NE(lines(r.out).front().find("\"code\":\"head_motion\""), std::string::npos);
+  const Ran strict =
+      run_process("--static " + q(trial) + " --trial " + q(trial) + " --max-arm-motion 25");
+  EXPECT_NE(strict.status, 0);
+  EXPECT_NE(strict.err.find("moved"), std::string::npos) << strict.err;
+  EXPECT_NE(strict.err.find("limit 25.0 mm"), std::string::npos) << strict.err;
+  EXPECT_EQ(run_process("--static " + q(trial) + " --trial " + q(trial) +
+                        " --max-arm-motion 25 --force-lock")
+                .status,
+            0);
+  const Ran few =
+      run_process("--static " + q(trial) + " --trial " + q(trial) + " --min-static-frames 100000");
+  EXPECT_NE(few.status, 0);
+  EXPECT_NE(few.err.find("only 323 static frames"), std::string::npos) << few.err;
+  EXPECT_NE(run_process("--static " + q(trial) + " --trial " + q(trial) + " --max-head-motion -1")
+                .status,
             0);
 }
 
@@ -274,6 +292,20 @@ TEST(Process, OutC3dUnwritableOrBadFormatIsAnError) {
   r = run_process("--static " + q(stat) + " --trial " + q(stat) + " --c3d-format vax");
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--c3d-format"), std::string::npos) << r.err;
+}
+
+TEST(Process, AZeroMeasurementIsUsedAsZero) {
+  // WristWidth 0 is a real measurement: the run succeeds and writes it as 0.
+  PIGSTREAM_REQUIRE_REFDATA(stat, "cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d");
+  const Ran r = run_process("--static " + q(stat) + " --trial " + q(stat) +
+                            " --measure WristWidth=0 --measure LShoulderOffset=0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto out = lines(r.out);
+  ASSERT_GT(out.size(), 1u);
+  EXPECT_NE(out.front().find("\"LShoulderOffset\":0,"), std::string::npos) << out.front();
+  EXPECT_NE(out.front().find("\"LWristWidth\":0,\"RWristWidth\":0"), std::string::npos);
+  EXPECT_EQ(out[1].find("\"LWJC\":null"), std::string::npos) << out[1].substr(0, 300);
+  EXPECT_EQ(out[1].find("\"LSJC\":null"), std::string::npos);
 }
 
 }  // namespace

@@ -127,7 +127,8 @@ std::string pigcheck_command(const std::filesystem::path& tool, const std::files
                              const std::filesystem::path& out, const std::filesystem::path& log) {
   return "/usr/bin/python3 '" + tool.string() + "' --ref '" + ref.string() + "' --out '" +
          out.string() +
-         "' --tol-mm 0.001 --tol-deg 0.001 --require joints,segments,angles --max-missing 0 > '" +
+         "' --tol-mm 0.001 --tol-deg 0.001 --require joints,segments,angles --max-missing 0 "
+         "--exact-angles > '" +
          log.string() + "' 2>&1";
 }
 

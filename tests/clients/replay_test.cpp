@@ -74,13 +74,13 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
       eventually([&] { return recorder.err().find("subscribed to") != std::string::npos; }, 10s))
       << recorder.err();
   std::string replay_err;
-  // Progression -X: the live auto rule would use the static's +X until C7 has travelled
-  // 800 mm; Nexus decides -X from the whole trial (docs/clients.md).
+  // The default progression policy auto: live, the walk starts facing -X (its axis of
+  // travel too), so every frame equals Nexus's whole-trial progression (docs/model.md).
   const int rc =
       run_program(kReplay,
                   {files->trial_c3d.string(), "--static", files->static_c3d.string(), "--vsk",
-                   files->vsk.string(), "--progression", "-X", "--ports-file", server->ports_file(),
-                   "--transport", transport, "--speed", transport == "udp" ? "1" : "4"},
+                   files->vsk.string(), "--ports-file", server->ports_file(), "--transport",
+                   transport, "--speed", transport == "udp" ? "1" : "4"},
                   dir, "replay", 120s, &replay_err);
   ASSERT_EQ(rc, 0) << replay_err;
   EXPECT_NE(replay_err.find("calibration locked"), std::string::npos) << replay_err;

@@ -164,6 +164,55 @@ TEST(SyntheticSubject, CalibrationFindsTheStaticHeadOffsetFacingPlusX) {
   EXPECT_EQ(*c->facing, s.static_facing());
 }
 
+bool has_warning(const core::Calibration& c, core::CalibrationWarningCode code) {
+  for (const auto& w : c.quality.warnings) {
+    if (w.code == code) return true;
+  }
+  return false;
+}
+
+// RMS distance of a marker from its mean over the static take.
+double static_rms_mm(const SyntheticSubject& s, core::Marker m) {
+  core::Vec3 mean = core::Vec3::Zero();
+  const std::size_t n = s.static_frame_count();
+  for (std::size_t i = 0; i < n; ++i) mean += s.markers(s.static_pose(i)).at(m) / double(n);
+  double ss = 0;
+  for (std::size_t i = 0; i < n; ++i) ss += (s.markers(s.static_pose(i)).at(m) - mean).squaredNorm();
+  return std::sqrt(ss / double(n));
+}
+
+TEST(SyntheticSubject, NoddingHeadStaticLocksWithoutForceAndGivesTheBuiltHeadOffset) {
+  SyntheticOptions o;
+  o.static_head_nod_rad = 0.29;  // about 30 mm RMS at the forehead markers
+  const SyntheticSubject s(o);
+  const double rms = static_rms_mm(s, core::Marker::LFHD);
+  EXPECT_GT(rms, 28.0);
+  EXPECT_LT(rms, 34.0);
+  core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
+  auto c = calibrate(p, s);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);
+  EXPECT_NEAR(*c->quality.markers[static_cast<std::size_t>(core::Marker::LFHD)].rms_motion_mm, rms,
+              1e-9);
+  EXPECT_TRUE(has_warning(*c, core::CalibrationWarningCode::HeadMotion));
+  EXPECT_TRUE(has_warning(*c, core::CalibrationWarningCode::HeadOffsetSpread));
+  EXPECT_NEAR(*c->quality.head_offset_spread_rad, 0.29 / std::sqrt(2.0), 1e-3);
+}
+
+TEST(SyntheticSubject, LooseArmsStaticLocksWithoutForceAndGivesTheBuiltHeadOffset) {
+  SyntheticOptions o;
+  o.static_arm_swing_deg = 5;  // wrists and fingers swing some 25-35 mm RMS
+  const SyntheticSubject s(o);
+  EXPECT_GT(static_rms_mm(s, core::Marker::RFIN), 22.0);
+  core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
+  auto c = calibrate(p, s);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);
+  EXPECT_EQ(*c->facing, s.static_facing());
+  EXPECT_TRUE(has_warning(*c, core::CalibrationWarningCode::ArmMotion));
+  EXPECT_FALSE(has_warning(*c, core::CalibrationWarningCode::HeadMotion));
+}
+
 TEST(SyntheticSubject, AutoProgressionSwitchesToTheTravelAxisAfter800mm) {
   SyntheticSubject s;
   const double t_switch = s.travel_switch_time();

@@ -43,4 +43,4 @@ fi
 head -c 400 "$work/out.jsonl"
 echo
 /usr/bin/python3 "$tools/pigcheck.py" --ref "$refdata/$trial_rel" --out "$work/out.jsonl" \
-  --tol-mm 0.001 --tol-deg 0.001 --require joints,segments,angles --max-missing 0
+  --tol-mm 0.001 --tol-deg 0.001 --require joints,segments,angles --max-missing 0 --exact-angles
