@@ -226,6 +226,35 @@ function updateStatusText(subject, nowMs) {
   set('headoffset', cal && Number.isFinite(cal.head_offset_rad)
     ? `${cal.head_offset_rad.toFixed(4)} rad${cal.head_offset_applied ? ' (applied)' : ''}` : '—');
   set('errors', store.errors.length ? store.errors[store.errors.length - 1] : '');
+  showCalibrationWarnings(cal);
+}
+
+// The locked calibration's quality warnings (code and sentence), shown until the next
+// calibration message replaces them.
+function calibrationWarnings(cal) {
+  const w = cal?.locked ? cal?.quality?.warnings : null;
+  return Array.isArray(w) ? w.filter((x) => x && typeof x.code === 'string') : [];
+}
+
+function showCalibrationWarnings(cal) {
+  const warnings = calibrationWarnings(cal);
+  const q = cal?.locked ? cal?.quality : null;
+  const summary = !q ? '—' : `${q.frames_used ?? '?'} frames, ${warnings.length
+    ? `${warnings.length} warning${warnings.length === 1 ? '' : 's'}` : 'no warnings'}`;
+  const el = $('calquality');
+  if (el.textContent !== summary) el.textContent = summary;
+  const list = $('calwarnings');
+  const key = JSON.stringify(warnings);
+  if (list.dataset.key === key) return;
+  list.dataset.key = key;
+  list.replaceChildren(...warnings.map((w) => {
+    const li = document.createElement('li');
+    const code = document.createElement('code');
+    code.textContent = w.code;
+    li.append(code, `: ${typeof w.message === 'string' ? w.message : ''}`);
+    return li;
+  }));
+  list.hidden = warnings.length === 0;
 }
 
 function publishStatus(subject, plotPoints) {
@@ -246,6 +275,7 @@ function publishStatus(subject, plotPoints) {
     lastFrame: k?.frame ?? null,
     state: k?.state ?? null,
     progression: k?.progression ?? null,
+    calibrationWarnings: calibrationWarnings(subject?.calibration).map((w) => w.code),
     rateHz: sum ? sum.rateHz : 0,
     latencyUs: k?.latencyUs ?? null,
     dropped: { ...store.dropped },

@@ -376,7 +376,9 @@ TEST(ServerReplay, TestFilesOverTcpMatchesInProcessPipelineOnTcpAndWebSocket) {
 // The issue's acceptance: once the live progression has switched to the trial's axis of
 // travel, every frame equals pigstream-process's offline output (which uses the
 // whole-trial progression from the first frame).
-TEST(ServerReplay, AfterTheLiveProgressionSwitchFramesEqualPigstreamProcess) {
+// Live auto progression starts the walk with the direction its thorax faces (-X, also
+// its axis of travel): every live frame equals pigstream-process's whole-trial output.
+TEST(ServerReplay, LiveAutoProgressionFramesEqualPigstreamProcessOnEveryFrame) {
   REQUIRE_TEST_FILES(t);
   const auto process = pigstream::testing::bin_dir() / "pigstream-process";
   if (!std::filesystem::exists(process))
@@ -408,19 +410,14 @@ TEST(ServerReplay, AfterTheLiveProgressionSwitchFramesEqualPigstreamProcess) {
   for (const Collector* c : {tcp.get(), ws.get()}) {
     ASSERT_TRUE(eventually(
         [&] { return tracking_frames(*c, "Test").size() >= t.trial_frames.size(); }, 20s));
-    std::size_t compared = 0, before_switch = 0;
+    std::size_t compared = 0;
     for (const auto& line : tracking_frames(*c, "Test")) {
       const auto j = json::parse(line);
-      if (j["progression"] != "-X") {
-        ++before_switch;
-        EXPECT_EQ(compared, 0u) << "the progression went back after the switch";
-        continue;
-      }
+      EXPECT_EQ(j["progression"], "-X") << j["frame"];
       ++compared;
       EXPECT_EQ(line, offline[std::to_string(j["frame"].get<std::int64_t>())]) << j["frame"];
     }
-    EXPECT_GT(before_switch, 0u);
-    EXPECT_GT(compared, t.trial_frames.size() / 3) << "too few frames after the switch";
+    EXPECT_EQ(compared, t.trial_frames.size());
   }
 }
 
@@ -1016,6 +1013,80 @@ TEST(ServerControl, MeasurementsPoliciesDeleteAndUnitConversionThroughTheApi) {
   const auto list = json::parse(http_get(http, "/api/subjects").body);
   ASSERT_EQ(list["subjects"].size(), 1u);
   EXPECT_EQ(list["subjects"][0]["name"], "S01");
+}
+
+TEST(ServerControl, LockLimitsFromServerDefaultsAndTheApiRefuseUntilForcedWithTheQualityAnswered) {
+  std::string dir_template =
+      (std::filesystem::temp_directory_path() / "pigstream-limits-XXXXXX").string();
+  ASSERT_TRUE(::mkdtemp(dir_template.data()));
+  const std::filesystem::path dir = dir_template;
+  auto server =
+      start_server({"--lock-min-frames", "5", "--state-dir", (dir / "state").string()}, dir / "s");
+  ASSERT_TRUE(server);
+  const auto http = server->ports().http;
+  // A zero is a value; an absent measurement is null.
+  auto r = http_request(http, "PUT", "/api/subjects/S01/measurements",
+                        R"({"LWristWidth":0,"LShoulderOffset":50})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  auto j = json::parse(r.body);
+  EXPECT_EQ(j["measurements"]["LWristWidth"], 0.0);
+  EXPECT_TRUE(j["measurements"]["RWristWidth"].is_null());
+  EXPECT_EQ(j["CalibrationLimits"]["min_frames"], 5);  // the server's default
+  EXPECT_TRUE(j["CalibrationLimits"]["max_arm_motion_mm"].is_null());
+
+  auto collect_static = [&](std::int64_t first) {
+    ASSERT_EQ(http_request(http, "POST", "/api/subjects/S01/calibration/start").status, 200);
+    const auto before = json::parse(http_get(http, "/api/subjects/S01").body)["counters"]["frames_in"]
+                            .get<std::uint64_t>();
+    UdpSender udp(server->ports().ingest_udp);
+    for (std::int64_t n = first; n < first + 3; ++n) {
+      ASSERT_TRUE(udp.send(marker_message("S01", n)));
+      pigstream::testing::sleep_for_us(kUdpPaceUs);
+    }
+    ASSERT_TRUE(eventually([&] {
+      return json::parse(http_get(http, "/api/subjects/S01").body)["counters"]["frames_in"]
+                 .get<std::uint64_t>() >= before + 3;
+    }));
+  };
+  collect_static(1);
+  r = http_request(http, "POST", "/api/subjects/S01/calibration/lock", "{}");
+  EXPECT_EQ(r.status, 409) << r.body;
+  EXPECT_NE(r.body.find("only 3 static frames"), std::string::npos) << r.body;
+  r = http_request(http, "POST", "/api/subjects/S01/calibration/lock", R"({"force":true})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  j = json::parse(r.body);
+  EXPECT_EQ(j["quality"]["frames_used"], 3);
+  bool few = false;
+  for (const auto& w : j["quality"]["warnings"]) few |= w["code"] == "few_frames";
+  EXPECT_TRUE(few) << r.body;
+  EXPECT_EQ(j["measurements"]["LWristWidth"], 0.0);
+  // The state-dir file holds the quality and the limits too.
+  std::ifstream saved(dir / "state" / "S01.calibration.json");
+  const auto state = json::parse(saved);
+  EXPECT_EQ(state["quality"], j["quality"]);
+  EXPECT_EQ(state["limits"]["min_frames"], 5);
+
+  // The API turns the subject's limits off: the same static locks without force.
+  r = http_request(http, "PUT", "/api/subjects/S01/measurements", R"({"CalibrationLimits":null})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_TRUE(json::parse(r.body)["CalibrationLimits"]["min_frames"].is_null());
+  collect_static(10000);
+  r = http_request(http, "POST", "/api/subjects/S01/calibration/lock", "{}");
+  EXPECT_EQ(r.status, 200) << r.body;
+  // And sets one of its own.
+  r = http_request(http, "PUT", "/api/subjects/S01/measurements",
+                   R"({"CalibrationLimits":{"min_frames":4}})");
+  ASSERT_EQ(r.status, 200) << r.body;
+  collect_static(20000);
+  r = http_request(http, "POST", "/api/subjects/S01/calibration/lock", "{}");
+  EXPECT_EQ(r.status, 409) << r.body;
+  EXPECT_NE(r.body.find("at least 4"), std::string::npos) << r.body;
+  EXPECT_EQ(http_request(http, "PUT", "/api/subjects/S01/measurements",
+                         R"({"CalibrationLimits":{"min_frames":-4}})")
+                .status,
+            400);
+  server.reset();
+  std::filesystem::remove_all(dir);
 }
 
 TEST(ServerControl, MetresAndYUpStreamsGiveTheSameKinematicsAsMillimetresZUp) {
