@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 import time
 
@@ -51,6 +52,25 @@ NULL_FRAME_CHECK = """(async () => {
           ring: [v(ring.value(0, ch('LElbowAngles', 0))), v(ring.value(0, ch('LElbowAngles', 1))),
                  v(ring.value(0, ch('LElbowAngles', 2))), v(ring.value(0, ch('RElbowAngles', 0)))]};
 })()"""
+
+
+# An upper-body pose (tests/core/pose.hpp's, mm, Z up): a one-frame static of it locks with
+# the few_frames warning.
+POSE = {"C7": [-100, 0, 1500], "T10": [-100, 0, 1300], "CLAV": [0, 0, 1500],
+        "STRN": [0, 0, 1300], "RBAK": [-100, -60, 1400], "LFHD": [50, 80, 1700],
+        "RFHD": [50, -80, 1700], "LBHD": [-100, 70, 1720], "RBHD": [-100, -70, 1720],
+        "LSHO": [-7, 95, 1500], "LELB": [-7, 100.8, 1154.4], "LWRA": [243, 100.8, 1179.4],
+        "LWRB": [243, 100.8, 1129.4], "LFIN": [333, 100.8, 1144.4]}
+for _m in ("SHO", "ELB", "WRA", "WRB", "FIN"):
+    _x, _y, _z = POSE["L" + _m]
+    POSE["R" + _m] = [_x, -_y, _z]
+
+
+def write_pose_jsonl(path, subject, frames):
+    with open(path, "w") as f:
+        for n in frames:
+            f.write(json.dumps({"v": 1, "type": "markers", "subject": subject, "frame": n,
+                                "time": n / 100.0, "markers": POSE}) + "\n")
 
 
 class Failure(AssertionError):
@@ -211,6 +231,39 @@ def run(args):
         c = status(browser)
         check(c["subject"] == "S02" and c["subjectFrames"] > 0,
               f"switched to S02 ({c['subjectFrames']} frames)")
+
+        # A one-frame static locks and the display shows its quality warnings.
+        static = os.path.join(args.out, "one-frame-static.jsonl")
+        trial = os.path.join(args.out, "pose-trial.jsonl")
+        write_pose_jsonl(static, "S03", [1])
+        write_pose_jsonl(trial, "S03", range(2, 40))
+        replay = subprocess.run(
+            [stack.replay_bin, trial, "--static", static, "--subject", "S03", "--max",
+             "--measure", "ShoulderOffset=50", "--measure", "ElbowWidth=66",
+             "--measure", "WristWidth=46", "--measure", "HandThickness=26",
+             "--host", "127.0.0.1", "--port", str(ports["ingest_udp"]),
+             "--http-port", str(ports["http"])],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            text=True, timeout=60)
+        check(replay.returncode == 0 and "few_frames" in replay.stderr,
+              "a one-frame static locks; pigstream-replay prints its few_frames warning")
+        browser.wait_for(f"{STATUS}.subjects.includes('S03')", timeout=20)
+        browser.evaluate("(() => { const s = document.getElementById('subject');"
+                         " s.value = 'S03'; s.dispatchEvent(new Event('change')); })()")
+        browser.wait_for(f"{STATUS}.subject === 'S03' && "
+                         f"{STATUS}.calibrationWarnings.includes('few_frames')", timeout=10)
+        shown_warnings = browser.wait_for(
+            "(() => { const l = document.getElementById('calwarnings');"
+            " return l.hidden ? '' : l.textContent; })()", timeout=10)
+        check("few_frames" in shown_warnings and "static frame" in shown_warnings,
+              f"the display shows the lock's warnings ({shown_warnings[:80]!r})")
+        browser.evaluate("(() => { const s = document.getElementById('subject');"
+                         " s.value = 'S02'; s.dispatchEvent(new Event('change')); })()")
+        browser.wait_for(f"{STATUS}.subject === 'S02' && {STATUS}.state === 'tracking'",
+                         timeout=30)
+        check(status(browser)["calibrationWarnings"] == [] and browser.evaluate(
+            "document.getElementById('calwarnings').hidden"),
+              "a still synthetic static has no warnings, and none are shown")
 
         # A server restart on the same ports: the page reconnects by itself and the
         # replays' frames (UDP, same port) show again. Only once S02 is locked: a restart
