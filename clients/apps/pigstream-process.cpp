@@ -166,7 +166,8 @@ int main(int argc, char** argv) {
   }
   sources.push_back(
       {"the static trial's PROCESSING", protocol::measurements_from_processing(*static_file)});
-  sources.push_back({"the trial's PROCESSING", protocol::measurements_from_processing(*trial_file)});
+  sources.push_back(
+      {"the trial's PROCESSING", protocol::measurements_from_processing(*trial_file)});
   measures = clients::first_given(sources);
   if (auto missing = measures.first_missing()) {
     return fail("required measurement " + std::string(core::name(*missing)) +

@@ -27,9 +27,9 @@ constexpr std::string_view kMeasureVskNames[kMeasureCount] = {
     "LeftShoulderOffset", "RightShoulderOffset", "LeftElbowWidth",
     "RightElbowWidth",    "LeftWristWidth",      "RightWristWidth",
     "LeftHandThickness",  "RightHandThickness",  "MarkerDiameter"};
-constexpr std::string_view kWarningNames[] = {
-    "few_frames",     "head_motion",        "thorax_motion", "arm_motion",
-    "marker_missing", "head_offset_spread", "no_head"};
+constexpr std::string_view kWarningNames[] = {"few_frames", "head_motion",    "thorax_motion",
+                                              "arm_motion", "marker_missing", "head_offset_spread",
+                                              "no_head"};
 constexpr std::string_view kStateNames[] = {"uncalibrated", "calibrating", "tracking"};
 constexpr std::string_view kAxisNames[] = {"+X", "-X", "+Y", "-Y"};
 constexpr std::string_view kProgressionNames[] = {"auto", "facing", "travel", "+X",

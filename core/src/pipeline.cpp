@@ -153,11 +153,11 @@ void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
     q.warnings.push_back(CalibrationWarning{code, std::move(message)});
   };
   if (q.frames_used < Pipeline::kFewFramesWarning) {
-    warn(CalibrationWarningCode::FewFrames,
-         "only " + std::to_string(q.frames_used) + " static frame" +
-             (q.frames_used == 1 ? "" : "s") + " (fewer than " +
-             std::to_string(Pipeline::kFewFramesWarning) +
-             "): the calibration rests on little data");
+    warn(CalibrationWarningCode::FewFrames, "only " + std::to_string(q.frames_used) +
+                                                " static frame" + (q.frames_used == 1 ? "" : "s") +
+                                                " (fewer than " +
+                                                std::to_string(Pipeline::kFewFramesWarning) +
+                                                "): the calibration rests on little data");
   }
   struct GroupWarning {
     const MarkerGroup& group;
@@ -177,8 +177,8 @@ void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
     const Marker* m = most_moved(g.group, q);
     if (!m || !(rms_of(q, *m) > g.threshold)) continue;
     warn(g.code, std::string(g.group.name) + " marker " + std::string(name(*m)) + " moved " +
-                     fmt_mm(rms_of(q, *m)) + " mm RMS about its mean (over " +
-                     fmt_mm(g.threshold) + " mm): " + g.consequence);
+                     fmt_mm(rms_of(q, *m)) + " mm RMS about its mean (over " + fmt_mm(g.threshold) +
+                     " mm): " + g.consequence);
   }
   for (const MarkerGroup& g : kGroups) {
     for (Marker m : g.markers) {
@@ -190,7 +190,8 @@ void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
                " outputs are null where it is missing)");
     }
   }
-  if (q.head_offset_spread_rad && *q.head_offset_spread_rad > Pipeline::kHeadOffsetSpreadWarningRad) {
+  if (q.head_offset_spread_rad &&
+      *q.head_offset_spread_rad > Pipeline::kHeadOffsetSpreadWarningRad) {
     warn(CalibrationWarningCode::HeadOffsetSpread,
          "the per-frame head offset spreads " + fmt("%.4f", *q.head_offset_spread_rad) +
              " rad RMS (over " + fmt("%.4f", Pipeline::kHeadOffsetSpreadWarningRad) +
@@ -262,7 +263,7 @@ struct Pipeline::Impl {
   std::size_t cal_frames = 0;
   std::array<std::uint64_t, kMarkerCount> cal_present{};
   std::array<Scatter, kMarkerCount> cal_scatter{};
-  ScalarScatter cal_head_angle;      // per-frame head offset angles
+  ScalarScatter cal_head_angle;         // per-frame head offset angles
   std::uint64_t cal_thorax_frames = 0;  // frames with C7 T10 CLAV STRN
   std::optional<Vec3> cal_c7_first, cal_c7_last;
 

@@ -169,7 +169,8 @@ void append_quality(const core::CalibrationQuality& q, std::string& out) {
     const auto m = static_cast<core::Marker>(i);
     const auto& mq = q.markers[i];
     // The optional markers (RBAK, pelvis) only when the static had them.
-    const bool optional_marker = m == core::Marker::RBAK || i >= static_cast<std::size_t>(core::Marker::LASI);
+    const bool optional_marker =
+        m == core::Marker::RBAK || i >= static_cast<std::size_t>(core::Marker::LASI);
     if (optional_marker && !mq.rms_motion_mm) continue;
     if (!first) out.push_back(',');
     first = false;

@@ -29,8 +29,8 @@ namespace pigstream::server {
 
 struct HubOptions {
   std::size_t max_subjects = 64;
-  core::InputConvention input;      // default input convention (--up-axis, --units)
-  std::filesystem::path state_dir;  // empty: calibrations are not persisted
+  core::InputConvention input;                 // default input convention (--up-axis, --units)
+  std::filesystem::path state_dir;             // empty: calibrations are not persisted
   core::CalibrationLimits calibration_limits;  // new subjects' lock limits (--lock-*)
 };
 

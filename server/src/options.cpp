@@ -5,8 +5,8 @@
 
 #include <charconv>
 #include <cmath>
-#include <optional>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <vector>
 
@@ -47,7 +47,8 @@ constexpr FlagInfo kFlags[] = {
     {"lock-max-arm-motion", "default lock limit: arm markers' RMS motion, mm (default off)"},
 };
 
-core::Status parse_mm(const std::string& flag, const std::string& text, std::optional<double>& out) {
+core::Status parse_mm(const std::string& flag, const std::string& text,
+                      std::optional<double>& out) {
   double v = 0;
   const char* end = text.data() + text.size();
   auto [ptr, ec] = std::from_chars(text.data(), end, v);

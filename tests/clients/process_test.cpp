@@ -186,9 +186,9 @@ TEST(Process, MovingStaticLocksWithWarningsOnStderrAndLimitsRefuseUnlessForced) 
       run_process("--static " + q(trial) + " --trial " + q(trial) + " --min-static-frames 100000");
   EXPECT_NE(few.status, 0);
   EXPECT_NE(few.err.find("only 323 static frames"), std::string::npos) << few.err;
-  EXPECT_NE(run_process("--static " + q(trial) + " --trial " + q(trial) + " --max-head-motion -1")
-                .status,
-            0);
+  EXPECT_NE(
+      run_process("--static " + q(trial) + " --trial " + q(trial) + " --max-head-motion -1").status,
+      0);
 }
 
 pigstream::protocol::C3dFile parse_c3d_file(const fs::path& p) {

@@ -76,12 +76,11 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
   std::string replay_err;
   // The default progression policy auto: live, the walk starts facing -X (its axis of
   // travel too), so every frame equals Nexus's whole-trial progression (docs/model.md).
-  const int rc =
-      run_program(kReplay,
-                  {files->trial_c3d.string(), "--static", files->static_c3d.string(), "--vsk",
-                   files->vsk.string(), "--ports-file", server->ports_file(), "--transport",
-                   transport, "--speed", transport == "udp" ? "1" : "4"},
-                  dir, "replay", 120s, &replay_err);
+  const int rc = run_program(kReplay,
+                             {files->trial_c3d.string(), "--static", files->static_c3d.string(),
+                              "--vsk", files->vsk.string(), "--ports-file", server->ports_file(),
+                              "--transport", transport, "--speed", transport == "udp" ? "1" : "4"},
+                             dir, "replay", 120s, &replay_err);
   ASSERT_EQ(rc, 0) << replay_err;
   EXPECT_NE(replay_err.find("calibration locked"), std::string::npos) << replay_err;
   const auto rec_rc = recorder.wait(30s);

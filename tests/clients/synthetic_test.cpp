@@ -177,7 +177,8 @@ double static_rms_mm(const SyntheticSubject& s, core::Marker m) {
   const std::size_t n = s.static_frame_count();
   for (std::size_t i = 0; i < n; ++i) mean += s.markers(s.static_pose(i)).at(m) / double(n);
   double ss = 0;
-  for (std::size_t i = 0; i < n; ++i) ss += (s.markers(s.static_pose(i)).at(m) - mean).squaredNorm();
+  for (std::size_t i = 0; i < n; ++i)
+    ss += (s.markers(s.static_pose(i)).at(m) - mean).squaredNorm();
   return std::sqrt(ss / double(n));
 }
 

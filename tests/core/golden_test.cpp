@@ -342,11 +342,12 @@ TEST(Golden, EveryPublicStaticWithAHeadOffsetGivesNexussOffsetWithin1e6Rad) {
     const char* vsk;
   };
   std::size_t with_offset = 0;
-  for (const Case& c : {Case{"cadop-pyCGM/Sample_2/RoboStatic.c3d", "cadop-pyCGM/Sample_2/RoboSM.vsk"},
-                        Case{"cadop-pyCGM/Test_Files/Static_trial.c3d", "cadop-pyCGM/Test_Files/Test.vsk"},
-                        Case{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d",
-                             "cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk"},
-                        Case{"cadop-pyCGM/ROM/Sample_Static.c3d", "cadop-pyCGM/ROM/Sample_SM.vsk"}}) {
+  for (const Case& c :
+       {Case{"cadop-pyCGM/Sample_2/RoboStatic.c3d", "cadop-pyCGM/Sample_2/RoboSM.vsk"},
+        Case{"cadop-pyCGM/Test_Files/Static_trial.c3d", "cadop-pyCGM/Test_Files/Test.vsk"},
+        Case{"cadop-pyCGM/59993_Frame/59993_Frame_Static.c3d",
+             "cadop-pyCGM/59993_Frame/59993_Frame_SM.vsk"},
+        Case{"cadop-pyCGM/ROM/Sample_Static.c3d", "cadop-pyCGM/ROM/Sample_SM.vsk"}}) {
     PIGSTREAM_REQUIRE_REFDATA(path, c.c3d);
     PIGSTREAM_REQUIRE_REFDATA(vsk_path, c.vsk);
     std::optional<double> vsk_head;
@@ -384,7 +385,8 @@ TEST_F(GoldenTestFiles, OneFrameStaticLocksAndTheWalkMatchesNexus) {
   const PipelineRun r = run_pipeline(one, trial, config_with(measurements));
   ASSERT_EQ(r.calibration.quality.frames_used, 1);
   bool few = false;
-  for (const auto& w : r.calibration.quality.warnings) few |= w.code == CalibrationWarningCode::FewFrames;
+  for (const auto& w : r.calibration.quality.warnings)
+    few |= w.code == CalibrationWarningCode::FewFrames;
   EXPECT_TRUE(few);
   EXPECT_EQ(r.calibration.facing, Axis::PosX);
   expect_matches_nexus(trial, r.frames);

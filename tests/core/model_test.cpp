@@ -216,9 +216,9 @@ TEST(Segments, ZeroWristWidthPutsTheWristJointCentreHalfAMarkerFromTheBarMidpoin
   const Kinematics k = run(f, params_plus_x(), m);
   for (int s = 0; s < 2; ++s) {
     const Joint wjc = s == 0 ? Joint::LWJC : Joint::RWJC;
-    const Vec3 wri = (f.at(s == 0 ? Marker::LWRA : Marker::RWRA) +
-                      f.at(s == 0 ? Marker::LWRB : Marker::RWRB)) /
-                     2;
+    const Vec3 wri =
+        (f.at(s == 0 ? Marker::LWRA : Marker::RWRA) + f.at(s == 0 ? Marker::LWRB : Marker::RWRB)) /
+        2;
     ASSERT_TRUE(k.has(wjc));
     EXPECT_NEAR((k.at(wjc) - wri).norm(), 7.0, 1e-9);
   }

@@ -175,7 +175,8 @@ TEST(Pipeline, AMarkerMissingInMostFramesLocksWithAWarningThatNamesIt) {
   auto r = p.lock();
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(r->quality.markers[static_cast<std::size_t>(Marker::RELB)].frames_missing, 30);
-  EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::MarkerMissing, "RELB is missing in 30 of 40"));
+  EXPECT_TRUE(
+      has_warning(*r, CalibrationWarningCode::MarkerMissing, "RELB is missing in 30 of 40"));
 }
 
 TEST(Pipeline, AFingerMarkerMissingThroughoutLocksAndOnlyThatHandIsNull) {
@@ -418,8 +419,8 @@ TEST(Pipeline, AutoProgressionStartsEachSequenceWithTheDirectionTheThoraxFaces) 
   Kinematics k;
   int changes = 0;
   for (int i = 0; i < 150; ++i) {
-    const MarkerFrame f = testpose::moved(testpose::frame(2000 + i), rotation_z(kPi),
-                                          Vec3(-10.0 * i, 0, 0));
+    const MarkerFrame f =
+        testpose::moved(testpose::frame(2000 + i), rotation_z(kPi), Vec3(-10.0 * i, 0, 0));
     const FrameOutcome o = p.process(f, k);
     if (i > 0 && o.progression_changed) ++changes;
     EXPECT_EQ(k.progression, Axis::NegX) << "frame " << i;

@@ -233,12 +233,9 @@ TEST(C3dReader, LabelMapExtraMapsOtherLabelsToMarkers) {
 
 TEST(C3dReader, MeasurementsComeFromProcessingInEitherSpelling) {
   C3dSpec s = small_spec();
-  s.processing = {{"LShoulderOffset", 50.0f},
-                  {"RightShoulderOffset", 51.0f},
-                  {"LElbowWidth", 96.0f},
-                  {"LeftWristWidth", 0.0f},
-                  {"HeadOffset", 0.25f},
-                  {"MarkerDiameter", 16.0f}};
+  s.processing = {{"LShoulderOffset", 50.0f}, {"RightShoulderOffset", 51.0f},
+                  {"LElbowWidth", 96.0f},     {"LeftWristWidth", 0.0f},
+                  {"HeadOffset", 0.25f},      {"MarkerDiameter", 16.0f}};
   auto f = parse(write_c3d(s));
   ASSERT_TRUE(f.ok()) << f.status().message();
   std::optional<double> head;
@@ -246,7 +243,7 @@ TEST(C3dReader, MeasurementsComeFromProcessingInEitherSpelling) {
   EXPECT_EQ(m.get(core::Measure::LShoulderOffset), 50.0);
   EXPECT_EQ(m.get(core::Measure::RShoulderOffset), 51.0);
   EXPECT_EQ(m.get(core::Measure::LElbowWidth), 96.0);
-  EXPECT_FALSE(m.has(core::Measure::RElbowWidth));  // not in PROCESSING: absent
+  EXPECT_FALSE(m.has(core::Measure::RElbowWidth));    // not in PROCESSING: absent
   EXPECT_EQ(m.get(core::Measure::LWristWidth), 0.0);  // a zero is a value
   EXPECT_EQ(m.marker_diameter(), 16.0);
   ASSERT_TRUE(head.has_value());

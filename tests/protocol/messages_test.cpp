@@ -788,7 +788,7 @@ TEST(SubjectUpdate, AcceptsBothSpellingsPoliciesAndConventions) {
   EXPECT_EQ(cfg.measurements.get(core::Measure::LShoulderOffset), 50);
   EXPECT_EQ(cfg.measurements.get(core::Measure::RShoulderOffset), 51.5);
   EXPECT_EQ(cfg.measurements.get(core::Measure::LElbowWidth), 0.0);  // a zero is a value
-  EXPECT_EQ(cfg.measurements.get(core::Measure::RWristWidth), 60);  // untouched
+  EXPECT_EQ(cfg.measurements.get(core::Measure::RWristWidth), 60);   // untouched
   EXPECT_EQ(cfg.measurements.marker_diameter(), 16);
   EXPECT_EQ(cfg.head_offset.mode, core::HeadOffsetPolicy::Mode::Auto);
   EXPECT_EQ(cfg.progression, core::ProgressionPolicy::NegY);
@@ -814,11 +814,10 @@ TEST(SubjectUpdate, NullClearsAMeasurementAndLimitsReplaceTheSubjects) {
   ASSERT_TRUE(off.ok());
   off->apply(cfg);
   EXPECT_FALSE(cfg.limits.any());
-  for (const char* bad : {R"({"CalibrationLimits":{"min_frames":0}})",
-                          R"({"CalibrationLimits":{"min_frames":2.5}})",
-                          R"({"CalibrationLimits":{"max_head_motion_mm":-1}})",
-                          R"({"CalibrationLimits":{"max_leg_motion_mm":1}})",
-                          R"({"CalibrationLimits":5})"}) {
+  for (const char* bad :
+       {R"({"CalibrationLimits":{"min_frames":0}})", R"({"CalibrationLimits":{"min_frames":2.5}})",
+        R"({"CalibrationLimits":{"max_head_motion_mm":-1}})",
+        R"({"CalibrationLimits":{"max_leg_motion_mm":1}})", R"({"CalibrationLimits":5})"}) {
     auto r = decode_subject_update(bad);
     ASSERT_FALSE(r.ok()) << bad;
     EXPECT_NE(r.status().message().find("CalibrationLimits"), std::string::npos)

@@ -1036,8 +1036,9 @@ TEST(ServerControl, LockLimitsFromServerDefaultsAndTheApiRefuseUntilForcedWithTh
 
   auto collect_static = [&](std::int64_t first) {
     ASSERT_EQ(http_request(http, "POST", "/api/subjects/S01/calibration/start").status, 200);
-    const auto before = json::parse(http_get(http, "/api/subjects/S01").body)["counters"]["frames_in"]
-                            .get<std::uint64_t>();
+    const auto before =
+        json::parse(http_get(http, "/api/subjects/S01").body)["counters"]["frames_in"]
+            .get<std::uint64_t>();
     UdpSender udp(server->ports().ingest_udp);
     for (std::int64_t n = first; n < first + 3; ++n) {
       ASSERT_TRUE(udp.send(marker_message("S01", n)));
