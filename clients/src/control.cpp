@@ -1,5 +1,6 @@
 // The control calls of the server's HTTP API used by the clients.
 #include "pigstream/clients/http_client.hpp"
+#include "pigstream/protocol/messages.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -45,11 +46,9 @@ std::string measurements_body(const core::Measurements& m, std::string_view head
   }
   j["ProgressionPolicy"] = std::string(progression_policy);
   if (limits) {
-    auto opt = [](const auto& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
-    j["CalibrationLimits"] = {{"min_frames", opt(limits->min_frames)},
-                              {"max_head_motion_mm", opt(limits->max_head_motion_mm)},
-                              {"max_thorax_motion_mm", opt(limits->max_thorax_motion_mm)},
-                              {"max_arm_motion_mm", opt(limits->max_arm_motion_mm)}};
+    std::string text;
+    protocol::encode_limits(*limits, text);
+    j["CalibrationLimits"] = nlohmann::json::parse(text);
   }
   return j.dump();
 }

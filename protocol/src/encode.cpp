@@ -282,11 +282,7 @@ void encode_kinematics(std::string_view subject, const core::Kinematics& k,
   out.append(",\"frame\":");
   append_int(k.frame, out);
   out.append(",\"time\":");
-  if (k.time) {
-    append_double(*k.time, out);
-  } else {
-    out.append("null");
-  }
+  append_optional_double(k.time, out);
   out.append(",\"state\":\"");
   out.append(core::name(k.state));
   out.append("\",\"progression\":");
@@ -354,6 +350,10 @@ void encode_no_calibration(std::string_view subject, const core::SubjectConfig& 
   }
   append_calibration_tail(cfg, progression, out);
   out.push_back('}');
+}
+
+void encode_limits(const core::CalibrationLimits& limits, std::string& out) {
+  append_limits(limits, out);
 }
 
 void encode_error(std::string_view message, std::string& out) {

@@ -65,11 +65,9 @@ json measurements_json(const core::Measurements& m) {
 }
 
 json limits_json(const core::CalibrationLimits& l) {
-  auto opt = [](const auto& v) { return v ? json(*v) : json(nullptr); };
-  return json{{"min_frames", opt(l.min_frames)},
-              {"max_head_motion_mm", opt(l.max_head_motion_mm)},
-              {"max_thorax_motion_mm", opt(l.max_thorax_motion_mm)},
-              {"max_arm_motion_mm", opt(l.max_arm_motion_mm)}};
+  std::string text;
+  protocol::encode_limits(l, text);
+  return json::parse(text);
 }
 
 json input_json(const core::InputConvention& c) {

@@ -127,6 +127,10 @@ struct SubjectUpdate {
 // negative or non-finite measurement, unknown policy, over kMaxMessageBytes.
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body);
 
+// The lock limits as the API and the state file write them: {"min_frames":..,
+// "max_head_motion_mm":..,"max_thorax_motion_mm":..,"max_arm_motion_mm":..}, null = off.
+void encode_limits(const core::CalibrationLimits& limits, std::string& out);
+
 // Shortest decimal form that reads back as the same double; null when not finite.
 void append_double(double v, std::string& out);
 
