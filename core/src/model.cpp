@@ -228,23 +228,28 @@ std::optional<double> head_offset_angle(const MarkerFrame& in) {
   return a;
 }
 
-Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous) {
+Vec3 continuous_angle_deg_full(Angle a, const Vec3& principal, const Vec3& previous) {
   if (a == Angle::LElbow || a == Angle::RElbow) {
     // Nexus writes (beta, 0, 0) and hides alpha and gamma, which differ by 180 between the
     // two solutions: the continuous one is the unfolded flexion compute_kinematics takes
     // with atan2 (beyond 90 deg), only unwrapped.
     return {unwrap_deg(principal.x(), previous.x()), principal.y(), principal.z()};
   }
+  // The principal solution, unwrapped. When no component is more than 90 deg from the
+  // previous one the other solution cannot be nearer: each of its alpha/gamma components
+  // is 180 - |principal - previous| >= 90 away.
+  const Vec3 p(unwrap_deg(principal.x(), previous.x()), unwrap_deg(principal.y(), previous.y()),
+               unwrap_deg(principal.z(), previous.z()));
+  const double dp = (p - previous).cwiseAbs().maxCoeff();
+  if (dp <= 90.0) return p;
   // The component holding beta: x for the Shoulder, y for the others (pig-upper-body
   // conventions table: Thorax, Head, Neck, Spine, Wrist).
   const int beta = (a == Angle::LShoulder || a == Angle::RShoulder) ? 0 : 1;
-  Vec3 p, o;
-  double dp = 0.0, d_o = 0.0;
+  Vec3 o;
+  double d_o = 0.0;
   for (int i = 0; i < 3; ++i) {
     const double other = i == beta ? 180.0 - principal[i] : principal[i] + 180.0;
-    p[i] = unwrap_deg(principal[i], previous[i]);
     o[i] = unwrap_deg(other, previous[i]);
-    dp = std::max(dp, std::abs(p[i] - previous[i]));
     d_o = std::max(d_o, std::abs(o[i] - previous[i]));
   }
   return d_o < dp ? o : p;

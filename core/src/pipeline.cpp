@@ -485,11 +485,33 @@ struct Pipeline::Impl {
         prev_valid.reset(static_cast<std::size_t>(a));
       }
     }
+    const std::bitset<kAngleCount> both = out.angle_valid & prev_valid;
+    if (both == out.angle_valid) {
+      // Fast path, every valid angle has a previous triple: the null ones take their
+      // previous values (theirs is unspecified), then one vectorised pass unwraps all 42
+      // components by 360 deg towards the previous ones; when none is then more than
+      // 90 deg away, the unwrapped principal is the answer (continuous_angle_deg).
+      for (std::size_t i = 0; i < kAngleCount; ++i) {
+        if (!out.angle_valid.test(i)) out.angles_deg[i] = prev_angles[i];
+      }
+      // One turn at most here (vectorised selects); larger steps take the full path,
+      // which unwraps again from these (same rotation) values.
+      using Flat = Eigen::Array<double, 3 * kAngleCount, 1>;
+      static_assert(sizeof(out.angles_deg) == sizeof(Flat), "angles are 42 packed doubles");
+      Eigen::Map<Flat> now(out.angles_deg[0].data());
+      const Eigen::Map<const Flat> before(prev_angles[0].data());
+      const Flat d = now - before;
+      now = (d > 180.0).select(now - 360.0, (d < -180.0).select(now + 360.0, now));
+      const double worst = (now - before).abs().maxCoeff();
+      if (worst <= 90.0) {
+        prev_angles = out.angles_deg;
+        return;
+      }
+    }
     for (std::size_t i = 0; i < kAngleCount; ++i) {
-      if (!out.angle_valid.test(i)) continue;
       Vec3& v = out.angles_deg[i];
-      if (prev_valid.test(i)) v = continuous_angle_deg(static_cast<Angle>(i), v, prev_angles[i]);
-      prev_angles[i] = v;
+      if (both.test(i)) v = continuous_angle_deg(static_cast<Angle>(i), v, prev_angles[i]);
+      if (out.angle_valid.test(i)) prev_angles[i] = v;
     }
     prev_valid |= out.angle_valid;
   }

@@ -50,8 +50,18 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
 // component of each is shifted by the multiple of 360 nearest the previous value, and the
 // one whose largest component difference from `previous` is smaller is returned (ties:
 // principal). The elbow (its flexion already unfolded by atan2) is only unwrapped.
-// No allocation.
-Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous);
+// No allocation; the common case (every component within 90 deg of the previous one,
+// where the principal is the answer) is a few inline comparisons.
+Vec3 continuous_angle_deg_full(Angle a, const Vec3& principal, const Vec3& previous);
+inline Vec3 continuous_angle_deg(Angle a, const Vec3& principal, const Vec3& previous) {
+  // Within 90 deg everywhere the other solution is at least 90 deg away in alpha/gamma.
+  if (std::abs(principal.x() - previous.x()) <= 90.0 &&
+      std::abs(principal.y() - previous.y()) <= 90.0 &&
+      std::abs(principal.z() - previous.z()) <= 90.0) {
+    return principal;
+  }
+  return continuous_angle_deg_full(a, principal, previous);
+}
 
 // The value v + k * 360 nearest `ref`.
 inline double unwrap_deg(double v, double ref) {
