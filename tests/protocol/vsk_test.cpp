@@ -53,6 +53,18 @@ TEST(VskReader, CommentsAndParametersWithoutNumericValueAreIgnored) {
   EXPECT_EQ(v->measurements.first_missing(), core::Measure::LElbowWidth);
 }
 
+TEST(VskReader, AZeroValueIsAMeasurement) {
+  auto v = parse_vsk(R"(<KinematicModel><Parameters>
+    <StaticParameter NAME="LeftWristWidth" VALUE="0"/>
+    <Parameter NAME="RightWristWidth" VALUE="0.0"/>
+  </Parameters></KinematicModel>)");
+  ASSERT_TRUE(v.ok()) << v.status().message();
+  EXPECT_TRUE(v->measurements.has(core::Measure::LWristWidth));
+  EXPECT_EQ(v->measurements.get(core::Measure::LWristWidth), 0.0);
+  EXPECT_EQ(v->measurements.get(core::Measure::RWristWidth), 0.0);
+  EXPECT_FALSE(v->measurements.has(core::Measure::LElbowWidth));
+}
+
 TEST(VskReader, RejectsNonXml) {
   for (const char* bad : {"", "hello", "{\"LShoulderOffset\":50}", "\x01\x02\x03"}) {
     auto v = parse_vsk(bad);
