@@ -65,7 +65,7 @@ C3dLayout results_layout(const ResultsC3dSpec& spec) {
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
     const auto m = static_cast<core::Measure>(i);
     if (spec.measurements.has(m)) {
-      l.processing.emplace_back(std::string(core::name(m)), spec.measurements.get(m));
+      l.processing.emplace_back(std::string(core::name(m)), *spec.measurements.get(m));
     }
   }
   if (spec.head_offset_rad) {
