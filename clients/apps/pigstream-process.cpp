@@ -21,8 +21,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <iterator>
 #include <memory>
+#include <span>
 #include <optional>
 #include <set>
 #include <string>
@@ -37,19 +37,18 @@ constexpr const char* kProgram = "pigstream-process";
 
 int fail(const std::string& message, int code) { return clients::fail(kProgram, message, code); }
 
-core::Result<std::vector<std::uint8_t>> read_bytes(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return core::Status::Error("cannot open " + path.string());
-  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)),
-                                  std::istreambuf_iterator<char>());
-  if (in.bad()) return core::Status::Error("cannot read " + path.string());
-  return bytes;
-}
 
-core::Result<protocol::C3dFile> read_c3d(const std::filesystem::path& path) {
-  auto bytes = read_bytes(path);
+// Exit codes: 2 for bad arguments and bad input, 1 for a file that cannot be read or written.
+constexpr int kBadInput = 2, kIoError = 1;
+
+// A C3D file; *code says which kind of failure an error is.
+core::Result<protocol::C3dFile> read_c3d(const std::filesystem::path& path, int* code) {
+  auto bytes = clients::read_file(path);
+  *code = kIoError;
   if (!bytes) return bytes.status();
-  auto file = protocol::parse_c3d(*bytes);
+  *code = kBadInput;
+  auto file = protocol::parse_c3d(
+      std::span(reinterpret_cast<const std::uint8_t*>(bytes->data()), bytes->size()));
   if (!file) return core::Status::Error(path.string() + ": " + file.status().message());
   return file;
 }
@@ -79,14 +78,15 @@ int main(int argc, char** argv) {
       "then writes JSON Lines: a calibration line, then one kinematics line per trial frame.\n"
       "Measurements come from the first of: --measure, --vsk, the static's PROCESSING group,\n"
       "the trial's PROCESSING group.\nOptions");
-  desc.add_options()("help,h", "this help")("static",
+  desc.add_options()("help,h", "this help")("version", "print the version and exit")("static",
                                             po::value(&opt.static_path)->value_name("STATIC.c3d"),
                                             "static (calibration) trial")(
       "trial", po::value(&opt.trial_path)->value_name("TRIAL.c3d"), "trial to process")(
       "vsk", po::value(&opt.vsk_path)->value_name("SUBJECT.vsk"),
-      "subject measurements (Vicon VSK)")("marker-diameter",
-                                          po::value(&marker_diameter)->value_name("MM"),
-                                          "marker diameter (default 14)")(
+      "subject measurements (Vicon VSK)")(
+      "marker-diameter",
+      clients::number_option("marker-diameter", &marker_diameter, 1.0, 100.0)->value_name("MM"),
+      "marker diameter (default 14)")(
       "measure", po::value(&opt.measures)->value_name("NAME=VALUE"),
       "a measurement in mm, e.g. LShoulderOffset=50 or ShoulderOffset=50 (both sides); repeatable")(
       "head-offset", po::value(&head_offset_text)->value_name("off|auto|RADIANS"),
@@ -103,25 +103,18 @@ int main(int argc, char** argv) {
       "c3d-format", po::value(&c3d_format_text)->value_name("intel|dec|mips"),
       "processor format of --out-c3d (default intel: little-endian float)");
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return fail(std::string("bad arguments: ") + e.what() + " (see --help)", 2);
-  }
-  if (vm.count("help")) {
-    std::cout << desc << "\n";
-    return 0;
-  }
+  if (auto code = clients::parse_command_line(kProgram, argc, argv, desc, {}, {}, vm)) return *code;
   if (opt.static_path.empty() || opt.trial_path.empty()) {
-    return fail("--static and --trial are required (see --help)", 2);
+    return fail("--static and --trial are required (see --help)", kBadInput);
   }
-  const auto head_policy = core::head_offset_policy_from_text(head_offset_text);
-  if (!head_policy) return fail("--head-offset: expected off, auto or a number of radians", 2);
-  opt.head_offset = *head_policy;
+  if (auto st = clients::check_head_offset_arg(head_offset_text); !st.ok())
+    return fail(st.message(), kBadInput);
+  opt.head_offset = *core::head_offset_policy_from_text(head_offset_text);
   const auto prog_policy = core::progression_policy_from_name(progression_text);
   if (!prog_policy)
-    return fail("--progression: expected auto, facing, travel, +X, -X, +Y or -Y", 2);
+    return fail("--progression: expected auto, facing, travel, +X, -X, +Y or -Y, got '" +
+                    progression_text + "'",
+                kBadInput);
   opt.progression = *prog_policy;
   if (c3d_format_text == "intel") {
     opt.c3d_format = protocol::C3dProcessor::Intel;
@@ -130,36 +123,33 @@ int main(int argc, char** argv) {
   } else if (c3d_format_text == "mips") {
     opt.c3d_format = protocol::C3dProcessor::Mips;
   } else {
-    return fail("--c3d-format: expected intel, dec or mips", 2);
+    return fail("--c3d-format: expected intel, dec or mips, got '" + c3d_format_text + "'",
+                kBadInput);
   }
-  if (vm.count("marker-diameter")) {
-    if (!(marker_diameter > 0) || !std::isfinite(marker_diameter)) {
-      return fail("--marker-diameter: expected a positive number of mm", 2);
-    }
-    opt.marker_diameter = marker_diameter;
-  }
+  if (vm.count("marker-diameter")) opt.marker_diameter = marker_diameter;
 
   // Measurements, by precedence.
   core::Measurements measures;
   std::bitset<core::kMeasureCount> given;
   for (const auto& m : opt.measures) {
-    if (auto st = clients::apply_measure_arg(m, measures, given); !st) return fail(st.message(), 2);
+    if (auto st = clients::apply_measure_arg(m, measures, given); !st)
+      return fail(st.message(), kBadInput);
   }
   if (opt.marker_diameter) {
     measures.set(core::Measure::MarkerDiameter, *opt.marker_diameter);
     given.set(static_cast<std::size_t>(core::Measure::MarkerDiameter));
   }
-  auto static_file = read_c3d(opt.static_path);
-  if (!static_file) return fail(static_file.status().message(), 1);
-  auto trial_file = read_c3d(opt.trial_path);
-  if (!trial_file) return fail(trial_file.status().message(), 1);
+  int code = 0;
+  auto static_file = read_c3d(opt.static_path, &code);
+  if (!static_file) return fail(static_file.status().message(), code);
+  auto trial_file = read_c3d(opt.trial_path, &code);
+  if (!trial_file) return fail(trial_file.status().message(), code);
   std::vector<std::pair<std::string, core::Measurements>> sources;
   if (!opt.vsk_path.empty()) {
-    auto bytes = read_bytes(opt.vsk_path);
-    if (!bytes) return fail(bytes.status().message(), 1);
-    auto vsk = protocol::parse_vsk(
-        std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
-    if (!vsk) return fail(opt.vsk_path + ": " + vsk.status().message(), 1);
+    auto text = clients::read_file(opt.vsk_path);
+    if (!text) return fail(text.status().message(), kIoError);
+    auto vsk = protocol::parse_vsk(*text);
+    if (!vsk) return fail(opt.vsk_path + ": " + vsk.status().message(), kBadInput);
     sources.emplace_back("--vsk", vsk->measurements);
   }
   sources.emplace_back("the static trial's PROCESSING",
@@ -180,13 +170,13 @@ int main(int argc, char** argv) {
   if (auto missing = measures.first_missing()) {
     return fail("required measurement " + std::string(core::name(*missing)) +
                     " not found (give --measure, --vsk, or a C3D with a PROCESSING group)",
-                1);
+                kBadInput);
   }
 
   const auto static_frames = protocol::marker_frames(*static_file);
   const auto trial_frames = protocol::marker_frames(*trial_file);
-  if (static_frames.empty()) return fail(opt.static_path + ": no frames", 1);
-  if (trial_frames.empty()) return fail(opt.trial_path + ": no frames", 1);
+  if (static_frames.empty()) return fail(opt.static_path + ": no frames", kBadInput);
+  if (trial_frames.empty()) return fail(opt.trial_path + ": no frames", kBadInput);
   std::string subject;
   if (!trial_file->subjects.empty()) subject = trial_file->subjects.front();
   if (subject.empty() || !protocol::valid_subject_name(subject)) {
@@ -206,7 +196,7 @@ int main(int argc, char** argv) {
   if (!calibration) {
     return fail(
         opt.static_path + ": " + calibration.status().message() + " (--force-lock to lock anyway)",
-        1);
+        kBadInput);
   }
   if (opt.progression == core::ProgressionPolicy::Auto) {
     const auto axis = core::progression_from_trial(trial_frames);
@@ -227,7 +217,7 @@ int main(int argc, char** argv) {
   std::ofstream file_out;
   if (!opt.out_path.empty()) {
     file_out.open(opt.out_path, std::ios::binary | std::ios::trunc);
-    if (!file_out) return fail("cannot write " + opt.out_path, 1);
+    if (!file_out) return fail(clients::cannot_write(opt.out_path), kIoError);
   }
   std::ostream& out = opt.out_path.empty() ? std::cout : file_out;
   // --out-c3d: the trial's markers (not Nexus's outputs) and ours, frame by frame.
@@ -255,10 +245,10 @@ int main(int argc, char** argv) {
     spec.processor = opt.c3d_format;
     spec.version = std::string(clients::version());
     auto sink = clients::C3dFileSink::create(opt.out_c3d_path);
-    if (!sink) return fail(sink.status().message(), 1);
+    if (!sink) return fail(sink.status().message(), kIoError);
     c3d_sink = std::move(*sink);
     auto w = protocol::C3dStreamWriter::open(protocol::results_layout(spec), *c3d_sink);
-    if (!w) return fail(opt.out_c3d_path + ": " + w.status().message(), 1);
+    if (!w) return fail(opt.out_c3d_path + ": " + w.status().message(), kIoError);
     c3d.emplace(std::move(*w));
   }
   std::vector<protocol::C3dPoint> c3d_marker_row, c3d_row;
@@ -299,11 +289,12 @@ int main(int argc, char** argv) {
   }
   out.flush();
   if (!out)
-    return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path), 1);
+    return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path),
+                kIoError);
   if (c3d) {
     core::Status st = c3d->finish();
     if (st.ok()) st = c3d_sink->close();
-    if (!st.ok()) return fail(opt.out_c3d_path + ": " + st.message(), 1);
+    if (!st.ok()) return fail(opt.out_c3d_path + ": " + st.message(), kIoError);
     spdlog::info("{}: {} frames written to {}", subject, c3d->frames(), opt.out_c3d_path);
   }
   const auto& c = pipeline.counters();

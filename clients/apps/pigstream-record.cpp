@@ -31,6 +31,8 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr const char* kProgram = "pigstream-record";
+constexpr std::uint64_t kMaxFrames = 1'000'000'000'000;
+constexpr double kMaxSeconds = 1e7;  // about 116 days
 
 std::vector<std::string> split_list(const std::string& s) {
   std::vector<std::string> out;
@@ -98,7 +100,7 @@ int main(int argc, char** argv) {
       "Subscribes to a pigstream server and writes what it receives as JSON Lines.\n\nOptions");
   desc.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
       "host", po::value(&host)->default_value(host), "server address (TCP subscribers)")(
-      "port", po::value(&port), "TCP subscriber port (default 9872)")(
+      "port", clients::number_option("port", &port, 1, 65535), "TCP subscriber port (default 9872)")(
       "ws", po::value(&ws_url), "subscribe over WebSocket instead, e.g. ws://127.0.0.1:9873/ws")(
       "ports-file", po::value(&ports_file),
       "read the subscriber port from a server's --ports-file")(
@@ -107,30 +109,24 @@ int main(int argc, char** argv) {
       "parts to receive, comma-separated: joints,segments,angles,nexus_bones,markers")(
       "outputs", po::value(&outputs),
       "only these named outputs, comma-separated (e.g. LElbowAngles)")(
-      "max-rate", po::value(&max_rate), "maximum kinematics rate per subject (Hz)")(
+      "max-rate", clients::number_option("max-rate", &max_rate, 0.001, 100000.0),
+      "maximum kinematics rate per subject (Hz)")(
       "out", po::value(&out_path), "output file (default: stdout, unless --out-c3d is given)")(
       "out-c3d", po::value(&out_c3d_path)->value_name("FILE.c3d"),
       "also (or, without --out, only) write one subject's markers and results as C3D")(
-      "c3d-rate", po::value(&c3d_rate)->value_name("HZ"),
+      "c3d-rate", clients::number_option("c3d-rate", &c3d_rate, 0.001, 100000.0)->value_name("HZ"),
       "rate written to --out-c3d (default: learnt from the stream's frame numbers and times)")(
-      "frames", po::value(&frames), "stop after N kinematics frames")(
-      "seconds", po::value(&seconds), "stop after S seconds")(
-      "connect-timeout", po::value(&connect_timeout)->default_value(connect_timeout),
+      "frames", clients::number_option("frames", &frames, std::uint64_t{1}, kMaxFrames),
+      "stop after N kinematics frames")(
+      "seconds", clients::number_option("seconds", &seconds, 0.001, kMaxSeconds),
+      "stop after S seconds")(
+      "connect-timeout",
+      clients::number_option("connect-timeout", &connect_timeout, 0.0, 86400.0, true),
       "seconds to keep trying the first connection")(
-      "summary-every", po::value(&summary_every)->default_value(summary_every),
+      "summary-every", clients::number_option("summary-every", &summary_every, 0.1, 86400.0, true),
       "seconds between summary log lines when stderr is not a terminal");
   po::variables_map vm;
   if (auto code = clients::parse_command_line(kProgram, argc, argv, desc, {}, {}, vm)) return *code;
-  if (vm.count("frames") && frames == 0)
-    return clients::fail(kProgram, "--frames must be at least 1");
-  if (vm.count("seconds") && !(seconds > 0))
-    return clients::fail(kProgram, "--seconds must be positive");
-  if (vm.count("max-rate") && !(max_rate > 0))
-    return clients::fail(kProgram, "--max-rate must be positive");
-  if (!(summary_every > 0)) return clients::fail(kProgram, "--summary-every must be positive");
-  if (port < 0 || port > 65535) return clients::fail(kProgram, "--port must be 1..65535");
-  if (vm.count("c3d-rate") && !(c3d_rate > 0 && std::isfinite(c3d_rate)))
-    return clients::fail(kProgram, "--c3d-rate must be a positive number of Hz");
 
   clients::SubscriberEndpoint endpoint;
   endpoint.host = host;
@@ -171,11 +167,18 @@ int main(int argc, char** argv) {
   if (!output_list.empty()) subscribe["outputs"] = output_list;
   if (max_rate > 0) subscribe["max_rate_hz"] = max_rate;
   const bool send_subscribe = subscribe.size() > 1;
+  // Only the --subject subjects are recorded, whatever the server sends.
+  const auto wanted_subject = [&subjects](const nlohmann::json& j) {
+    if (subjects.empty()) return true;
+    const auto s = j.find("subject");
+    return s != j.end() && s->is_string() &&
+           std::find(subjects.begin(), subjects.end(), s->get<std::string>()) != subjects.end();
+  };
 
   std::ofstream file;
   if (!out_path.empty()) {
     file.open(out_path, std::ios::binary | std::ios::trunc);
-    if (!file) return clients::fail(kProgram, "cannot write '" + out_path + "'");
+    if (!file) return clients::fail(kProgram, clients::cannot_write(out_path));
   }
   // Without --out, JSON Lines go to stdout, unless --out-c3d is the output.
   std::ostream null_out(nullptr);
@@ -250,6 +253,10 @@ int main(int argc, char** argv) {
         continue;
       }
     }
+    // Until the server answers the subscribe message, it sends what a default subscription
+    // gets (every subject, every part): those lines are not part of this recording. The
+    // server sends the wanted subjects' calibrations again after its answer.
+    bool answered = !send_subscribe;
     bool fatal = false;
     while (!finished()) {
       auto read_deadline = Clock::now() + std::chrono::milliseconds(100);
@@ -263,7 +270,10 @@ int main(int argc, char** argv) {
         std::string type;
         if (j.is_object() && j.contains("type") && j["type"].is_string())
           type = j["type"].get<std::string>();
-        if (type == "kinematics") {
+        if ((type == "kinematics" || type == "calibration" || type == "markers") &&
+            (!answered || !wanted_subject(j))) {
+          ++stats.other;  // not part of this recording
+        } else if (type == "kinematics") {
           ++stats.kinematics;
           if (const auto l = j.find("latency_us"); l != j.end() && l->is_number())
             stats.latency_us.push_back(l->get<double>());
@@ -321,6 +331,7 @@ int main(int argc, char** argv) {
           fatal = true;
           break;
         } else if (type == "subscribed") {
+          answered = true;
           spdlog::info("server: {}", text);
         } else {
           ++stats.other;  // unknown types are skipped
@@ -356,7 +367,7 @@ int main(int argc, char** argv) {
     spdlog::info("C3D: {} frames of {} to {} ({} never received, {} late messages dropped){}",
                  c.frames, c3d->subject().empty() ? "no subject" : c3d->subject(), out_c3d_path,
                  c.filled, c.late,
-                 c3d->rate_hz() ? fmt::format(", {} Hz", *c3d->rate_hz()) : std::string());
+                 c3d->rate_hz() ? fmt::format(", {:.6g} Hz", *c3d->rate_hz()) : std::string());
     if (!c3d_status.ok() && exit_code == 0) exit_code = 1;
   }
   progress.finish();

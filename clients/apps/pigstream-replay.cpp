@@ -31,6 +31,8 @@ using clients::Take;
 namespace {
 
 constexpr const char* kProgram = "pigstream-replay";
+constexpr std::int64_t kMaxFrame = (std::int64_t{1} << 53) - 1;  // as the server accepts
+constexpr std::uint64_t kMaxCount = 1'000'000'000;
 using Clock = std::chrono::steady_clock;
 
 struct Options {
@@ -163,12 +165,6 @@ void wait_for_ingest(const clients::HttpClient& http, const std::string& subject
                seen ? std::to_string(*seen) : "?", expected);
 }
 
-core::Result<std::string> read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return core::Status::Error("cannot open '" + p.string() + "'");
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
 std::string calibration_summary(const std::string& body) {
   const auto j = nlohmann::json::parse(body, nullptr, false);
   if (!j.is_object()) return body;
@@ -188,6 +184,7 @@ int main(int argc, char** argv) {
   std::int64_t from = 0, to = 0;
   std::uint64_t loops = 0;
   int port = 0, http_port = 0;
+  double marker_diameter = 0;
   po::options_description desc(
       "Usage: pigstream-replay FILE|--synthetic [options]\n"
       "Streams a C3D file or a JSON Lines marker recording (or the built-in synthetic subject)\n"
@@ -198,31 +195,36 @@ int main(int argc, char** argv) {
       "static trial (C3D or JSONL): start a calibration, stream it, lock, then FILE")(
       "host", po::value(&o.host)->default_value(o.host), "server address")(
       "transport", po::value(&o.transport)->default_value(o.transport), "udp | tcp")(
-      "port", po::value(&port), "ingest port (default 9870 for udp, 9871 for tcp)")(
-      "http-port", po::value(&http_port), "control API port (default 9873)")(
+      "port", clients::number_option("port", &port, 1, 65535),
+      "ingest port (default 9870 for udp, 9871 for tcp)")(
+      "http-port", clients::number_option("http-port", &http_port, 1, 65535),
+      "control API port (default 9873)")(
       "ports-file", po::value(&o.ports_file), "read the ports from a server's --ports-file")(
       "subject", po::value(&o.subject),
       "subject name (default: the C3D's subject, else the file's stem)")(
       "vsk", po::value(&o.vsk), "subject measurements from a Vicon VSK file")(
       "measure", po::value(&o.measures)->composing(),
       "NAME=VALUE measurement in mm (repeatable; ShoulderOffset=50 sets both sides)")(
-      "marker-diameter", po::value<double>(),
+      "marker-diameter", clients::number_option("marker-diameter", &marker_diameter, 1.0, 100.0),
       "marker diameter in mm (default: the file's, else 14)")(
       "head-offset", po::value(&o.head_offset)->default_value(o.head_offset),
       "off | auto | RADIANS")("progression",
                               po::value(&o.progression)->default_value(o.progression),
                               "auto | facing | travel | +X | -X | +Y | -Y")(
-      "speed", po::value(&o.speed)->default_value(o.speed), "playback speed factor")(
+      "speed", clients::number_option("speed", &o.speed, 0.001, 1000.0, true),
+      "playback speed factor")(
       "max", "as fast as possible (no pacing)")("loop", "repeat the trial until interrupted")(
-      "loops", po::value(&loops), "with --loop: stop after N repetitions")(
-      "from", po::value(&from), "first frame number to send (C3D frame numbers)")(
-      "to", po::value(&to), "last frame number to send")(
+      "loops", clients::number_option("loops", &loops, std::uint64_t{1}, kMaxCount),
+      "with --loop: stop after N repetitions")(
+      "from", clients::number_option("from", &from, -kMaxFrame, kMaxFrame),
+      "first frame number to send (C3D frame numbers)")(
+      "to", clients::number_option("to", &to, -kMaxFrame, kMaxFrame), "last frame number to send")(
       "map", po::value(&o.map_file), "label map file: 'LABEL PIGNAME' per line")(
-      "rate", po::value(&o.default_rate)->default_value(o.default_rate),
+      "rate", clients::number_option("rate", &o.default_rate, 1.0, 100000.0, true),
       "frame rate for JSON Lines without times (Hz)")(
       "no-control", "do not use the control API (measurements, calibration)")(
       "force-lock", "lock the calibration even if the server finds it untrustworthy")(
-      "connect-timeout", po::value(&o.connect_timeout)->default_value(o.connect_timeout),
+      "connect-timeout", clients::number_option("connect-timeout", &o.connect_timeout, 0.0, 86400.0, true),
       "seconds to keep trying the first TCP connection");
   po::options_description hidden;
   hidden.add_options()("file", po::value(&o.file));
@@ -239,7 +241,7 @@ int main(int argc, char** argv) {
   if (vm.count("from")) o.from = from;
   if (vm.count("to")) o.to = to;
   if (vm.count("loops")) o.loops = loops;
-  if (vm.count("marker-diameter")) o.marker_diameter = vm["marker-diameter"].as<double>();
+  if (vm.count("marker-diameter")) o.marker_diameter = marker_diameter;
 
   // ------------------------------------------------------------ argument checks
   if (o.synthetic == !o.file.empty())
@@ -248,20 +250,11 @@ int main(int argc, char** argv) {
     return clients::fail(kProgram, "--static does not apply to --synthetic (it has its own)");
   if (o.transport != "udp" && o.transport != "tcp")
     return clients::fail(kProgram, "--transport must be udp or tcp, not '" + o.transport + "'");
-  if (!(o.speed > 0) || !std::isfinite(o.speed))
-    return clients::fail(kProgram, "--speed must be a positive number");
   if (o.max && !vm["speed"].defaulted())
     return clients::fail(kProgram, "--speed and --max exclude each other");
-  if (!(o.default_rate > 0)) return clients::fail(kProgram, "--rate must be positive");
   if (o.from && o.to && *o.from > *o.to) return clients::fail(kProgram, "--from is after --to");
-  if (o.marker_diameter && !(*o.marker_diameter > 0))
-    return clients::fail(kProgram, "--marker-diameter must be positive");
-  if (port < 0 || port > 65535 || http_port < 0 || http_port > 65535)
-    return clients::fail(kProgram, "ports are 1..65535");
-  if (!core::head_offset_policy_from_text(o.head_offset)) {
-    return clients::fail(kProgram, "--head-offset must be off, auto or a number in radians, not '" +
-                                       o.head_offset + "'");
-  }
+  if (auto st = clients::check_head_offset_arg(o.head_offset); !st.ok())
+    return clients::fail(kProgram, st.message());
   if (!core::progression_policy_from_name(o.progression)) {
     return clients::fail(kProgram,
                          "--progression must be auto, facing, travel, +X, -X, +Y or -Y, not '" +
@@ -293,7 +286,7 @@ int main(int argc, char** argv) {
   }
   std::optional<protocol::VskFile> vsk;
   if (!o.vsk.empty()) {
-    auto text = read_text(o.vsk);
+    auto text = clients::read_file(o.vsk);
     if (!text) return clients::fail(kProgram, text.status().message());
     auto parsed = protocol::parse_vsk(*text);
     if (!parsed) return clients::fail(kProgram, o.vsk + ": " + parsed.status().message());
@@ -346,6 +339,19 @@ int main(int argc, char** argv) {
         kProgram, "subject name '" + subject + "' is not [A-Za-z0-9_.-]{1,64}; give --subject");
   }
 
+  for (const Take* take : {static_take ? &*static_take : nullptr, &trial}) {
+    if (take == nullptr) continue;
+    if (const auto missing = clients::missing_markers(*take); !missing.empty()) {
+      spdlog::warn("{}: Plug-in Gait markers in no frame: {}; the outputs that need them stay null",
+                   take->source, missing);
+    }
+    if (const auto pelvis = clients::missing_markers(*take, true); !pelvis.empty()) {
+      spdlog::info("{}: pelvis markers in no frame: {} (the Spine angles need LASI, RASI and SACR "
+                   "or LPSI and RPSI)",
+                   take->source, pelvis);
+    }
+  }
+
   // Measurements: --measure, --vsk, the static's PROCESSING, the trial's PROCESSING.
   core::Measurements measures;
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
@@ -372,8 +378,9 @@ int main(int argc, char** argv) {
       clients::MarkerSender::open(transport, o.host, ingest_port, o.connect_timeout, &stop);
   if (!sender) return clients::fail(kProgram, sender.status().message(), 1);
   const clients::HttpClient http(o.host, o.http_port);
-  spdlog::info("replaying {} ({} frames at {} Hz) as subject '{}' to {}:{} over {}", trial.source,
-               trial.frames.size(), trial.rate_hz, subject, o.host, ingest_port, o.transport);
+  spdlog::info("replaying {} ({} frames at {:.6g} Hz) as subject '{}' to {}:{} over {}",
+               trial.source, trial.frames.size(), trial.rate_hz, subject, o.host, ingest_port,
+               o.transport);
 
   if (!o.no_control) {
     const auto body = clients::measurements_body(measures, o.head_offset, o.progression);

@@ -8,10 +8,16 @@
 
 #include <unistd.h>
 
+#include <cerrno>
+#include <cmath>
+#include <charconv>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
+#include <limits>
+#include <type_traits>
 #include <iostream>
 #include <iterator>
 
@@ -37,6 +43,69 @@ int fail(std::string_view program, std::string_view message, int code) {
   return code;
 }
 
+core::Result<std::string> read_file(const std::filesystem::path& path) {
+  errno = 0;
+  std::ifstream in(path, std::ios::binary);
+  const auto reason = [&] { return std::string(std::strerror(errno ? errno : EIO)); };
+  if (!in) return core::Status::Error("cannot open '" + path.string() + "': " + reason());
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) return core::Status::Error("cannot read '" + path.string() + "': " + reason());
+  // A directory opens on Linux but reads nothing and fails.
+  if (bytes.empty() && std::filesystem::is_directory(path))
+    return core::Status::Error("cannot open '" + path.string() + "': " + std::strerror(EISDIR));
+  return bytes;
+}
+
+std::string cannot_write(const std::filesystem::path& path) {
+  return "cannot write '" + path.string() + "': " + std::strerror(errno ? errno : EIO);
+}
+
+std::string shortest(double v) {
+  if (v == 0) v = 0.0;
+  char buf[32];
+  const auto res = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, res.ptr);
+}
+
+template <class T>
+boost::program_options::typed_value<std::string>* number_option(const char* name, T* target, T lo,
+                                                                T hi, bool show_default) {
+  const auto text_of = [](T v) {
+    if constexpr (std::is_floating_point_v<T>) {
+      return shortest(v);
+    } else {
+      return std::to_string(v);
+    }
+  };
+  auto* value = boost::program_options::value<std::string>()->notifier(
+      [=](const std::string& text) {
+        T v{};
+        const char* end = text.data() + text.size();
+        const auto [ptr, ec] = std::from_chars(text.data(), end, v);
+        bool ok = !text.empty() && ec == std::errc() && ptr == end && v >= lo && v <= hi;
+        if constexpr (std::is_floating_point_v<T>) ok = ok && std::isfinite(v);
+        if (!ok) {
+          throw boost::program_options::error(
+              std::string("--") + name + ": expected " +
+              (std::is_floating_point_v<T> ? "a number" : "an integer") + " from " + text_of(lo) +
+              " to " + text_of(hi) + ", got '" + text + "'");
+        }
+        *target = v;
+      });
+  if (show_default) value->default_value(text_of(*target));
+  return value;
+}
+
+template boost::program_options::typed_value<std::string>* number_option<int>(const char*, int*,
+                                                                              int, int, bool);
+template boost::program_options::typed_value<std::string>* number_option<std::int64_t>(
+    const char*, std::int64_t*, std::int64_t, std::int64_t, bool);
+template boost::program_options::typed_value<std::string>* number_option<std::uint64_t>(
+    const char*, std::uint64_t*, std::uint64_t, std::uint64_t, bool);
+template boost::program_options::typed_value<std::string>* number_option<double>(const char*,
+                                                                                 double*, double,
+                                                                                 double, bool);
+
 const std::atomic<bool>& install_stop_handler() {
   struct sigaction sa {};
   sa.sa_handler = on_stop_signal;
@@ -48,10 +117,9 @@ const std::atomic<bool>& install_stop_handler() {
 }
 
 core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return core::Status::Error("cannot open ports file '" + path.string() + "'");
-  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto j = nlohmann::json::parse(text, nullptr, false);
+  auto text = read_file(path);
+  if (!text) return core::Status::Error("ports file: " + text.status().message());
+  const auto j = nlohmann::json::parse(*text, nullptr, false);
   if (!j.is_object())
     return core::Status::Error("ports file '" + path.string() + "' is not a JSON object");
   ServerPorts p;

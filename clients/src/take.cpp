@@ -1,12 +1,14 @@
 // Loading takes to replay: C3D, JSON Lines marker recordings, the synthetic subject.
 #include "pigstream/clients/take.hpp"
 
+#include "pigstream/clients/cli.hpp"
+#include "pigstream/protocol/messages.hpp"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
-#include <iterator>
+#include <numbers>
 #include <sstream>
 
 namespace pigstream::clients {
@@ -17,14 +19,6 @@ std::string trim(std::string_view s) {
   if (b == std::string_view::npos) return {};
   const auto e = s.find_last_not_of(" \t\r\n");
   return std::string(s.substr(b, e - b + 1));
-}
-
-core::Result<std::string> read_file(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return core::Status::Error("cannot open '" + path.string() + "'");
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) return core::Status::Error("cannot read '" + path.string() + "'");
-  return bytes;
 }
 
 core::Result<Take> load_c3d(const std::filesystem::path& path, const std::string& bytes,
@@ -40,11 +34,14 @@ core::Result<Take> load_c3d(const std::filesystem::path& path, const std::string
   take.measurements = protocol::measurements_from_processing(*file, &take.head_offset_rad);
   if (take.frames.empty()) return core::Status::Error(path.string() + ": no frames");
   for (std::size_t i = 0; i < take.frames.size(); ++i) {
-    if (!take.frames[i].time) take.frames[i].time = static_cast<double>(i) / file->rate_hz;
+    if (!take.frames[i].time)
+      take.frames[i].time = static_cast<double>(take.frames[i].frame) / file->rate_hz;
   }
   return take;
 }
 
+// Marker lines decode exactly as the server decodes them (protocol::decode_markers: NaN,
+// Infinity and 1e999 coordinates are occlusions); other message types are skipped.
 core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::string& bytes,
                               const protocol::LabelMap& map, double default_rate_hz) {
   Take take;
@@ -53,51 +50,31 @@ core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::stri
   std::string line;
   std::size_t line_no = 0;
   bool all_timed = true;
+  protocol::MarkerMessage msg;
   while (std::getline(in, line)) {
     ++line_no;
     if (trim(line).empty()) continue;
-    nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
-    if (j.is_discarded() || !j.is_object()) {
-      return core::Status::Error(path.string() + ":" + std::to_string(line_no) +
-                                 ": not a JSON object");
+    if (auto e = protocol::decode_markers(line, msg, &map)) {
+      const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+      if (j.is_object()) {
+        const auto type = j.find("type");
+        if (type == j.end() || !type->is_string() || type->get<std::string>() != "markers")
+          continue;
+      }
+      return core::Status::Error(path.string() + ":" + std::to_string(line_no) + ": " +
+                                 (j.is_discarded() || j.is_object() ? e->message
+                                                                    : "not a JSON object"));
     }
-    const auto type = j.find("type");
-    if (type == j.end() || !type->is_string() || type->get<std::string>() != "markers") continue;
-    const auto frame = j.find("frame");
-    const auto markers = j.find("markers");
-    if (frame == j.end() || !frame->is_number_integer() || markers == j.end() ||
-        !markers->is_object()) {
-      return core::Status::Error(
-          path.string() + ":" + std::to_string(line_no) +
-          ": a markers line needs an integer \"frame\" and a \"markers\" object");
-    }
-    core::MarkerFrame f;
-    f.frame = frame->get<std::int64_t>();
-    if (const auto t = j.find("time"); t != j.end() && t->is_number()) {
-      f.time = t->get<double>();
-    } else {
-      all_timed = false;
-    }
-    for (const auto& [label, value] : markers->items()) {
-      const auto m = map_label(label, map);
-      if (!m || !value.is_array() || value.size() != 3) continue;
-      if (!value[0].is_number() || !value[1].is_number() || !value[2].is_number()) continue;
-      const core::Vec3 p(value[0].get<double>(), value[1].get<double>(), value[2].get<double>());
-      if (p.allFinite()) f.set(*m, p);
-    }
-    if (take.subject.empty()) {
-      if (const auto s = j.find("subject"); s != j.end() && s->is_string())
-        take.subject = s->get<std::string>();
-    }
-    take.frames.push_back(f);
+    if (!msg.frame.time) all_timed = false;
+    if (take.subject.empty()) take.subject = msg.subject;
+    take.frames.push_back(msg.frame);
   }
   if (take.frames.empty())
     return core::Status::Error(path.string() + ": no marker frames (lines of type \"markers\")");
   if (!all_timed) {
-    // Times from frame numbers at the given rate.
+    // Times from frame numbers at the given rate (frame / rate, as a C3D's).
     take.rate_hz = default_rate_hz;
-    for (auto& f : take.frames)
-      f.time = static_cast<double>(f.frame - take.frames.front().frame) / default_rate_hz;
+    for (auto& f : take.frames) f.time = static_cast<double>(f.frame) / default_rate_hz;
   } else if (take.frames.size() > 1) {
     const double span = *take.frames.back().time - *take.frames.front().time;
     const auto frames = take.frames.back().frame - take.frames.front().frame;
@@ -141,10 +118,10 @@ std::optional<core::Marker> map_label(std::string_view label, const protocol::La
   const auto colon = label.rfind(':');
   const std::string_view stripped =
       colon == std::string_view::npos ? label : label.substr(colon + 1);
-  if (auto e = map.extra.find(std::string(label)); e != map.extra.end())
-    return core::marker_from_name(e->second);
-  if (auto e = map.extra.find(std::string(stripped)); e != map.extra.end())
-    return core::marker_from_name(e->second);
+  for (const std::string_view key : {label, stripped}) {
+    if (auto e = map.extra.find(std::string(key)); e != map.extra.end())
+      return core::marker_from_name(e->second);
+  }
   return core::marker_from_name(stripped);
 }
 
@@ -169,6 +146,20 @@ core::Status clip_take(Take& take, std::optional<std::int64_t> from,
                                (to ? std::to_string(*to) : "end"));
   }
   return {};
+}
+
+std::string missing_markers(const Take& take, bool pelvis) {
+  std::bitset<core::kMarkerCount> seen;
+  for (const auto& f : take.frames) seen |= f.present;
+  std::string out;
+  const auto first = static_cast<std::size_t>(pelvis ? core::Marker::LASI : core::Marker::LFHD);
+  const auto last = static_cast<std::size_t>(pelvis ? core::Marker::RPSI : core::Marker::RFIN);
+  for (std::size_t i = first; i <= last; ++i) {
+    if (seen.test(i) || static_cast<core::Marker>(i) == core::Marker::RBAK) continue;
+    if (!out.empty()) out += ", ";
+    out += core::name(static_cast<core::Marker>(i));
+  }
+  return out;
 }
 
 namespace {
@@ -223,6 +214,16 @@ core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
   for (const auto t : targets) {
     m.set(t, value);
     given.set(static_cast<std::size_t>(t));
+  }
+  return {};
+}
+
+core::Status check_head_offset_arg(std::string_view arg) {
+  const auto policy = core::head_offset_policy_from_text(arg);
+  if (!policy || (policy->mode == core::HeadOffsetPolicy::Mode::Given &&
+                  std::fabs(policy->given_rad) > std::numbers::pi)) {
+    return core::Status::Error("--head-offset: expected off, auto or radians from -pi to pi, got '" +
+                               std::string(arg) + "'");
   }
   return {};
 }

@@ -391,7 +391,7 @@ std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap
   for (std::size_t f = 0; f < file.frame_count; ++f) {
     core::MarkerFrame& mf = frames[f];
     mf.frame = file.first_frame + static_cast<std::int64_t>(f);
-    if (file.rate_hz > 0) mf.time = static_cast<double>(f) / file.rate_hz;
+    if (file.rate_hz > 0) mf.time = static_cast<double>(mf.frame) / file.rate_hz;
     for (std::size_t k = 0; k < core::kMarkerCount; ++k) {
       if (!point_of[k]) continue;
       const std::size_t idx = f * np + *point_of[k];

@@ -1,6 +1,7 @@
 // decode_markers: the server's hot path. A hand-written single pass over the datagram with
 // the allocation-free JsonScanner; no DOM, no allocation once `out.subject` has capacity.
 #include "json_scan.hpp"
+#include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/messages.hpp"
 
 #include <array>
@@ -48,6 +49,18 @@ std::optional<core::Marker> marker_of(std::string_view label) {
   return std::nullopt;
 }
 
+// The marker a label stands for, `labels.extra` first (full label, then stripped).
+std::optional<core::Marker> mapped_marker_of(std::string_view label, const LabelMap& labels) {
+  const auto colon = label.rfind(':');
+  const std::string_view stripped =
+      colon == std::string_view::npos ? label : label.substr(colon + 1);
+  for (const std::string_view key : {label, stripped}) {
+    if (auto e = labels.extra.find(std::string(key)); e != labels.extra.end())
+      return core::marker_from_name(e->second);
+  }
+  return marker_of(label);
+}
+
 // Calls member(key, escaped) for each member of the object at the scanner; member returns
 // false on a syntax error. False on any syntax error.
 template <class Fn>
@@ -65,7 +78,8 @@ bool for_each_member(JsonScanner& sc, Fn&& member) {
 
 class MarkerDecoder {
  public:
-  MarkerDecoder(std::string_view bytes, MarkerMessage& out) : sc_(bytes), out_(out) {}
+  MarkerDecoder(std::string_view bytes, MarkerMessage& out, const LabelMap* labels)
+      : sc_(bytes), out_(out), labels_(labels && !labels->extra.empty() ? labels : nullptr) {}
 
   std::optional<DecodeError> run() {
     if (sc_.peek() != '{') {
@@ -194,7 +208,10 @@ class MarkerDecoder {
                         "\"markers\" must be an object of label: [x,y,z] or null");
     }
     return for_each_member(sc_, [&](std::string_view label, bool escaped) {
-      const auto m = escaped ? marker_of(detail::unescape_json(label)) : marker_of(label);
+      const auto resolve = [this](std::string_view l) {
+        return labels_ ? mapped_marker_of(l, *labels_) : marker_of(l);
+      };
+      const auto m = escaped ? resolve(detail::unescape_json(label)) : resolve(label);
       if (!m) {
         ++out_.unknown_labels;
         return sc_.skip_value();
@@ -265,13 +282,15 @@ class MarkerDecoder {
 
   JsonScanner sc_;
   MarkerMessage& out_;
+  const LabelMap* labels_;  // null: PiG names only
   bool have_type_ = false, have_subject_ = false, have_frame_ = false, have_markers_ = false;
   std::optional<DecodeError> field_error_, bad_version_;
 };
 
 }  // namespace
 
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out) {
+std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
+                                          const LabelMap* labels) {
   if (bytes.size() > kMaxMessageBytes) {
     return err(ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
                                         " bytes is over the limit of " +
@@ -281,7 +300,7 @@ std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage&
   out.frame.time.reset();
   out.frame.frame = 0;
   out.unknown_labels = 0;
-  return MarkerDecoder(bytes, out).run();
+  return MarkerDecoder(bytes, out, labels).run();
 }
 
 }  // namespace pigstream::protocol

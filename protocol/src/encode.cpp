@@ -16,6 +16,7 @@ void append_double(double v, std::string& out) {
     out.append("null");
     return;
   }
+  if (v == 0) v = 0.0;  // -0 is written as 0
   char buf[32];
   auto res = std::to_chars(buf, buf + sizeof buf, v);
   out.append(buf, res.ptr);
@@ -177,7 +178,8 @@ void append_calibration_tail(const core::SubjectConfig& cfg, std::optional<core:
   append_head_offset_policy(cfg.head_offset, out);
   out.append(",\"progression_policy\":\"");
   out.append(core::name(cfg.progression));
-  out.push_back('"');
+  // The conventions of every output (the server converts its inputs to them).
+  out.append("\",\"units\":{\"length\":\"mm\",\"angle\":\"deg\",\"up_axis\":\"Z\"}");
 }
 
 // "nexus_bones":{"HEDO":[x,y,z],"HEDA":..,"HEDL":..,"HEDP":..,"TRXO":..,...}: the bones of

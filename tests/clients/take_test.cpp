@@ -81,12 +81,80 @@ TEST(JsonlTake, AppliesTheMapAndStripsSubjectPrefixes) {
   EXPECT_EQ(take->frames[0].at(core::Marker::C7), core::Vec3(1, 2, 3));
   EXPECT_EQ(take->frames[0].at(core::Marker::T10), core::Vec3(4, 5, 6));
   EXPECT_EQ(take->rate_hz, 50.0);  // no times: frame / the given rate
-  EXPECT_EQ(take->frames[0].time, 0.0);
+  EXPECT_EQ(take->frames[0].time, 1.0 / 50.0);
+}
+
+TEST(JsonlTake, UntimedFramesGetFrameOverRate) {
+  const auto p = write_temp("untimed.jsonl",
+                            R"({"type":"markers","subject":"S","frame":695,"markers":{}})"
+                            "\n"
+                            R"({"type":"markers","subject":"S","frame":696,"markers":{}})"
+                            "\n");
+  auto take = load_take(p, {}, 120.0);
+  ASSERT_TRUE(take.ok()) << take.status().message();
+  ASSERT_EQ(take->frames.size(), 2u);
+  EXPECT_EQ(take->frames[0].time, 695.0 / 120.0);  // 5.7917 s, not 0
+  EXPECT_EQ(take->frames[1].time, 696.0 / 120.0);
+}
+
+// What Python's json.dumps writes for a lost marker: the replay takes it as the server does.
+TEST(JsonlTake, NanInfinityAnd1e999CoordinatesAreOcclusionsAsOnTheServer) {
+  const std::string lines[] = {
+      R"({"type":"markers","subject":"S","frame":1,"time":0.01,"markers":{"C7":[NaN,NaN,NaN],"T10":[1,2,3]}})",
+      R"({"type":"markers","subject":"S","frame":2,"time":0.02,"markers":{"C7":[1e999,0,0],"T10":[1,2,3]}})",
+      R"({"type":"markers","subject":"S","frame":3,"time":0.03,"markers":{"C7":[-Infinity,0,0],"T10":[1,2,3]}})",
+      R"({"type":"markers","subject":"S","frame":4,"time":0.04,"markers":{"C7":[Infinity,0,0],"T10":[1,2,3]}})",
+  };
+  std::string text;
+  for (const auto& l : lines) text += l + "\n";
+  auto take = load_take(write_temp("nan.jsonl", text), {});
+  ASSERT_TRUE(take.ok()) << take.status().message();
+  ASSERT_EQ(take->frames.size(), 4u);
+  for (std::size_t i = 0; i < 4; ++i) {
+    protocol::MarkerMessage server;
+    ASSERT_FALSE(protocol::decode_markers(lines[i], server).has_value()) << lines[i];
+    EXPECT_EQ(take->frames[i].present, server.frame.present) << lines[i];
+    EXPECT_FALSE(take->frames[i].has(core::Marker::C7)) << lines[i];
+    EXPECT_EQ(take->frames[i].at(core::Marker::T10), core::Vec3(1, 2, 3));
+  }
+}
+
+TEST(JsonlTake, AMarkerLineTheServerRefusesIsAnErrorWithTheServersReason) {
+  const auto p = write_temp("badframe.jsonl",
+                            R"({"type":"markers","subject":"S","frame":1.5,"markers":{}})"
+                            "\n");
+  auto take = load_take(p, {});
+  ASSERT_FALSE(take.ok());
+  EXPECT_NE(take.status().message().find(":1: \"frame\" must be an integer"), std::string::npos)
+      << take.status().message();
+}
+
+TEST(MissingMarkers, NamesTheUpperBodyMarkersInNoFrameAndThePelvisApart) {
+  clients::Take take;
+  core::MarkerFrame a, b;
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) a.set(static_cast<core::Marker>(i), core::Vec3::Zero());
+  a.clear(core::Marker::LFHD);
+  a.clear(core::Marker::RFIN);
+  a.clear(core::Marker::RBAK);  // read but unused: never reported
+  a.clear(core::Marker::SACR);
+  b.set(core::Marker::RFIN, core::Vec3::Zero());
+  take.frames = {a, b};
+  EXPECT_EQ(clients::missing_markers(take), "LFHD");
+  EXPECT_EQ(clients::missing_markers(take, true), "SACR");
+  take.frames = {core::MarkerFrame{}};
+  EXPECT_EQ(clients::missing_markers(take, true), "LASI, RASI, SACR, LPSI, RPSI");
+}
+
+TEST(HeadOffsetArg, AcceptsOffAutoAndRadiansWithinPi) {
+  for (const char* ok : {"off", "auto", "0", "-0.5", "3.14159"})
+    EXPECT_TRUE(clients::check_head_offset_arg(ok).ok()) << ok;
+  for (const char* bad : {"sideways", "4", "-3.2", "nan", "1e300", ""})
+    EXPECT_FALSE(clients::check_head_offset_arg(bad).ok()) << bad;
 }
 
 TEST(JsonlTake, GarbageIsAnErrorNamingTheLine) {
-  const auto p =
-      write_temp("bad.jsonl", "{\"type\":\"markers\",\"frame\":1,\"markers\":{}}\nnot json\n");
+  const auto p = write_temp(
+      "bad.jsonl", "{\"type\":\"markers\",\"subject\":\"S\",\"frame\":1,\"markers\":{}}\nnot json\n");
   auto take = load_take(p, {});
   ASSERT_FALSE(take.ok());
   EXPECT_NE(take.status().message().find(":2:"), std::string::npos) << take.status().message();
@@ -95,7 +163,9 @@ TEST(JsonlTake, GarbageIsAnErrorNamingTheLine) {
 TEST(JsonlTake, MissingFileIsAnError) {
   auto take = load_take("/nonexistent/file.c3d", {});
   ASSERT_FALSE(take.ok());
-  EXPECT_NE(take.status().message().find("cannot open"), std::string::npos);
+  EXPECT_NE(take.status().message().find("cannot open '/nonexistent/file.c3d': No such file"),
+            std::string::npos)
+      << take.status().message();
 }
 
 TEST(C3dTake, ReadsSubjectRateAndProcessingMeasurements) {
@@ -106,6 +176,7 @@ TEST(C3dTake, ReadsSubjectRateAndProcessingMeasurements) {
   EXPECT_GT(take->rate_hz, 0.0);
   ASSERT_TRUE(take->frames[1].time.has_value());
   EXPECT_NEAR(*take->frames[1].time - *take->frames[0].time, 1.0 / take->rate_hz, 1e-12);
+  EXPECT_EQ(*take->frames[0].time, static_cast<double>(take->frames[0].frame) / take->rate_hz);
   EXPECT_FALSE(take->frames[0].present.none());
 }
 

@@ -202,7 +202,7 @@ TEST(C3dReader, AnalogWordsBetweenFramesAreSkipped) {
   }
 }
 
-TEST(C3dReader, MarkerFramesCarryC3dFrameNumbersAndTimeFromIndex) {
+TEST(C3dReader, MarkerFramesCarryC3dFrameNumbersAndTimeIsFrameOverRate) {
   C3dSpec s = small_spec();
   s.first_frame = 695;
   s.rate = 120.0f;
@@ -213,7 +213,9 @@ TEST(C3dReader, MarkerFramesCarryC3dFrameNumbersAndTimeFromIndex) {
   EXPECT_EQ(frames[0].frame, 695);
   EXPECT_EQ(frames[3].frame, 698);
   ASSERT_TRUE(frames[3].time.has_value());
-  EXPECT_EQ(*frames[3].time, 3.0 / 120.0);
+  EXPECT_EQ(*frames[3].time, 698.0 / 120.0);
+  ASSERT_TRUE(frames[0].time.has_value());
+  EXPECT_NEAR(*frames[0].time, 5.7917, 5e-5);  // interfaces: frame 695 at 120 Hz
   EXPECT_EQ(frames[2].at(core::Marker::C7), core::Vec3(112.5, -202.0, 1500.5));
   EXPECT_FALSE(frames[0].has(core::Marker::RBAK));
 }

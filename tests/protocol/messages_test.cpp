@@ -51,6 +51,14 @@ TEST(AppendDouble, WritesShortestFormThatReadsBackExactly) {
   EXPECT_EQ(s, "902.2787475585938");
 }
 
+TEST(AppendDouble, NegativeZeroIsWrittenAsZero) {
+  std::string s;
+  append_double(-0.0, s);
+  s.push_back(' ');
+  append_double(-1e-300 * 1e-300, s);  // underflows to -0
+  EXPECT_EQ(s, "0 0");
+}
+
 TEST(AppendDouble, NonFiniteBecomesNull) {
   std::string s;
   append_double(std::numeric_limits<double>::infinity(), s);
@@ -205,6 +213,7 @@ TEST(EncodeCalibration, WritesTheInterfacesShape) {
   EXPECT_EQ(j["progression_policy"], "facing");
   EXPECT_EQ(j["facing"], "+X");
   EXPECT_EQ(j["frames_used"], 560);
+  EXPECT_EQ(j["units"], json::parse(R"({"length":"mm","angle":"deg","up_axis":"Z"})"));
 }
 
 TEST(EncodeCalibration, ProgressionNullWhileThereIsNone) {
@@ -226,6 +235,9 @@ TEST(EncodeCalibration, NoCalibrationHasNullHeadOffset) {
   EXPECT_EQ(j["marker_diameter_mm"], 16);
   EXPECT_EQ(j["head_offset_policy"], "off");
   EXPECT_EQ(j["progression_policy"], "auto");
+  EXPECT_EQ(j["units"]["length"], "mm");
+  EXPECT_EQ(j["units"]["angle"], "deg");
+  EXPECT_EQ(j["units"]["up_axis"], "Z");
 }
 
 TEST(EncodeCalibration, GivenHeadOffsetIsWrittenAsANumber) {

@@ -23,6 +23,22 @@ void setup_logging(std::string_view program);
 // Prints "PROGRAM: error: MESSAGE" as one line on stderr; returns `code` for main.
 int fail(std::string_view program, std::string_view message, int code = 2);
 
+// The whole file, or an error "cannot open 'PATH': REASON" with the OS's reason.
+core::Result<std::string> read_file(const std::filesystem::path& path);
+// "cannot write 'PATH': REASON" (errno's reason) for an output that could not be opened.
+std::string cannot_write(const std::filesystem::path& path);
+
+// The shortest text that reads back as `v` ("120", "0.5"), for logs and --help defaults.
+std::string shortest(double v);
+
+// A numeric option read strictly (the whole text, std::from_chars) into *target and
+// checked against [lo, hi] (and finite): any other text makes parse_command_line fail
+// with "--NAME: expected ... from LO to HI, got 'TEXT'". A default shown by --help is
+// the target's value when `show_default`. T: int, std::int64_t, std::uint64_t, double.
+template <class T>
+boost::program_options::typed_value<std::string>* number_option(const char* name, T* target, T lo,
+                                                                T hi, bool show_default = false);
+
 // Installs SIGINT/SIGTERM handlers that set the returned flag (and ignores SIGPIPE).
 // Process-wide; call once.
 const std::atomic<bool>& install_stop_handler();

@@ -45,6 +45,11 @@ core::Result<Take> load_take(const std::filesystem::path& path, const protocol::
 core::Status clip_take(Take& take, std::optional<std::int64_t> from,
                        std::optional<std::int64_t> to);
 
+// The upper-body Plug-in Gait markers (LFHD..RFIN; RBAK is unused) present in no frame of
+// the take, joined as "LFHD, RFHD"; with `pelvis`, the optional pelvis markers (LASI..RPSI)
+// instead. Empty when every one appears somewhere.
+std::string missing_markers(const Take& take, bool pelvis = false);
+
 // The synthetic subject's static and trial takes.
 Take synthetic_static_take(const SyntheticSubject& s);
 Take synthetic_trial_take(const SyntheticSubject& s);
@@ -53,5 +58,8 @@ Take synthetic_trial_take(const SyntheticSubject& s);
 // spelling) or "ShoulderOffset=50" (both sides). Sets them in `m` and marks `given`.
 core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
                                std::bitset<core::kMeasureCount>& given);
+
+// --head-offset: off, auto, or radians within [-pi, pi]; the error is one line.
+core::Status check_head_offset_arg(std::string_view arg);
 
 }  // namespace pigstream::clients

@@ -55,7 +55,8 @@ struct LabelMap {
   std::string subject;
 };
 
-// The frames of the file as model input (C3D frame numbers, time = index / rate).
+// The frames of the file as model input (C3D frame numbers, time = frame / rate, so that
+// frame 695 at 120 Hz is at 5.7917 s).
 std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map = {});
 
 // Subject measurements from the PROCESSING group (e.g. LShoulderOffset, MarkerDiameter);

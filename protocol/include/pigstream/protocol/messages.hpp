@@ -48,9 +48,14 @@ struct MarkerMessage {
   std::size_t unknown_labels = 0;  // labels that are not PiG markers (ignored)
 };
 
+struct LabelMap;  // c3d.hpp
+
 // Decodes {"type":"markers",...}. Labels may carry a "Subject:" prefix. A marker that is
-// null, absent or not finite is occluded. Reuses `out`'s storage.
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out);
+// null, absent or not finite (NaN, Infinity, 1e999) is occluded. Reuses `out`'s storage.
+// With `labels` (replays of other labellings), its `extra` names are tried first, on the
+// full label and then on the stripped one.
+std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
+                                          const LabelMap* labels = nullptr);
 
 // Encodes a marker frame message (used by replay and the synthetic subject).
 void encode_markers(std::string_view subject, const core::MarkerFrame& frame, std::string& out);
