@@ -16,7 +16,8 @@ int main(int argc, char** argv) {
       std::fputs(help.c_str(), stdout);
       return 0;
     }
-    spdlog::error("{}", options.status().message());
+    // One line, as every program: "pigstream-server: error: ...".
+    std::fprintf(stderr, "pigstream-server: error: %s\n", options.status().message().c_str());
     return 2;
   }
   spdlog::set_level(spdlog::level::from_str(options->log_level));

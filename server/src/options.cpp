@@ -1,9 +1,13 @@
 #include "pigstream/server/server.hpp"
 
+#include "pigstream/core/version.hpp"
+
 #include <boost/program_options.hpp>
 #include <nlohmann/json.hpp>
 
+#include <cerrno>
 #include <charconv>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <vector>
@@ -113,8 +117,12 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
 }
 
 core::Status apply_config(Options& o, const std::string& path) {
+  errno = 0;
   std::ifstream in(path);
-  if (!in) return core::Status::Error("--config: cannot read " + path);
+  if (!in) {
+    return core::Status::Error("--config: cannot open '" + path +
+                               "': " + std::strerror(errno ? errno : EIO));
+  }
   std::stringstream ss;
   ss << in.rdbuf();
   const auto j = nlohmann::json::parse(ss.str(), nullptr, false);
@@ -150,12 +158,18 @@ core::Result<Options> parse_options(int argc, const char* const* argv, std::stri
   po::options_description desc(
       "pigstream-server: live Plug-in Gait upper-body kinematics\n"
       "Usage: pigstream-server [options]\nOptions");
-  desc.add_options()("help,h", "show this help")("config", po::value<std::string>(),
+  desc.add_options()("help,h", "show this help")("version", "print the version and exit")(
+      "config", po::value<std::string>(),
                                                  "JSON file with the same options (keys with '_')");
   for (const auto& f : kFlags) desc.add_options()(f.name, po::value<std::string>(), f.help);
   po::variables_map vm;
   try {
-    po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
+    // No positional arguments: a stray word is an error, not ignored.
+    po::store(po::command_line_parser(argc, argv)
+                  .options(desc)
+                  .positional(po::positional_options_description{})
+                  .run(),
+              vm);
     po::notify(vm);
   } catch (const po::error& e) {
     return core::Status::Error(std::string(e.what()) + " (see --help)");
@@ -166,6 +180,10 @@ core::Result<Options> parse_options(int argc, const char* const* argv, std::stri
       os << desc;
       *help = os.str();
     }
+    return core::Status::Error("");
+  }
+  if (vm.count("version")) {
+    if (help) *help = "pigstream-server " + std::string(core::kVersion) + "\n";
     return core::Status::Error("");
   }
   Options o;

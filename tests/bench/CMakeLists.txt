@@ -14,3 +14,6 @@ set_target_properties(pigstream-bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAK
 add_test(NAME pigstream-bench.smoke
   COMMAND pigstream-bench --json --benchmark_min_time=0.001 --benchmark_filter=LockedPipeline)
 set_tests_properties(pigstream-bench.smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"LockedPipelineFrame\"")
+if(TARGET cli_test)
+  add_dependencies(cli_test pigstream-bench)  # tests/clients/cli_test.cpp runs it too
+endif()

@@ -5,6 +5,7 @@
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/core/rotation.hpp"
+#include "pigstream/core/version.hpp"
 #include "pigstream/protocol/messages.hpp"
 #include "pose.hpp"
 
@@ -159,12 +160,33 @@ class JsonReporter : public benchmark::BenchmarkReporter {
 
 }  // namespace
 
+constexpr const char* kUsage =
+    "Usage: pigstream-bench [--json] [Google Benchmark flags]\n"
+    "The model's hot paths, one figure each (docs/benchmarks.md).\n\n"
+    "Options:\n"
+    "  --json       print every figure as one JSON object on stdout instead of the table\n"
+    "  --version    print the version and exit\n"
+    "  -h, --help   this help, then Google Benchmark's own flags\n\n"
+    "Google Benchmark's flags (e.g. --benchmark_filter=Locked --benchmark_min_time=0.1):\n";
+
 int main(int argc, char** argv) {
   bool json = false;
+  static char program[] = "pigstream-bench", help_flag[] = "--help";
   std::vector<char*> args;
   for (int i = 0; i < argc; ++i) {
     if (std::strcmp(argv[i], "--json") == 0) {
       json = true;
+    } else if (std::strcmp(argv[i], "--version") == 0) {
+      std::printf("pigstream-bench %.*s\n", static_cast<int>(core::kVersion.size()),
+                  core::kVersion.data());
+      return 0;
+    } else if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0) {
+      // Ours first; Google Benchmark then prints its flags and exits 0.
+      std::fputs(kUsage, stdout);
+      std::fflush(stdout);
+      args.push_back(help_flag);
+    } else if (i == 0) {
+      args.push_back(program);  // errors read "pigstream-bench: error: ..."
     } else {
       args.push_back(argv[i]);
     }

@@ -18,6 +18,10 @@ foreach(t replay_test record_test)
     pigstream::protocol nlohmann_json::nlohmann_json TIMEOUT 600)
   add_dependencies(${t} pigstream-server pigstream-replay pigstream-record)
 endforeach()
+# Every program's command line (--version, --help, bad flags, exit codes).
+pigstream_test(cli_test SOURCES cli_test.cpp LIBS pigstream_clients_programs TIMEOUT 300)
+add_dependencies(cli_test pigstream-server pigstream-replay pigstream-record pigstream-process)
+# (tests/bench adds pigstream-bench to these dependencies.)
 endif()
 
 # pigstream-process (core engineer's block).

@@ -35,8 +35,8 @@ struct Options {
 };
 
 // Parses the command line (and --config FILE; flags given on the command line win).
-// Returns the options, or a one-line error. With --help, `help` receives the text and
-// the result is an error whose message is empty.
+// Returns the options, or a one-line error (a positional argument is one). With --help or
+// --version, `help` receives the text and the result is an error whose message is empty.
 core::Result<Options> parse_options(int argc, const char* const* argv, std::string* help);
 
 struct Ports {
