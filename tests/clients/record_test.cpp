@@ -308,6 +308,34 @@ TEST(Record, OutC3dIsAValidFileWhileTheServerIsGone) {
   EXPECT_EQ(c3d->frame_count, 1700u);
 }
 
+TEST(Record, SubjectFilterRecordsThatSubjectOnlyEvenBeforeTheServersAnswer) {
+  auto s = start_session("subject_filter");
+  ASSERT_TRUE(s.server);
+  // Five subjects exist: a new subscriber is sent each one's calibration at once, before
+  // the server has read its subscribe message.
+  for (const char* name : {"S1", "S2", "S3", "S4", "S5"}) {
+    const auto r = http_request(s.server->ports().http, "PUT",
+                                std::string("/api/subjects/") + name + "/measurements",
+                                R"({"LShoulderOffset":40})");
+    ASSERT_EQ(r.status, 200) << r.body;
+  }
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    const fs::path out = s.dir / ("rec" + std::to_string(attempt) + ".jsonl");
+    std::string err;
+    ASSERT_EQ(run_program(kRecord,
+                          {"--ports-file", s.ports_file(), "--subject", "S2", "--seconds", "1",
+                           "--out", out.string()},
+                          s.dir, "record" + std::to_string(attempt), 30s, &err),
+              0)
+        << err;
+    const auto lines = read_lines(out);
+    ASSERT_EQ(lines.size(), 1u) << err;  // S2's calibration, sent again after the answer
+    const auto j = nlohmann::json::parse(lines[0]);
+    EXPECT_EQ(j["type"], "calibration");
+    EXPECT_EQ(j["subject"], "S2");
+  }
+}
+
 TEST(Record, BadArgumentsExitNonZeroWithOneErrorLine) {
   const fs::path dir = fresh_dir("record_badargs");
   const std::vector<std::vector<std::string>> cases = {
