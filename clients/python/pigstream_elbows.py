@@ -12,10 +12,14 @@ this frame). Calibration, drop and error messages are reported on stderr. Ctrl-C
 SIGTERM) stops it cleanly with exit status 0.
 
     python3 pigstream_elbows.py [--host H] [--port P] [--subject NAME]... [--rate HZ]
-                                [--frames N]
+                                [--frames N [--idle-timeout S]] [--version]
+
+Bad arguments exit 2 with one line "pigstream_elbows: error: ..."; a server that cannot be
+reached, an error answer, or (with --frames) a stream that ends first exit 1.
 """
 import argparse
 import json
+import math
 import os
 import signal
 import socket
@@ -23,26 +27,43 @@ import sys
 import time
 
 ELBOWS = ("LElbowAngles", "RElbowAngles")
+PROGRAM = "pigstream_elbows"
+VERSION = "0.1.0"  # the project's version (core/include/pigstream/core/version.hpp)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        """One line, exit 2, as every pigstream program."""
+        print(f"{PROGRAM}: error: {message}", file=sys.stderr)
+        sys.exit(2)
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(description="Print a pigstream server's elbow angles live.")
+    p = _Parser(prog=PROGRAM, description="Print a pigstream server's elbow angles live.")
+    p.add_argument("--version", action="version", version=f"{PROGRAM} {VERSION}")
     p.add_argument("--host", default="127.0.0.1", help="server address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=9872, help="subscriber TCP port (default 9872)")
     p.add_argument("--subject", action="append", default=[],
                    help="only this subject (repeatable; default: every subject)")
     p.add_argument("--rate", type=float, default=None,
-                   help="print at most this many frames per second per subject")
+                   help="at most this many frames per second per subject (the server's limit)")
     p.add_argument("--frames", type=int, default=None,
                    help="exit after printing this many frames")
+    p.add_argument("--idle-timeout", type=float, default=10.0,
+                   help="with --frames: exit 1 when no frame arrives for this many seconds "
+                        "(default 10)")
     p.add_argument("--connect-timeout", type=float, default=5.0, help="seconds (default 5)")
     args = p.parse_args(argv)
-    if args.rate is not None and not args.rate > 0:
-        p.error("--rate must be a positive number of frames per second")
-    if args.frames is not None and args.frames < 1:
-        p.error("--frames must be at least 1")
-    if not 0 < args.port < 65536:
-        p.error("--port must be 1..65535")
+
+    def in_range(name, value, lo, hi):
+        if value is not None and not (math.isfinite(value) and lo <= value <= hi):
+            p.error(f"--{name}: expected a number from {lo:g} to {hi:g}, got {value!r}")
+
+    in_range("rate", args.rate, 0.001, 100000)
+    in_range("frames", args.frames, 1, 10**12)
+    in_range("idle-timeout", args.idle_timeout, 0.01, 86400)
+    in_range("connect-timeout", args.connect_timeout, 0.01, 86400)
+    in_range("port", args.port, 1, 65535)
     return args
 
 
@@ -75,31 +96,31 @@ def format_frame(msg):
 
 
 class Printer:
-    """Turns server messages into output lines; counts what it printed and skipped."""
+    """Turns server messages into output lines; counts what it printed and skipped.
 
-    def __init__(self, rate=None, subjects=(), out=sys.stdout, err=sys.stderr):
-        self.min_interval = 1.0 / rate if rate else 0.0
-        # Also filtered here: frames may arrive before the server has read the subscribe.
+    The server applies the subscription (subjects, outputs, --rate) once it has read the
+    subscribe message and answered "subscribed"; what arrives before that answer is a
+    default subscription's stream (every subject, unthrottled) and is not printed.
+    """
+
+    def __init__(self, subjects=(), out=sys.stdout, err=sys.stderr):
         self.subjects = set(subjects)
-        self.last_print = {}
+        self.answered = False
         self.printed = 0
-        self.decimated = 0
+        self.skipped = 0
         self.dropped_total = 0
         self.out = out
         self.err = err
 
-    def handle(self, msg, now):
+    def handle(self, msg):
         """Returns False when the server refused the subscription."""
         kind = msg.get("type")
-        if self.subjects and kind in ("kinematics", "calibration") \
-                and msg.get("subject") not in self.subjects:
+        if kind in ("kinematics", "calibration") and (
+                not self.answered
+                or (self.subjects and msg.get("subject") not in self.subjects)):
+            self.skipped += 1
             return True
         if kind == "kinematics":
-            subject = msg.get("subject")
-            if now - self.last_print.get(subject, -1e18) < self.min_interval:
-                self.decimated += 1
-                return True
-            self.last_print[subject] = now
             print(format_frame(msg), file=self.out, flush=True)
             self.printed += 1
         elif kind == "calibration":
@@ -111,6 +132,7 @@ class Printer:
             print(f"dropped: the server skipped {msg.get('count')} frames for us "
                   f"({msg.get('total')} in all)", file=self.err, flush=True)
         elif kind == "subscribed":
+            self.answered = True
             print("subscribed", file=self.err, flush=True)
         elif kind == "error":
             print(f"server error: {msg.get('error')}", file=self.err, flush=True)
@@ -122,27 +144,42 @@ def run(args):
     try:
         sock = socket.create_connection((args.host, args.port), timeout=args.connect_timeout)
     except OSError as e:
-        print(f"pigstream_elbows: cannot connect to {args.host}:{args.port}: {e.strerror or e}",
+        print(f"{PROGRAM}: error: cannot connect to {args.host}:{args.port}: {e.strerror or e}",
               file=sys.stderr)
         return 1
-    sock.settimeout(None)
-    printer = Printer(args.rate, args.subject)
+    # With --frames, a stream that ends first must not leave us waiting forever.
+    sock.settimeout(args.idle_timeout if args.frames else None)
+    printer = Printer(args.subject)
+    last_frame = time.monotonic()
     with sock, sock.makefile("rb") as stream:
         sock.sendall((json.dumps(subscribe_message(args)) + "\n").encode())
-        for raw in stream:
+        while True:
+            try:
+                raw = stream.readline()
+            except socket.timeout:
+                raw = None  # nothing at all for idle_timeout seconds
+            if raw == b"":
+                break
+            if raw is None or (args.frames and time.monotonic() - last_frame >= args.idle_timeout):
+                print(f"{PROGRAM}: error: no frame for {args.idle_timeout:g} s; the stream "
+                      f"ended after {printer.printed} of {args.frames} frames", file=sys.stderr)
+                return 1
             try:
                 msg = json.loads(raw)
             except ValueError:
-                print(f"pigstream_elbows: skipped an unreadable line ({len(raw)} bytes)",
+                print(f"{PROGRAM}: skipped an unreadable line ({len(raw)} bytes)",
                       file=sys.stderr)
                 continue
             if not isinstance(msg, dict):
                 continue
-            if not printer.handle(msg, time.monotonic()):
+            printed = printer.printed
+            if not printer.handle(msg):
                 return 1
+            if printer.printed > printed:
+                last_frame = time.monotonic()
             if args.frames and printer.printed >= args.frames:
                 return 0
-    print("pigstream_elbows: the server closed the connection", file=sys.stderr)
+    print(f"{PROGRAM}: the server closed the connection", file=sys.stderr)
     return 0 if args.frames is None else 1
 
 

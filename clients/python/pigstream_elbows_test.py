@@ -76,25 +76,50 @@ class LiveTest(unittest.TestCase):
         frames = [int(m["frame"]) for m in parsed if m["subject"] == parsed[0]["subject"]]
         self.assertGreater(len(set(frames)), 1, "the frame number never changed")
 
-    def test_rate_decimates_and_ctrl_c_exits_cleanly(self):
-        proc = subprocess.Popen(example("--rate", "10"), stdout=subprocess.PIPE,
+    def test_rate_gives_that_many_lines_a_second_and_ctrl_c_exits_cleanly(self):
+        proc = subprocess.Popen(example("--rate", "5"), stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         first = proc.stdout.readline()  # blocks until frames stream
         start = time.monotonic()
-        time.sleep(2.0)
+        time.sleep(3.0)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=10)
         elapsed = time.monotonic() - start
         self.assertEqual(proc.returncode, 0, err)
         self.assertNotIn("Traceback", err)
-        lines = [first] + out.splitlines()
+        lines = out.splitlines()
         self.assertTrue(LINE.match(first.strip()), first)
-        # At most 10 a second per subject (one subject streams), plus the edges.
-        self.assertLessEqual(len(lines), 10 * elapsed + 3, out)
-        self.assertGreaterEqual(len(lines), 5, out)
+        # 5 a second (one subject streams; the server's limit, not halved by a second one
+        # here), give or take the edges.
+        self.assertLessEqual(len(lines), 5 * elapsed + 2, out)
+        self.assertGreaterEqual(len(lines), 5 * elapsed - 3, out)
+
+    def test_frames_exits_one_when_the_stream_ends_first(self):
+        start = time.monotonic()
+        done = subprocess.run(example("--subject", "nobody", "--frames", "5", "--idle-timeout",
+                                      "1"), capture_output=True, text=True, timeout=30)
+        self.assertEqual(done.returncode, 1, done.stderr)
+        self.assertLess(time.monotonic() - start, 15)
+        self.assertIn("the stream ended after 0 of 5 frames", done.stderr)
+        self.assertEqual(done.stdout, "")
 
 
 class ErrorTest(unittest.TestCase):
+    def test_bad_numbers_exit_two_with_one_error_line(self):
+        for args in (["--rate", "inf"], ["--rate", "0"], ["--frames", "-3"], ["--port", "0"],
+                     ["--idle-timeout", "nan"], ["--connect-timeout", "-1"], ["--bogus"]):
+            done = subprocess.run([sys.executable, EXAMPLE, *args], capture_output=True,
+                                  text=True, timeout=30)
+            self.assertEqual(done.returncode, 2, args)
+            self.assertEqual(len(done.stderr.splitlines()), 1, done.stderr)
+            self.assertTrue(done.stderr.startswith("pigstream_elbows: error: "), done.stderr)
+
+    def test_version(self):
+        done = subprocess.run([sys.executable, EXAMPLE, "--version"], capture_output=True,
+                              text=True, timeout=30)
+        self.assertEqual(done.returncode, 0)
+        self.assertEqual(done.stdout, "pigstream_elbows 0.1.0\n")
+
     def test_unreachable_server_is_one_clear_error_line(self):
         done = subprocess.run([sys.executable, EXAMPLE, "--port", "1"], capture_output=True,
                               text=True, timeout=30)
