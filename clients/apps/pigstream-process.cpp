@@ -209,7 +209,7 @@ int main(int argc, char** argv) {
           opt.trial_path);
     }
   }
-  spdlog::info("{}: calibrated on {} frames, head offset {:.6f} rad ({}), progression {}", subject,
+  spdlog::info("{}: calibrated on {} frames, head offset {:.6g} rad ({}), progression {}", subject,
                calibration->frames_used, pipeline.calibration()->head_offset_rad,
                pipeline.calibration()->head_offset_applied ? "applied" : "not applied",
                pipeline.progression() ? core::name(*pipeline.progression()) : "none");

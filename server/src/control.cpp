@@ -18,7 +18,7 @@ using nlohmann::json;
 HttpResponse json_response(unsigned status, const json& body) {
   HttpResponse r;
   r.status = status;
-  r.body = body.dump();
+  r.body = protocol::shortest_json(body.dump());  // 50, not 50.0
   return r;
 }
 

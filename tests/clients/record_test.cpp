@@ -318,6 +318,7 @@ TEST(Record, SubjectFilterRecordsThatSubjectOnlyEvenBeforeTheServersAnswer) {
                                 std::string("/api/subjects/") + name + "/measurements",
                                 R"({"LShoulderOffset":40})");
     ASSERT_EQ(r.status, 200) << r.body;
+    EXPECT_NE(r.body.find("\"LShoulderOffset\":40,"), std::string::npos) << r.body;  // not 40.0
   }
   for (int attempt = 0; attempt < 4; ++attempt) {
     const fs::path out = s.dir / ("rec" + std::to_string(attempt) + ".jsonl");

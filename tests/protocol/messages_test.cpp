@@ -59,6 +59,13 @@ TEST(AppendDouble, NegativeZeroIsWrittenAsZero) {
   EXPECT_EQ(s, "0 0");
 }
 
+TEST(ShortestJson, WritesEveryNumberShortestAndKeepsTheRest) {
+  EXPECT_EQ(shortest_json(R"({"b":50.0,"a":[-0.0,0.1,1e2,7,-3],"s":"x\"y","t":true,"n":null})"),
+            R"({"b":50,"a":[0,0.1,100,7,-3],"s":"x\"y","t":true,"n":null})");
+  EXPECT_EQ(shortest_json(json({{"LShoulderOffset", 40.0}}).dump()), R"({"LShoulderOffset":40})");
+  EXPECT_EQ(shortest_json("not json"), "not json");
+}
+
 TEST(AppendDouble, NonFiniteBecomesNull) {
   std::string s;
   append_double(std::numeric_limits<double>::infinity(), s);

@@ -127,7 +127,13 @@ struct SubjectUpdate {
 // negative or non-finite measurement, unknown policy, over kMaxMessageBytes.
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body);
 
-// Shortest decimal form that reads back as the same double; null when not finite.
+// Shortest decimal form that reads back as the same double ("50", "0.1"; -0 as "0"); null
+// when not finite.
 void append_double(double v, std::string& out);
+
+// JSON text written again with every number as append_double writes it (50.0 -> 50,
+// -0 -> 0), members in their order; text that is not JSON comes back unchanged. For
+// answers built with a JSON library (the control API), not for the per-frame path.
+std::string shortest_json(std::string_view json_text);
 
 }  // namespace pigstream::protocol
