@@ -84,7 +84,7 @@ function(pigstream_test name)
     PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}" RUN_SERIAL ${_serial})
 endfunction()
 
-foreach(unit core protocol server clients bench browser docs)
+foreach(unit core protocol server clients bench browser docs packaging)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${unit}/CMakeLists.txt)
     add_subdirectory(${unit})
   endif()
