@@ -1,21 +1,59 @@
 // Scrolling angle plots: each panel draws one angle component for the left (red) and
 // right (green) side from a subject's ring buffer, over the last windowS seconds of the
 // stream's own time. NaN samples (null values) leave gaps, and so does a pause in the
-// stream (more than MAX_JOIN_S between samples); jumps across ±180° are not joined.
+// stream (more than MAX_JOIN_S between samples). A step of more than 180° between two
+// samples (a rotation crossing ±180°) is unwrapped by 360° in the plot only: the curve
+// stays continuous, the readout shows the value as received (Nexus's convention).
 
 import { ANGLE_NAMES } from './store.js';
 import { COLORS, fitCanvas } from './figure.js';
 
-// Joint name -> component labels in Nexus's conventions.
+// Joint name -> its components: the clinical name and what a positive value means, per
+// side where the sides differ (docs/angles.md).
 export const COMPONENTS = {
-  Head: ['tilt (x)', 'obliquity (y)', 'rotation (z)'],
-  Thorax: ['tilt (x)', 'obliquity (y)', 'rotation (z)'],
-  Neck: ['flexion (x)', 'lateral flexion (y)', 'rotation (z)'],
-  Spine: ['flexion (x)', 'lateral flexion (y)', 'rotation (z)'],
-  Shoulder: ['flexion (x)', 'abduction (y)', 'rotation (z)'],
-  Elbow: ['flexion (x)', 'y', 'z'],
-  Wrist: ['flexion (x)', 'ulnar dev. (y)', 'rotation (z)'],
+  Head: [
+    { name: 'tilt (x)', plus: '+ backward' },
+    { name: 'lateral tilt (y)', plus: 'L: + right · R: + left' },
+    { name: 'rotation (z)', plus: 'L: + right · R: + left' },
+  ],
+  Thorax: [
+    { name: 'tilt (x)', plus: '+ forward' },
+    { name: 'lateral tilt (y)', plus: 'L: + right · R: + left' },
+    { name: 'rotation (z)', plus: 'L: + right · R: + left' },
+  ],
+  Neck: [
+    { name: 'flexion (x)', plus: '+ forward' },
+    { name: 'lateral flexion (y)', plus: 'L: + left · R: + right' },
+    { name: 'rotation (z)', plus: 'L: + left · R: + right' },
+  ],
+  Spine: [
+    { name: 'flexion (x)', plus: '+ forward' },
+    { name: 'lateral flexion (y)', plus: 'L: + left · R: + right' },
+    { name: 'rotation (z)', plus: 'L: + left · R: + right' },
+  ],
+  Shoulder: [
+    { name: 'flexion (x)', plus: '+ flexion' },
+    { name: 'abduction (y)', plus: '+ abduction' },
+    { name: 'rotation (z)', plus: '+ internal' },
+  ],
+  Elbow: [
+    { name: 'flexion (x)', plus: '+ flexion' },
+    { name: 'y (always 0)', plus: '' },
+    { name: 'z (always 0)', plus: '' },
+  ],
+  Wrist: [
+    { name: 'ulnar deviation (x)', plus: '+ ulnar' },
+    { name: 'extension (y)', plus: '+ extension' },
+    { name: 'rotation (z)', plus: '+ internal' },
+  ],
 };
+
+// The value to plot for `v` after the plotted value `prev`: v ± 360°·k, whichever is
+// nearest prev (v itself when prev is not a number).
+export function unwrapDeg(prev, v) {
+  if (!Number.isFinite(prev)) return v;
+  return v - 360 * Math.round((v - prev) / 360);
+}
 
 const MAX_JOIN_S = 0.25;
 
@@ -48,13 +86,23 @@ export class PlotPanel {
       comps.forEach((c, i) => {
         const o = document.createElement('option');
         o.value = `${joint}.${i}`;
-        o.textContent = `${joint} ${c}`;
+        o.textContent = `${joint} ${c.name}`;
         group.appendChild(o);
       });
       this.select.appendChild(group);
     }
     this.select.value = choice;
-    this.select.addEventListener('change', () => onChange());
+    this.sign = document.createElement('span');
+    this.sign.className = 'sign';
+    const showSign = () => {
+      const { joint, component } = this.choice();
+      this.sign.textContent = COMPONENTS[joint]?.[component]?.plus ?? '';
+    };
+    showSign();
+    this.select.addEventListener('change', () => {
+      showSign();
+      onChange();
+    });
     const readout = document.createElement('span');
     readout.className = 'readout';
     this.values = ['left', 'right'].map((cls) => {
@@ -63,7 +111,7 @@ export class PlotPanel {
       readout.appendChild(span);
       return span;
     });
-    bar.append(this.select, readout);
+    bar.append(this.select, this.sign, readout);
     this.canvas = document.createElement('canvas');
     this.root.append(bar, this.canvas);
     container.appendChild(this.root);
@@ -94,6 +142,8 @@ export class PlotPanel {
     let hi = -Infinity;
     let tEnd = NaN;
     let first = 0;
+    // Per side: the plotted (unwrapped) values of the samples in the window.
+    const plotted = channels.map(() => []);
     if (ring && ring.length) {
       tEnd = ring.lastTime();
       // Oldest sample still inside the window (times increase within the ring).
@@ -105,16 +155,20 @@ export class PlotPanel {
         else b = m;
       }
       first = a;
-      for (let i = first; i < ring.length; ++i) {
-        const s = ring.slot(i);
-        for (const { ch } of channels) {
-          const v = ring.value(s, ch);
-          if (Number.isFinite(v)) {
-            lo = Math.min(lo, v);
-            hi = Math.max(hi, v);
+      channels.forEach(({ ch }, c) => {
+        let prev = NaN;
+        for (let i = first; i < ring.length; ++i) {
+          const v = ring.value(ring.slot(i), ch);
+          if (!Number.isFinite(v)) {
+            plotted[c].push(NaN);
+            continue;
           }
+          prev = unwrapDeg(prev, v);
+          plotted[c].push(prev);
+          lo = Math.min(lo, prev);
+          hi = Math.max(hi, prev);
         }
-      }
+      });
     }
     if (!(hi >= lo)) {
       lo = -10;
@@ -160,12 +214,11 @@ export class PlotPanel {
 
     const latest = [];
     if (ring && ring.length) {
-      for (const { ch, color } of channels) {
+      channels.forEach(({ ch, color }, c) => {
         ctx.strokeStyle = color;
         ctx.lineWidth = 1.6;
         ctx.beginPath();
         let pen = false;
-        let prev = NaN;
         let prevT = NaN;
         let last = NaN;
         for (let i = first; i < ring.length; ++i) {
@@ -178,18 +231,17 @@ export class PlotPanel {
           }
           const t = ring.t[s];
           const x = xOf(t);
-          const y = yOf(v);
-          if (pen && Math.abs(v - prev) < 180 && t - prevT <= MAX_JOIN_S) ctx.lineTo(x, y);
+          const y = yOf(plotted[c][i - first]);
+          if (pen && t - prevT <= MAX_JOIN_S) ctx.lineTo(x, y);
           else ctx.moveTo(x, y);
           pen = true;
-          prev = v;
           prevT = t;
           last = v;
           ++count;
         }
         ctx.stroke();
         latest.push(last);
-      }
+      });
     }
     const fmt = (v) => (Number.isFinite(v) ? `${v.toFixed(1)}°` : '—');
     ['L', 'R'].forEach((side, i) => {

@@ -52,6 +52,19 @@ NULL_FRAME_CHECK = """(async () => {
                  v(ring.value(0, ch('LElbowAngles', 2))), v(ring.value(0, ch('RElbowAngles', 0)))]};
 })()"""
 
+# plots.js: a rotation crossing ±180° is unwrapped in the plot; the panels name the
+# component and what a positive value means (docs/angles.md).
+UNWRAP_CHECK = """(async () => {
+  const plots = await import('/plots.js');
+  let prev = NaN;
+  const out = [];
+  for (const v of [178, -179, -175, 179, 10]) { prev = plots.unwrapDeg(prev, v); out.push(prev); }
+  const host = document.createElement('div');
+  const panel = new plots.PlotPanel(host, 'Shoulder.2');
+  return {unwrapped: out, label: panel.select.selectedOptions[0].textContent,
+          sign: panel.sign.textContent};
+})()"""
+
 
 class Failure(AssertionError):
     pass
@@ -128,6 +141,11 @@ def run(args):
               f"a frame of nulls draws only the points it has ({gaps['drawn']})")
         check(gaps["ring"] == [12.5, None, None, None],
               f"null angles are gaps in the plot buffer ({gaps['ring']})")
+        unwrap = browser.evaluate(UNWRAP_CHECK)
+        check(unwrap["unwrapped"] == [178, 181, 185, 179, 10],
+              f"steps across ±180° are unwrapped in the plot ({unwrap['unwrapped']})")
+        check(unwrap["label"] == "Shoulder rotation (z)" and unwrap["sign"] == "+ internal",
+              f"panels carry the clinical name and sign ({unwrap['label']}, {unwrap['sign']})")
 
         stack.start_replay(["--subject", "S01"], name="replay-S01")
         browser.wait_for(f"{STATUS}.frames > 0 && {STATUS}.figure !== null", timeout=30)
