@@ -37,7 +37,6 @@ constexpr const char* kProgram = "pigstream-process";
 
 int fail(const std::string& message, int code) { return clients::fail(kProgram, message, code); }
 
-
 // Exit codes: 2 for bad arguments and bad input, 1 for a file that cannot be read or written.
 constexpr int kBadInput = 2, kIoError = 1;
 
@@ -78,10 +77,10 @@ int main(int argc, char** argv) {
       "then writes JSON Lines: a calibration line, then one kinematics line per trial frame.\n"
       "Measurements come from the first of: --measure, --vsk, the static's PROCESSING group,\n"
       "the trial's PROCESSING group.\nOptions");
-  desc.add_options()("help,h", "this help")("version", "print the version and exit")("static",
-                                            po::value(&opt.static_path)->value_name("STATIC.c3d"),
-                                            "static (calibration) trial")(
-      "trial", po::value(&opt.trial_path)->value_name("TRIAL.c3d"), "trial to process")(
+  desc.add_options()("help,h", "this help")("version", "print the version and exit")(
+      "static", po::value(&opt.static_path)->value_name("STATIC.c3d"),
+      "static (calibration) trial")("trial", po::value(&opt.trial_path)->value_name("TRIAL.c3d"),
+                                    "trial to process")(
       "vsk", po::value(&opt.vsk_path)->value_name("SUBJECT.vsk"),
       "subject measurements (Vicon VSK)")(
       "marker-diameter",

@@ -100,7 +100,8 @@ int main(int argc, char** argv) {
       "Subscribes to a pigstream server and writes what it receives as JSON Lines.\n\nOptions");
   desc.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
       "host", po::value(&host)->default_value(host), "server address (TCP subscribers)")(
-      "port", clients::number_option("port", &port, 1, 65535), "TCP subscriber port (default 9872)")(
+      "port", clients::number_option("port", &port, 1, 65535),
+      "TCP subscriber port (default 9872)")(
       "ws", po::value(&ws_url), "subscribe over WebSocket instead, e.g. ws://127.0.0.1:9873/ws")(
       "ports-file", po::value(&ports_file),
       "read the subscriber port from a server's --ports-file")(

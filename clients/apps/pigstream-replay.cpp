@@ -198,8 +198,8 @@ int main(int argc, char** argv) {
       "port", clients::number_option("port", &port, 1, 65535),
       "ingest port (default 9870 for udp, 9871 for tcp)")(
       "http-port", clients::number_option("http-port", &http_port, 1, 65535),
-      "control API port (default 9873)")(
-      "ports-file", po::value(&o.ports_file), "read the ports from a server's --ports-file")(
+      "control API port (default 9873)")("ports-file", po::value(&o.ports_file),
+                                         "read the ports from a server's --ports-file")(
       "subject", po::value(&o.subject),
       "subject name (default: the C3D's subject, else the file's stem)")(
       "vsk", po::value(&o.vsk), "subject measurements from a Vicon VSK file")(
@@ -212,8 +212,8 @@ int main(int argc, char** argv) {
                               po::value(&o.progression)->default_value(o.progression),
                               "auto | facing | travel | +X | -X | +Y | -Y")(
       "speed", clients::number_option("speed", &o.speed, 0.001, 1000.0, true),
-      "playback speed factor")(
-      "max", "as fast as possible (no pacing)")("loop", "repeat the trial until interrupted")(
+      "playback speed factor")("max", "as fast as possible (no pacing)")(
+      "loop", "repeat the trial until interrupted")(
       "loops", clients::number_option("loops", &loops, std::uint64_t{1}, kMaxCount),
       "with --loop: stop after N repetitions")(
       "from", clients::number_option("from", &from, -kMaxFrame, kMaxFrame),
@@ -224,7 +224,8 @@ int main(int argc, char** argv) {
       "frame rate for JSON Lines without times (Hz)")(
       "no-control", "do not use the control API (measurements, calibration)")(
       "force-lock", "lock the calibration even if the server finds it untrustworthy")(
-      "connect-timeout", clients::number_option("connect-timeout", &o.connect_timeout, 0.0, 86400.0, true),
+      "connect-timeout",
+      clients::number_option("connect-timeout", &o.connect_timeout, 0.0, 86400.0, true),
       "seconds to keep trying the first TCP connection");
   po::options_description hidden;
   hidden.add_options()("file", po::value(&o.file));
@@ -346,9 +347,10 @@ int main(int argc, char** argv) {
                    take->source, missing);
     }
     if (const auto pelvis = clients::missing_markers(*take, true); !pelvis.empty()) {
-      spdlog::info("{}: pelvis markers in no frame: {} (the Spine angles need LASI, RASI and SACR "
-                   "or LPSI and RPSI)",
-                   take->source, pelvis);
+      spdlog::info(
+          "{}: pelvis markers in no frame: {} (the Spine angles need LASI, RASI and SACR "
+          "or LPSI and RPSI)",
+          take->source, pelvis);
     }
   }
 

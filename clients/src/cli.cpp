@@ -9,17 +9,17 @@
 #include <unistd.h>
 
 #include <cerrno>
-#include <cmath>
 #include <charconv>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
-#include <limits>
-#include <type_traits>
 #include <iostream>
 #include <iterator>
+#include <limits>
+#include <type_traits>
 
 namespace pigstream::clients {
 namespace {
@@ -77,8 +77,8 @@ boost::program_options::typed_value<std::string>* number_option(const char* name
       return std::to_string(v);
     }
   };
-  auto* value = boost::program_options::value<std::string>()->notifier(
-      [=](const std::string& text) {
+  auto* value =
+      boost::program_options::value<std::string>()->notifier([=](const std::string& text) {
         T v{};
         const char* end = text.data() + text.size();
         const auto [ptr, ec] = std::from_chars(text.data(), end, v);

@@ -61,9 +61,9 @@ core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::stri
         if (type == j.end() || !type->is_string() || type->get<std::string>() != "markers")
           continue;
       }
-      return core::Status::Error(path.string() + ":" + std::to_string(line_no) + ": " +
-                                 (j.is_discarded() || j.is_object() ? e->message
-                                                                    : "not a JSON object"));
+      return core::Status::Error(
+          path.string() + ":" + std::to_string(line_no) + ": " +
+          (j.is_discarded() || j.is_object() ? e->message : "not a JSON object"));
     }
     if (!msg.frame.time) all_timed = false;
     if (take.subject.empty()) take.subject = msg.subject;
@@ -115,14 +115,7 @@ core::Result<protocol::LabelMap> load_label_map(const std::filesystem::path& pat
 }
 
 std::optional<core::Marker> map_label(std::string_view label, const protocol::LabelMap& map) {
-  const auto colon = label.rfind(':');
-  const std::string_view stripped =
-      colon == std::string_view::npos ? label : label.substr(colon + 1);
-  for (const std::string_view key : {label, stripped}) {
-    if (auto e = map.extra.find(std::string(key)); e != map.extra.end())
-      return core::marker_from_name(e->second);
-  }
-  return core::marker_from_name(stripped);
+  return protocol::marker_for_label(label, map);
 }
 
 core::Result<Take> load_take(const std::filesystem::path& path, const protocol::LabelMap& map,
@@ -222,8 +215,9 @@ core::Status check_head_offset_arg(std::string_view arg) {
   const auto policy = core::head_offset_policy_from_text(arg);
   if (!policy || (policy->mode == core::HeadOffsetPolicy::Mode::Given &&
                   std::fabs(policy->given_rad) > std::numbers::pi)) {
-    return core::Status::Error("--head-offset: expected off, auto or radians from -pi to pi, got '" +
-                               std::string(arg) + "'");
+    return core::Status::Error(
+        "--head-offset: expected off, auto or radians from -pi to pi, got '" + std::string(arg) +
+        "'");
   }
   return {};
 }

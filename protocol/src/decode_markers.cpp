@@ -49,18 +49,6 @@ std::optional<core::Marker> marker_of(std::string_view label) {
   return std::nullopt;
 }
 
-// The marker a label stands for, `labels.extra` first (full label, then stripped).
-std::optional<core::Marker> mapped_marker_of(std::string_view label, const LabelMap& labels) {
-  const auto colon = label.rfind(':');
-  const std::string_view stripped =
-      colon == std::string_view::npos ? label : label.substr(colon + 1);
-  for (const std::string_view key : {label, stripped}) {
-    if (auto e = labels.extra.find(std::string(key)); e != labels.extra.end())
-      return core::marker_from_name(e->second);
-  }
-  return marker_of(label);
-}
-
 // Calls member(key, escaped) for each member of the object at the scanner; member returns
 // false on a syntax error. False on any syntax error.
 template <class Fn>
@@ -209,7 +197,7 @@ class MarkerDecoder {
     }
     return for_each_member(sc_, [&](std::string_view label, bool escaped) {
       const auto resolve = [this](std::string_view l) {
-        return labels_ ? mapped_marker_of(l, *labels_) : marker_of(l);
+        return labels_ ? marker_for_label(l, *labels_) : marker_of(l);
       };
       const auto m = escaped ? resolve(detail::unescape_json(label)) : resolve(label);
       if (!m) {
@@ -288,6 +276,17 @@ class MarkerDecoder {
 };
 
 }  // namespace
+
+std::optional<core::Marker> marker_for_label(std::string_view label, const LabelMap& map) {
+  const auto colon = label.rfind(':');
+  const std::string_view stripped =
+      colon == std::string_view::npos ? label : label.substr(colon + 1);
+  for (const std::string_view key : {label, stripped}) {
+    if (auto e = map.extra.find(std::string(key)); e != map.extra.end())
+      return core::marker_from_name(e->second);
+  }
+  return marker_of(label);
+}
 
 std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
                                           const LabelMap* labels) {

@@ -159,8 +159,7 @@ core::Result<Options> parse_options(int argc, const char* const* argv, std::stri
       "pigstream-server: live Plug-in Gait upper-body kinematics\n"
       "Usage: pigstream-server [options]\nOptions");
   desc.add_options()("help,h", "show this help")("version", "print the version and exit")(
-      "config", po::value<std::string>(),
-                                                 "JSON file with the same options (keys with '_')");
+      "config", po::value<std::string>(), "JSON file with the same options (keys with '_')");
   for (const auto& f : kFlags) desc.add_options()(f.name, po::value<std::string>(), f.help);
   po::variables_map vm;
   try {

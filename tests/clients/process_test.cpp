@@ -98,7 +98,7 @@ TEST(Process, UnknownOptionAndBadPolicyAreRejected) {
 
 TEST(Process, UnreadableFileIsNamed) {
   const Ran r = run_process("--static /nonexistent/static.c3d --trial /nonexistent/trial.c3d");
-  EXPECT_NE(r.status, 0);
+  EXPECT_EQ(r.status, 1);
   EXPECT_EQ(lines(r.err).size(), 1u) << r.err;
   EXPECT_NE(r.err.find("/nonexistent/static.c3d"), std::string::npos) << r.err;
 }
@@ -108,7 +108,7 @@ TEST(Process, CorruptC3dIsRejected) {
   std::ofstream(bad) << "this is not a C3D file, not even close";
   const Ran r = run_process("--static " + q(bad) + " --trial " + q(bad));
   fs::remove(bad);
-  EXPECT_NE(r.status, 0);
+  EXPECT_EQ(r.status, 2);  // bad input
   EXPECT_NE(r.err.find("pigstream-process-test-bad.c3d"), std::string::npos) << r.err;
 }
 
@@ -158,6 +158,11 @@ TEST(Process, WritesTheCalibrationLineThenOneKinematicsLinePerTrialFrame) {
   EXPECT_NE(l[0].find("\"progression\":\"-X\""), std::string::npos) << l[0];  // whole trial
   EXPECT_NE(l[0].find("\"head_offset_applied\":false"), std::string::npos) << l[0];
   EXPECT_NE(l[1].find("\"frame\":695"), std::string::npos) << l[1].substr(0, 120);
+  // time = frame / rate (interfaces: frame 695 at 120 Hz is 5.7917 s), not the index.
+  EXPECT_NE(l[1].find("\"time\":5.791666666666667,"), std::string::npos) << l[1].substr(0, 120);
+  EXPECT_NE(l[0].find("\"units\":{\"length\":\"mm\",\"angle\":\"deg\",\"up_axis\":\"Z\"}"),
+            std::string::npos)
+      << l[0];
   EXPECT_NE(l.back().find("\"frame\":1017"), std::string::npos);
   EXPECT_EQ(l[1].find("latency_us"), std::string::npos);
   EXPECT_NE(l[1].find("\"progression\":\"-X\""), std::string::npos);

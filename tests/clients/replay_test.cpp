@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <csignal>
 #include <cstdlib>
 #include <fstream>
@@ -88,6 +89,11 @@ void replay_and_check(const std::string& name, const std::string& transport, boo
   ASSERT_EQ(rec_rc, 0) << recorder.err();
   const auto lines = read_lines(dir / "rec.jsonl");
   EXPECT_EQ(lines_of_type(lines, "kinematics").size(), 821u);
+  // The trial's first frame carries time = frame / rate: 695 / 120 Hz.
+  const auto kin = lines_of_type(lines, "kinematics");
+  EXPECT_TRUE(std::any_of(kin.begin(), kin.end(), [](const std::string& l) {
+    return l.find("\"frame\":695,\"time\":5.791666666666667,") != std::string::npos;
+  }));
   const int check = std::system(
       pigcheck_command(files->pigcheck, files->reference, dir / "rec.jsonl", dir / "pigcheck.txt")
           .c_str());
@@ -206,6 +212,37 @@ TEST(Replay, TcpReplayReconnectsAfterTheServerRestarts) {
   EXPECT_EQ(second.wait(10s), 0) << second.err();
   replay.signal(SIGINT);
   EXPECT_EQ(replay.wait(10s), 0) << replay.err();
+}
+
+TEST(Replay, NamesTheMarkersInNoFrameBeforeStreaming) {
+  const fs::path dir = fresh_dir("missing_markers");
+  auto server = start_server(dir);
+  ASSERT_TRUE(server);
+  // Head and thorax only; a NaN coordinate (Python's lost marker) is an occlusion.
+  {
+    std::ofstream f(dir / "head.jsonl");
+    for (int i = 1; i <= 20; ++i) {
+      f << R"({"type":"markers","subject":"H","frame":)" << i
+        << R"(,"markers":{"LFHD":[1,2,3],"RFHD":[1,-2,3],"LBHD":[0,2,3],"RBHD":[0,-2,3],)"
+        << R"("C7":[0,0,2],"T10":[0,0,1],"CLAV":[1,0,2],"STRN":[1,0,1],"LSHO":[NaN,NaN,NaN]}})"
+        << "\n";
+    }
+  }
+  std::string err;
+  ASSERT_EQ(run_program(kReplay,
+                        {(dir / "head.jsonl").string(), "--no-control", "--transport", "tcp",
+                         "--max", "--ports-file", server->ports_file()},
+                        dir, "replay", 60s, &err),
+            0)
+      << err;
+  const auto warning = err.find(
+      "Plug-in Gait markers in no frame: LSHO, RSHO, LELB, RELB, "
+      "LWRA, LWRB, RWRA, RWRB, LFIN, RFIN;");
+  ASSERT_NE(warning, std::string::npos) << err;
+  EXPECT_LT(warning, err.find("replaying ")) << err;  // before it starts
+  EXPECT_NE(err.find("pelvis markers in no frame: LASI, RASI, SACR, LPSI, RPSI"), std::string::npos)
+      << err;
+  EXPECT_NE(err.find("at 100 Hz"), std::string::npos) << err;  // --rate's default, shortest
 }
 
 TEST(Replay, BadArgumentsExitNonZeroWithOneErrorLine) {

@@ -85,11 +85,11 @@ TEST(JsonlTake, AppliesTheMapAndStripsSubjectPrefixes) {
 }
 
 TEST(JsonlTake, UntimedFramesGetFrameOverRate) {
-  const auto p = write_temp("untimed.jsonl",
-                            R"({"type":"markers","subject":"S","frame":695,"markers":{}})"
-                            "\n"
-                            R"({"type":"markers","subject":"S","frame":696,"markers":{}})"
-                            "\n");
+  const auto p =
+      write_temp("untimed.jsonl", R"({"type":"markers","subject":"S","frame":695,"markers":{}})"
+                                  "\n"
+                                  R"({"type":"markers","subject":"S","frame":696,"markers":{}})"
+                                  "\n");
   auto take = load_take(p, {}, 120.0);
   ASSERT_TRUE(take.ok()) << take.status().message();
   ASSERT_EQ(take->frames.size(), 2u);
@@ -120,9 +120,9 @@ TEST(JsonlTake, NanInfinityAnd1e999CoordinatesAreOcclusionsAsOnTheServer) {
 }
 
 TEST(JsonlTake, AMarkerLineTheServerRefusesIsAnErrorWithTheServersReason) {
-  const auto p = write_temp("badframe.jsonl",
-                            R"({"type":"markers","subject":"S","frame":1.5,"markers":{}})"
-                            "\n");
+  const auto p =
+      write_temp("badframe.jsonl", R"({"type":"markers","subject":"S","frame":1.5,"markers":{}})"
+                                   "\n");
   auto take = load_take(p, {});
   ASSERT_FALSE(take.ok());
   EXPECT_NE(take.status().message().find(":1: \"frame\" must be an integer"), std::string::npos)
@@ -132,7 +132,8 @@ TEST(JsonlTake, AMarkerLineTheServerRefusesIsAnErrorWithTheServersReason) {
 TEST(MissingMarkers, NamesTheUpperBodyMarkersInNoFrameAndThePelvisApart) {
   clients::Take take;
   core::MarkerFrame a, b;
-  for (std::size_t i = 0; i < core::kMarkerCount; ++i) a.set(static_cast<core::Marker>(i), core::Vec3::Zero());
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i)
+    a.set(static_cast<core::Marker>(i), core::Vec3::Zero());
   a.clear(core::Marker::LFHD);
   a.clear(core::Marker::RFIN);
   a.clear(core::Marker::RBAK);  // read but unused: never reported
@@ -153,8 +154,9 @@ TEST(HeadOffsetArg, AcceptsOffAutoAndRadiansWithinPi) {
 }
 
 TEST(JsonlTake, GarbageIsAnErrorNamingTheLine) {
-  const auto p = write_temp(
-      "bad.jsonl", "{\"type\":\"markers\",\"subject\":\"S\",\"frame\":1,\"markers\":{}}\nnot json\n");
+  const auto p =
+      write_temp("bad.jsonl",
+                 "{\"type\":\"markers\",\"subject\":\"S\",\"frame\":1,\"markers\":{}}\nnot json\n");
   auto take = load_take(p, {});
   ASSERT_FALSE(take.ok());
   EXPECT_NE(take.status().message().find(":2:"), std::string::npos) << take.status().message();

@@ -104,9 +104,13 @@ TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
   EXPECT_NE(parse({"--max-subjects", "0"}).status().message().find("--max-subjects"),
             std::string::npos);
   EXPECT_FALSE(parse({"--no-such-flag"}).ok());
-  EXPECT_NE(
-      parse({"--config", "/nonexistent/pigstream.json"}).status().message().find("cannot read"),
-      std::string::npos);
+  EXPECT_NE(parse({"--config", "/nonexistent/pigstream.json"})
+                .status()
+                .message()
+                .find("cannot open '/nonexistent/pigstream.json': No such file or directory"),
+            std::string::npos);
+  EXPECT_FALSE(parse({"9870"}).ok());  // a stray positional argument is refused
+  EXPECT_FALSE(parse({"--threads", "-3"}).ok());
   const auto path = std::filesystem::temp_directory_path() / "pigstream-options-bad.json";
   {
     std::ofstream out(path);

@@ -13,6 +13,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace pigstream::protocol {
@@ -54,6 +55,10 @@ struct LabelMap {
   std::map<std::string, std::string> extra;
   std::string subject;
 };
+
+// The PiG marker a label of a marker stream stands for: `map.extra` on the full label,
+// then on the label without its "Subject:" prefix, then the PiG name itself.
+std::optional<core::Marker> marker_for_label(std::string_view label, const LabelMap& map);
 
 // The frames of the file as model input (C3D frame numbers, time = frame / rate, so that
 // frame 695 at 120 Hz is at 5.7917 s).
