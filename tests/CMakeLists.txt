@@ -43,7 +43,7 @@ find_program(PIGSTREAM_GIT NAMES git)
 pigstream_test_tool(PIGSTREAM_GIT "git" "the format check")
 
 if(NOT GTest_FOUND)
-  foreach(unit bench browser docs)
+  foreach(unit bench browser docs packaging)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${unit}/CMakeLists.txt)
       add_subdirectory(${unit})
     endif()
