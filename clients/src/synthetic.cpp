@@ -119,15 +119,17 @@ std::size_t SyntheticSubject::trial_frame_count() const {
   return static_cast<std::size_t>(std::llround(options_.trial_seconds * options_.rate_hz));
 }
 
+// The frame's `time` is frame / rate, as for every replayed take; the motion is a function
+// of the time since the take's first frame.
 SyntheticPose SyntheticSubject::static_pose(std::size_t index) const {
   const auto frame = static_cast<std::int64_t>(index) + 1;
-  return pose_at(0.0, frame, static_cast<double>(index) / options_.rate_hz);
+  return pose_at(0.0, frame, static_cast<double>(frame) / options_.rate_hz);
 }
 
 SyntheticPose SyntheticSubject::trial_pose(std::size_t index) const {
   const auto frame = static_cast<std::int64_t>(index) + 1;
   const double t = static_cast<double>(index) / options_.rate_hz;
-  return pose_at(t, frame, t);
+  return pose_at(t, frame, static_cast<double>(frame) / options_.rate_hz);
 }
 
 double SyntheticSubject::travel_switch_time() const {

@@ -189,9 +189,9 @@ core::Status apply_measure_arg(std::string_view arg, core::Measurements& m,
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used == 0 || used != text.size() || !std::isfinite(value) || value < 0) {
+  if (used == 0 || used != text.size() || !std::isfinite(value) || value < 0 || value > 1000) {
     return core::Status::Error("--measure " + name + ": '" + text +
-                               "' is not a non-negative number (mm)");
+                               "' is not a number of mm from 0 to 1000");
   }
   std::vector<core::Measure> targets;
   if (auto one = core::measure_from_name(name)) {

@@ -243,7 +243,8 @@ export class PlotPanel {
         latest.push(last);
       });
     }
-    const fmt = (v) => (Number.isFinite(v) ? `${v.toFixed(1)}°` : '—');
+    // One decimal, and never "-0.0" (|| 0 turns a rounded -0 into 0).
+    const fmt = (v) => (Number.isFinite(v) ? `${(Math.round(v * 10) / 10 || 0).toFixed(1)}°` : '—');
     ['L', 'R'].forEach((side, i) => {
       const text = `${side} ${fmt(latest[i])}`;
       if (this.values[i].textContent !== text) this.values[i].textContent = text;

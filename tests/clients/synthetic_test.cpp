@@ -129,7 +129,7 @@ TEST(SyntheticSubject, StaticTakeStandsStill) {
   const auto last = s.markers(s.static_pose(s.static_frame_count() - 1));
   for (std::size_t m = 0; m < core::kMarkerCount; ++m) EXPECT_EQ(first.p_lab[m], last.p_lab[m]);
   EXPECT_EQ(last.frame, 300);
-  EXPECT_DOUBLE_EQ(*last.time, 2.99);
+  EXPECT_DOUBLE_EQ(*last.time, 3.0);  // frame 300 / 100 Hz
 }
 
 TEST(SyntheticSubject, PipelineRecoversJointCentresSegmentsAndElbowFlexion) {

@@ -215,6 +215,8 @@ TEST(MeasureArg, RejectsUnknownNamesAndBadNumbers) {
   EXPECT_FALSE(clients::apply_measure_arg("Height=1800", m, given).ok());
   EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=abc", m, given).ok());
   EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=-3", m, given).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=1e6", m, given).ok());
+  EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset=inf", m, given).ok());
   EXPECT_FALSE(clients::apply_measure_arg("LShoulderOffset", m, given).ok());
   EXPECT_EQ(given.count(), 0u);
 }

@@ -51,7 +51,7 @@ struct SyntheticOptions {
 // The skeleton at one instant: the truth the model must recover. [0] left, [1] right.
 struct SyntheticPose {
   std::int64_t frame = 0;                              // 1-based within its take
-  double time = 0;                                     // (frame - 1) / rate, seconds
+  double time = 0;                                     // frame / rate, seconds
   std::array<core::Vec3, core::kJointCount> joints{};  // indexed by core::Joint
   core::SegmentPose thorax, head, pelvis;
   std::array<core::SegmentPose, 2> humerus, radius;  // PiG frames (pig-upper-body.md)
@@ -78,7 +78,8 @@ class SyntheticSubject {
   double head_offset_rad() const { return -options_.static_head_pitch_rad; }
   core::Axis static_facing() const { return core::Axis::PosX; }
   core::Axis travel_axis() const { return core::Axis::NegX; }
-  // Trial time (s) after which C7 has travelled more than 800 mm from its first position.
+  // The `time` (frame / rate, s) of the first trial frame on which C7 has travelled more
+  // than 800 mm from its first position.
   double travel_switch_time() const;
 
  private:
