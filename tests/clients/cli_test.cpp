@@ -40,21 +40,29 @@ std::string tag_of(const std::string& s) {
   return t;
 }
 
+// pigstream-bench is built only with Google Benchmark (tests/CMakeLists.txt says so).
+#define SKIP_IF_NOT_BUILT(program)        \
+  if (!fs::exists(bin_dir() / (program))) \
+  GTEST_SKIP() << (program) << " is not built here (pigstream-bench needs Google Benchmark)"
+
 class EveryProgram : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(EveryProgram, VersionPrintsNameAndVersionAndExitsZero) {
+  SKIP_IF_NOT_BUILT(GetParam());
   const Ran r = run(GetParam(), {"--version"}, tag_of(GetParam()) + "_version");
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(r.out, std::string(GetParam()) + " 0.1.0\n");
 }
 
 TEST_P(EveryProgram, HelpExitsZeroOnStdout) {
+  SKIP_IF_NOT_BUILT(GetParam());
   const Ran r = run(GetParam(), {"--help"}, tag_of(GetParam()) + "_help");
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.out.find("--version"), std::string::npos) << r.out;
 }
 
 TEST_P(EveryProgram, UnknownFlagExitsTwoWithOneErrorLine) {
+  SKIP_IF_NOT_BUILT(GetParam());
   const Ran r = run(GetParam(), {"--frobnicate"}, tag_of(GetParam()) + "_unknown");
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
@@ -65,6 +73,7 @@ INSTANTIATE_TEST_SUITE_P(Programs, EveryProgram, ::testing::ValuesIn(kPrograms),
                          [](const auto& p) { return tag_of(p.param); });
 
 TEST(BenchHelp, ListsItsOwnFlagsBeforeGoogleBenchmarks) {
+  SKIP_IF_NOT_BUILT("pigstream-bench");
   const Ran r = run("pigstream-bench", {"--help"}, "bench_help");
   ASSERT_EQ(r.code, 0) << r.err;
   const auto json = r.out.find("--json"), filter = r.out.find("--benchmark_filter");
