@@ -192,7 +192,8 @@ void handle_subject(Hub& hub, const HttpRequest& req, std::string_view name,
       }
       spdlog::info(
           "subject {}: measurements and policies set (head offset {}, progression {}, input {})",
-          subj.name, policy_json(cfg.head_offset).dump(), core::name(cfg.progression),
+          subj.name, protocol::shortest_json(policy_json(cfg.head_offset).dump()),
+          core::name(cfg.progression),
           input_json(subj.input ? *subj.input : hub.options().input).dump());
       return json_response(200, subject_json(hub, subj));
     });
