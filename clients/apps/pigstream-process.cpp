@@ -22,9 +22,9 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
-#include <span>
 #include <optional>
 #include <set>
+#include <span>
 #include <string>
 #include <vector>
 

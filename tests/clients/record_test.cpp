@@ -229,9 +229,9 @@ TEST(Record, OutC3dHoldsEveryFrameOfTheSessionWithItsMarkersAndResults) {
   EXPECT_EQ(c3d->labels.front(), "synthetic:LFHD");
   const auto kin = lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics");
   ASSERT_EQ(kin.size(), 1700u);
-  // The rate the stream's times give (time = (frame - 1) / rate).
+  // The rate the stream's times give (time = frame / rate).
   const auto last = nlohmann::json::parse(kin.back());
-  EXPECT_NEAR(c3d->rate_hz, (last["frame"].get<double>() - 1) / last["time"].get<double>(), 1e-6);
+  EXPECT_NEAR(c3d->rate_hz, last["frame"].get<double>() / last["time"].get<double>(), 1e-6);
   for (std::size_t i = 0; i < kin.size(); ++i) {
     const auto j = nlohmann::json::parse(kin[i]);
     for (const char* part : {"joints", "angles"}) {
