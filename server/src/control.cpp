@@ -18,7 +18,7 @@ using nlohmann::json;
 HttpResponse json_response(unsigned status, const json& body) {
   HttpResponse r;
   r.status = status;
-  r.body = body.dump();
+  r.body = protocol::shortest_json(body.dump());  // 50, not 50.0
   return r;
 }
 
@@ -200,7 +200,8 @@ void handle_subject(Hub& hub, const HttpRequest& req, std::string_view name,
       }
       spdlog::info(
           "subject {}: measurements and policies set (head offset {}, progression {}, input {})",
-          subj.name, policy_json(cfg.head_offset).dump(), core::name(cfg.progression),
+          subj.name, protocol::shortest_json(policy_json(cfg.head_offset).dump()),
+          core::name(cfg.progression),
           input_json(subj.input ? *subj.input : hub.options().input).dump());
       return json_response(200, subject_json(hub, subj));
     });

@@ -229,9 +229,9 @@ TEST(Record, OutC3dHoldsEveryFrameOfTheSessionWithItsMarkersAndResults) {
   EXPECT_EQ(c3d->labels.front(), "synthetic:LFHD");
   const auto kin = lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics");
   ASSERT_EQ(kin.size(), 1700u);
-  // The rate the stream's times give (time = (frame - 1) / rate).
+  // The rate the stream's times give (time = frame / rate).
   const auto last = nlohmann::json::parse(kin.back());
-  EXPECT_NEAR(c3d->rate_hz, (last["frame"].get<double>() - 1) / last["time"].get<double>(), 1e-6);
+  EXPECT_NEAR(c3d->rate_hz, last["frame"].get<double>() / last["time"].get<double>(), 1e-6);
   for (std::size_t i = 0; i < kin.size(); ++i) {
     const auto j = nlohmann::json::parse(kin[i]);
     for (const char* part : {"joints", "angles"}) {
@@ -306,6 +306,35 @@ TEST(Record, OutC3dIsAValidFileWhileTheServerIsGone) {
   const auto c3d = read_c3d(s.dir / "rec.c3d");
   ASSERT_TRUE(c3d.ok()) << c3d.status().message();
   EXPECT_EQ(c3d->frame_count, 1700u);
+}
+
+TEST(Record, SubjectFilterRecordsThatSubjectOnlyEvenBeforeTheServersAnswer) {
+  auto s = start_session("subject_filter");
+  ASSERT_TRUE(s.server);
+  // Five subjects exist: a new subscriber is sent each one's calibration at once, before
+  // the server has read its subscribe message.
+  for (const char* name : {"S1", "S2", "S3", "S4", "S5"}) {
+    const auto r = http_request(s.server->ports().http, "PUT",
+                                std::string("/api/subjects/") + name + "/measurements",
+                                R"({"LShoulderOffset":40})");
+    ASSERT_EQ(r.status, 200) << r.body;
+    EXPECT_NE(r.body.find("\"LShoulderOffset\":40,"), std::string::npos) << r.body;  // not 40.0
+  }
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    const fs::path out = s.dir / ("rec" + std::to_string(attempt) + ".jsonl");
+    std::string err;
+    ASSERT_EQ(run_program(kRecord,
+                          {"--ports-file", s.ports_file(), "--subject", "S2", "--seconds", "1",
+                           "--out", out.string()},
+                          s.dir, "record" + std::to_string(attempt), 30s, &err),
+              0)
+        << err;
+    const auto lines = read_lines(out);
+    ASSERT_EQ(lines.size(), 1u) << err;  // S2's calibration, sent again after the answer
+    const auto j = nlohmann::json::parse(lines[0]);
+    EXPECT_EQ(j["type"], "calibration");
+    EXPECT_EQ(j["subject"], "S2");
+  }
 }
 
 TEST(Record, BadArgumentsExitNonZeroWithOneErrorLine) {

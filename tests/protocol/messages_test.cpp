@@ -51,6 +51,21 @@ TEST(AppendDouble, WritesShortestFormThatReadsBackExactly) {
   EXPECT_EQ(s, "902.2787475585938");
 }
 
+TEST(AppendDouble, NegativeZeroIsWrittenAsZero) {
+  std::string s;
+  append_double(-0.0, s);
+  s.push_back(' ');
+  append_double(-1e-300 * 1e-300, s);  // underflows to -0
+  EXPECT_EQ(s, "0 0");
+}
+
+TEST(ShortestJson, WritesEveryNumberShortestAndKeepsTheRest) {
+  EXPECT_EQ(shortest_json(R"({"b":50.0,"a":[-0.0,0.1,1e2,7,-3],"s":"x\"y","t":true,"n":null})"),
+            R"({"b":50,"a":[0,0.1,100,7,-3],"s":"x\"y","t":true,"n":null})");
+  EXPECT_EQ(shortest_json(json({{"LShoulderOffset", 40.0}}).dump()), R"({"LShoulderOffset":40})");
+  EXPECT_EQ(shortest_json("not json"), "not json");
+}
+
 TEST(AppendDouble, NonFiniteBecomesNull) {
   std::string s;
   append_double(std::numeric_limits<double>::infinity(), s);
@@ -205,6 +220,7 @@ TEST(EncodeCalibration, WritesTheInterfacesShape) {
   EXPECT_EQ(j["progression_policy"], "facing");
   EXPECT_EQ(j["facing"], "+X");
   EXPECT_EQ(j["frames_used"], 560);
+  EXPECT_EQ(j["units"], json::parse(R"({"length":"mm","angle":"deg","up_axis":"Z"})"));
   ASSERT_TRUE(j["quality"].is_object());
 }
 
@@ -250,6 +266,9 @@ TEST(EncodeCalibration, NoCalibrationHasNullHeadOffset) {
   EXPECT_EQ(j["marker_diameter_mm"], 16);
   EXPECT_EQ(j["head_offset_policy"], "off");
   EXPECT_EQ(j["progression_policy"], "auto");
+  EXPECT_EQ(j["units"]["length"], "mm");
+  EXPECT_EQ(j["units"]["angle"], "deg");
+  EXPECT_EQ(j["units"]["up_axis"], "Z");
 }
 
 TEST(EncodeCalibration, GivenHeadOffsetIsWrittenAsANumber) {

@@ -13,6 +13,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace pigstream::protocol {
@@ -55,7 +56,12 @@ struct LabelMap {
   std::string subject;
 };
 
-// The frames of the file as model input (C3D frame numbers, time = index / rate).
+// The PiG marker a label of a marker stream stands for: `map.extra` on the full label,
+// then on the label without its "Subject:" prefix, then the PiG name itself.
+std::optional<core::Marker> marker_for_label(std::string_view label, const LabelMap& map);
+
+// The frames of the file as model input (C3D frame numbers, time = frame / rate, so that
+// frame 695 at 120 Hz is at 5.7917 s).
 std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map = {});
 
 // Subject measurements from the PROCESSING group (e.g. LShoulderOffset, MarkerDiameter);

@@ -48,9 +48,14 @@ struct MarkerMessage {
   std::size_t unknown_labels = 0;  // labels that are not PiG markers (ignored)
 };
 
+struct LabelMap;  // c3d.hpp
+
 // Decodes {"type":"markers",...}. Labels may carry a "Subject:" prefix. A marker that is
-// null, absent or not finite is occluded. Reuses `out`'s storage.
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out);
+// null, absent or not finite (NaN, Infinity, 1e999) is occluded. Reuses `out`'s storage.
+// With `labels` (replays of other labellings), its `extra` names are tried first, on the
+// full label and then on the stripped one.
+std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
+                                          const LabelMap* labels = nullptr);
 
 // Encodes a marker frame message (used by replay and the synthetic subject).
 void encode_markers(std::string_view subject, const core::MarkerFrame& frame, std::string& out);
@@ -131,7 +136,13 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body);
 // "max_head_motion_mm":..,"max_thorax_motion_mm":..,"max_arm_motion_mm":..}, null = off.
 void encode_limits(const core::CalibrationLimits& limits, std::string& out);
 
-// Shortest decimal form that reads back as the same double; null when not finite.
+// Shortest decimal form that reads back as the same double ("50", "0.1"; -0 as "0"); null
+// when not finite.
 void append_double(double v, std::string& out);
+
+// JSON text written again with every number as append_double writes it (50.0 -> 50,
+// -0 -> 0), members in their order; text that is not JSON comes back unchanged. For
+// answers built with a JSON library (the control API), not for the per-frame path.
+std::string shortest_json(std::string_view json_text);
 
 }  // namespace pigstream::protocol
