@@ -1,5 +1,7 @@
 // Encoders of the outgoing messages (docs/messages.md). They append to the caller's string
-// and allocate nothing else; numbers use the shortest round-trip form (std::to_chars).
+// and allocate nothing else. Numbers use the shortest round-trip form (std::to_chars),
+// except the vectors of a kinematics frame: fixed decimals (write_fixed below), because the
+// shortest form of ~190 doubles cost ~6.5 µs a frame.
 #include "json_text.hpp"
 #include "pigstream/protocol/messages.hpp"
 
@@ -87,6 +89,113 @@ void append_vec3(const core::Vec3& v, std::string& out) {
   *p++ = ']';
   out.append(buf, p);
 }
+
+namespace {
+
+constexpr char kDigitPairs[] =
+    "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+    "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+    "8081828384858687888990919293949596979899";
+
+constexpr std::uint32_t pow10_u32(int d) { return d == 0 ? 1 : 10 * pow10_u32(d - 1); }
+
+// Writes exactly N decimal digits of u < 10^N at p, zero-padded (no loop, no division
+// instruction: the divisions by constants become multiplications).
+template <int N>
+void write_digits(std::uint32_t u, char* p) {
+  if constexpr (N == 1) {
+    *p = static_cast<char>('0' + u);
+  } else if constexpr (N == 2) {
+    std::memcpy(p, kDigitPairs + 2 * u, 2);
+  } else if constexpr (N <= 4) {
+    write_digits<N - 2>(u / 100, p);
+    write_digits<2>(u % 100, p + N - 2);
+  } else {
+    write_digits<N - 4>(u / 10000, p);
+    write_digits<4>(u % 10000, p + N - 4);
+  }
+}
+
+// Writes w < 10^9 without leading zeros; returns the end.
+char* write_whole(std::uint32_t w, char* p) {
+  if (w < 100) {
+    if (w < 10) {
+      write_digits<1>(w, p);
+      return p + 1;
+    }
+    write_digits<2>(w, p);
+    return p + 2;
+  }
+  if (w < 10000) {
+    if (w < 1000) {
+      write_digits<3>(w, p);
+      return p + 3;
+    }
+    write_digits<4>(w, p);
+    return p + 4;
+  }
+  p = write_whole(w / 10000, p);
+  write_digits<4>(w % 10000, p);
+  return p + 4;
+}
+
+}  // namespace
+
+template <int Decimals>
+char* write_fixed(double v, char* p) {
+  static_assert(Decimals >= 1 && Decimals <= 9);
+  constexpr std::uint32_t kScale = pow10_u32(Decimals);
+  const double scaled = std::fabs(v) * kScale;
+  // Beyond the fixed range (exact integers below 10^15, a whole part of at most 9 digits)
+  // or not finite: as append_double does.
+  constexpr double kLimit = Decimals >= 6 ? 1e15 : 1e9 * kScale;
+  if (!(scaled < kLimit)) {
+    if (!std::isfinite(v)) {
+      std::memcpy(p, "null", 4);
+      return p + 4;
+    }
+    return std::to_chars(p, p + 32, v).ptr;
+  }
+  // Rounded half away from zero; exact below 2^52 (the addition of 0.5 is exact there).
+  const auto u = static_cast<std::uint64_t>(static_cast<std::int64_t>(scaled + 0.5));
+  if (u == 0) {  // zero, -0 and anything that rounds to 0 are written "0"
+    *p = '0';
+    return p + 1;
+  }
+  if (v < 0) *p++ = '-';
+  p = write_whole(static_cast<std::uint32_t>(u / kScale), p);
+  const auto fraction = static_cast<std::uint32_t>(u % kScale);
+  if (fraction == 0) return p;
+  *p++ = '.';
+  write_digits<Decimals>(fraction, p);
+  p += Decimals;
+  while (p[-1] == '0') --p;  // trailing zeros dropped: 12.5, not 12.500000
+  return p;
+}
+template char* write_fixed<kFixedDecimals>(double, char*);
+template char* write_fixed<kFixedDecimalsAxis>(double, char*);
+
+template <int Decimals>
+char* write_vec3_fixed(const core::Vec3& v, char* p) {
+  *p++ = '[';
+  p = write_fixed<Decimals>(v[0], p);
+  *p++ = ',';
+  p = write_fixed<Decimals>(v[1], p);
+  *p++ = ',';
+  p = write_fixed<Decimals>(v[2], p);
+  *p++ = ']';
+  return p;
+}
+template char* write_vec3_fixed<kFixedDecimals>(const core::Vec3&, char*);
+template char* write_vec3_fixed<kFixedDecimalsAxis>(const core::Vec3&, char*);
+
+template <int Decimals>
+void append_vec3_fixed(const core::Vec3& v, std::string& out) {
+  char buf[kVec3FixedMaxChars];
+  out.append(buf, write_vec3_fixed<Decimals>(v, buf));
+}
+template void append_vec3_fixed<kFixedDecimals>(const core::Vec3&, std::string&);
+template void append_vec3_fixed<kFixedDecimalsAxis>(const core::Vec3&, std::string&);
 
 void append_head(std::string_view type, std::string_view subject, std::string& out) {
   out.append("{\"v\":1,\"type\":\"");
@@ -209,6 +318,14 @@ bool part_wanted(bool enabled, bool named_only, const std::bitset<N>& only) {
   return enabled && (!named_only || only.any());
 }
 
+char* write_text(std::string_view text, char* p) {
+  std::memcpy(p, text.data(), text.size());
+  return p + text.size();
+}
+
+// `,"key":{"NAME":value,...}`. Each entry is formatted on the stack and appended once;
+// `value(i, p)` writes entry i's value (at most kMaxValueChars) at p and returns the end.
+constexpr std::size_t kMaxValueChars = 4 * kVec3FixedMaxChars + 32;  // a segment pose
 template <class E, std::size_t N, class Fn>
 void append_part(std::string_view key, const std::bitset<N>& valid, bool named_only,
                  const std::bitset<N>& only, std::string& out, Fn&& value) {
@@ -218,16 +335,16 @@ void append_part(std::string_view key, const std::bitset<N>& valid, bool named_o
   bool first = true;
   for (std::size_t i = 0; i < N; ++i) {
     if (named_only && !only.test(i)) continue;
-    if (!first) out.push_back(',');
+    const std::string_view name = core::name(static_cast<E>(i));
+    char buf[kMaxValueChars + 64];
+    char* p = buf;
+    if (!first) *p++ = ',';
     first = false;
-    out.push_back('"');
-    out.append(core::name(static_cast<E>(i)));
-    out.append("\":");
-    if (valid.test(i)) {
-      value(i);
-    } else {
-      out.append("null");
-    }
+    *p++ = '"';
+    p = write_text(name.substr(0, 56), p);  // every name is shorter
+    p = write_text("\":", p);
+    p = valid.test(i) ? value(i, p) : write_text("null", p);
+    out.append(buf, p);
   }
   out.push_back('}');
 }
@@ -266,7 +383,7 @@ void append_nexus_bones(const core::Kinematics& k, const PartsFilter& parts, std
       out.push_back(core::nexus::kBonePointSuffixes[p]);
       out.append("\":");
       if (bones.has(s)) {
-        append_vec3(bones.at(s).point(p), out);
+        append_vec3_fixed<kFixedDecimals>(bones.at(s).point(p), out);
       } else {
         out.append("null");
       }
@@ -294,27 +411,31 @@ void encode_kinematics(std::string_view subject, const core::Kinematics& k,
     append_int(*latency_us, out);
   }
   if (part_wanted(parts.joints, parts.named_only, parts.joint_only)) {
-    append_part<core::Joint>("joints", k.joint_valid, parts.named_only, parts.joint_only, out,
-                             [&](std::size_t i) { append_vec3(k.joints[i], out); });
+    append_part<core::Joint>(
+        "joints", k.joint_valid, parts.named_only, parts.joint_only, out,
+        [&](std::size_t i, char* p) { return write_vec3_fixed<kFixedDecimals>(k.joints[i], p); });
   }
   if (part_wanted(parts.segments, parts.named_only, parts.segment_only)) {
     append_part<core::Segment>("segments", k.segment_valid, parts.named_only, parts.segment_only,
-                               out, [&](std::size_t i) {
+                               out, [&](std::size_t i, char* p) {
                                  const core::SegmentPose& pose = k.segments[i];
-                                 out.append("{\"origin\":");
-                                 append_vec3(pose.origin, out);
-                                 out.append(",\"axes\":[");
-                                 append_vec3(pose.R_lab_segment.col(0), out);
-                                 out.push_back(',');
-                                 append_vec3(pose.R_lab_segment.col(1), out);
-                                 out.push_back(',');
-                                 append_vec3(pose.R_lab_segment.col(2), out);
-                                 out.append("]}");
+                                 const core::Mat3& R = pose.R_lab_segment;
+                                 p = write_text("{\"origin\":", p);
+                                 p = write_vec3_fixed<kFixedDecimals>(pose.origin, p);
+                                 p = write_text(",\"axes\":[", p);
+                                 p = write_vec3_fixed<kFixedDecimalsAxis>(R.col(0), p);
+                                 *p++ = ',';
+                                 p = write_vec3_fixed<kFixedDecimalsAxis>(R.col(1), p);
+                                 *p++ = ',';
+                                 p = write_vec3_fixed<kFixedDecimalsAxis>(R.col(2), p);
+                                 return write_text("]}", p);
                                });
   }
   if (part_wanted(parts.angles, parts.named_only, parts.angle_only)) {
     append_part<core::Angle>("angles", k.angle_valid, parts.named_only, parts.angle_only, out,
-                             [&](std::size_t i) { append_vec3(k.angles_deg[i], out); });
+                             [&](std::size_t i, char* p) {
+                               return write_vec3_fixed<kFixedDecimals>(k.angles_deg[i], p);
+                             });
   }
   if (part_wanted(parts.nexus_bones, parts.named_only, parts.segment_only)) {
     append_nexus_bones(k, parts, out);
