@@ -2,11 +2,13 @@
 // the shape of its output (the Nexus comparison itself is tests/core's NexusAcceptance).
 #include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/jsonl.hpp"
+#include "pigstream/protocol/messages.hpp"
 #include "refdata.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -223,8 +225,12 @@ void expect_stored_as_float(const nlohmann::json& v,
     return;
   }
   ASSERT_TRUE(stored) << what;
+  // The C3D holds the double rounded to float32, the line the double with fixed decimals.
   for (std::size_t c = 0; c < 3; ++c) {
-    EXPECT_EQ((*stored)[c], static_cast<double>(static_cast<float>(v[c].get<double>()))) << what;
+    const double line = v[c].get<double>();
+    const double half_float_ulp = std::ldexp(std::fabs(line), -24);
+    EXPECT_NEAR((*stored)[c], line, half_float_ulp + pigstream::protocol::kKinematicsTolerance)
+        << what;
   }
 }
 

@@ -2,7 +2,7 @@ pigstream_test(rotation_test SOURCES rotation_test.cpp LIBS pigstream::core)
 pigstream_test(model_test SOURCES model_test.cpp LIBS pigstream::core)
 pigstream_test(nexus_test SOURCES nexus_test.cpp LIBS pigstream::core)
 pigstream_test(pipeline_test SOURCES pipeline_test.cpp LIBS pigstream::core)
-pigstream_test(golden_test SOURCES golden_test.cpp LIBS pigstream::core pigstream::protocol LABELS refdata)
+pigstream_test(golden_test SOURCES golden_test.cpp LIBS pigstream::core pigstream::protocol nlohmann_json::nlohmann_json LABELS refdata)
 
 # Issue 3's acceptance runs: pigstream-process on blanked copies of the Nexus files,
 # checked by pigcheck.py (skipped without the reference data or python3+numpy).

@@ -7,11 +7,15 @@
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/core/rotation.hpp"
 #include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/jsonl.hpp"
 #include "pigstream/protocol/vsk.hpp"
 #include "refdata.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -256,6 +260,81 @@ class GoldenTestFiles : public ::testing::Test {
   protocol::C3dFile stat, trial;
   Measurements measurements;
 };
+
+// The kinematics messages of the walking trial hold the values the pipeline computed, to
+// the fixed decimals of docs/messages.md (the shortest form once written them exactly):
+// every joint, segment origin and axis, angle and Nexus bone point of every frame.
+TEST_F(GoldenTestFiles, EncodedWalkingTrialReadsBackWithinTheFixedDecimals) {
+  const PipelineRun r = run_pipeline(stat, trial, config_with(measurements));
+  ASSERT_EQ(r.frames.size(), trial.frame_count);
+  protocol::PartsFilter parts;
+  parts.nexus_bones = true;
+  std::size_t compared = 0;
+  double max_mm_deg = 0, max_axis = 0;
+  const auto compare = [&](const Vec3& written, const Vec3& value, double tol, double& max,
+                           std::string_view what) {
+    for (int c = 0; c < 3; ++c) {
+      const double e = std::fabs(written[c] - value[c]);
+      max = std::max(max, e);
+      ++compared;
+      ASSERT_LE(e, tol + std::ldexp(std::fabs(value[c]), -52)) << what << " " << c;
+    }
+  };
+  for (const Kinematics& k : r.frames) {
+    std::string line;
+    protocol::encode_kinematics("Test", k, std::nullopt, parts, line);
+    protocol::KinematicsMessage back;
+    const auto e = protocol::decode_kinematics(line, back);
+    ASSERT_FALSE(e) << e->message;
+    const Kinematics& b = back.kinematics;
+    ASSERT_EQ(b.joint_valid, k.joint_valid);
+    ASSERT_EQ(b.segment_valid, k.segment_valid);
+    ASSERT_EQ(b.angle_valid, k.angle_valid);
+    for (std::size_t i = 0; i < kJointCount; ++i) {
+      if (!k.joint_valid[i]) continue;
+      compare(b.joints[i], k.joints[i], protocol::kKinematicsTolerance, max_mm_deg,
+              name(static_cast<Joint>(i)));
+    }
+    for (std::size_t i = 0; i < kSegmentCount; ++i) {
+      if (!k.segment_valid[i]) continue;
+      const auto what = name(static_cast<Segment>(i));
+      compare(b.segments[i].origin, k.segments[i].origin, protocol::kKinematicsTolerance,
+              max_mm_deg, what);
+      for (int c = 0; c < 3; ++c) {
+        compare(b.segments[i].R_lab_segment.col(c), k.segments[i].R_lab_segment.col(c),
+                protocol::kKinematicsAxisTolerance, max_axis, what);
+      }
+    }
+    for (std::size_t i = 0; i < kAngleCount; ++i) {
+      if (!k.angle_valid[i]) continue;
+      compare(b.angles_deg[i], k.angles_deg[i], protocol::kKinematicsTolerance, max_mm_deg,
+              name(static_cast<Angle>(i)));
+    }
+    nexus::Bones bones;
+    nexus::bones_from_kinematics(k, bones);
+    const auto j = nlohmann::json::parse(line)["nexus_bones"];
+    for (std::size_t i = 0; i < kSegmentCount; ++i) {
+      const auto s = static_cast<Segment>(i);
+      if (s == Segment::Pelvis) continue;
+      for (std::size_t p = 0; p < nexus::kBonePointSuffixes.size(); ++p) {
+        const std::string code = std::string(nexus::bone_code(s)) + nexus::kBonePointSuffixes[p];
+        ASSERT_EQ(j[code].is_null(), !bones.has(s)) << code;
+        if (!bones.has(s)) continue;
+        const Vec3 written(j[code][0].get<double>(), j[code][1].get<double>(),
+                           j[code][2].get<double>());
+        compare(written, bones.at(s).point(p), protocol::kKinematicsTolerance, max_mm_deg, code);
+      }
+    }
+    if (HasFatalFailure()) return;
+  }
+  // Every output is valid on every frame of this trial: 6 joints, 11 segments (origin and
+  // three axes), 14 angles and 40 bone points of 3 numbers.
+  EXPECT_EQ(compared, r.frames.size() * 3 * (6 + 11 * 4 + 14 + 40));
+  // The bounds are reached (so the test could fail), far below the 0.001 the outputs are
+  // checked at.
+  EXPECT_GT(max_mm_deg, 0.4 * protocol::kKinematicsTolerance);
+  EXPECT_GT(max_axis, 0.4 * protocol::kKinematicsAxisTolerance);
+}
 
 TEST_F(GoldenTestFiles, WalkingTrialMatchesNexus) {
   const PipelineRun r = run_pipeline(stat, trial, config_with(measurements));

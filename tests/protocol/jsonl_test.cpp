@@ -1,7 +1,9 @@
 #include "pigstream/protocol/jsonl.hpp"
+#include "pigstream/protocol/messages.hpp"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 namespace pigstream::protocol {
@@ -32,6 +34,12 @@ core::Kinematics random_kinematics(std::mt19937_64& rng) {
   return k;
 }
 
+// Each coordinate of `b` within `tol` (plus the double's own rounding) of `a`'s.
+void expect_near(const core::Vec3& a, const core::Vec3& b, double tol) {
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(a[c], b[c], tol + std::ldexp(std::fabs(a[c]), -52));
+}
+
+// `b` is `a` read back: equal but for the fixed decimals of the vectors.
 void expect_same(const core::Kinematics& a, const core::Kinematics& b) {
   EXPECT_EQ(a.frame, b.frame);
   EXPECT_EQ(a.time, b.time);
@@ -41,23 +49,22 @@ void expect_same(const core::Kinematics& a, const core::Kinematics& b) {
   EXPECT_EQ(a.segment_valid, b.segment_valid);
   EXPECT_EQ(a.angle_valid, b.angle_valid);
   for (std::size_t i = 0; i < core::kJointCount; ++i) {
-    if (a.joint_valid[i]) {
-      EXPECT_EQ(a.joints[i], b.joints[i]);
-    }
+    if (a.joint_valid[i]) expect_near(a.joints[i], b.joints[i], kKinematicsTolerance);
   }
   for (std::size_t i = 0; i < core::kSegmentCount; ++i) {
     if (!a.segment_valid[i]) continue;
-    EXPECT_EQ(a.segments[i].origin, b.segments[i].origin);
-    EXPECT_EQ(a.segments[i].R_lab_segment, b.segments[i].R_lab_segment);
+    expect_near(a.segments[i].origin, b.segments[i].origin, kKinematicsTolerance);
+    for (int c = 0; c < 3; ++c) {
+      expect_near(a.segments[i].R_lab_segment.col(c), b.segments[i].R_lab_segment.col(c),
+                  kKinematicsAxisTolerance);
+    }
   }
   for (std::size_t i = 0; i < core::kAngleCount; ++i) {
-    if (a.angle_valid[i]) {
-      EXPECT_EQ(a.angles_deg[i], b.angles_deg[i]);
-    }
+    if (a.angle_valid[i]) expect_near(a.angles_deg[i], b.angles_deg[i], kKinematicsTolerance);
   }
 }
 
-TEST(DecodeKinematics, RoundTripsEncodedFramesExactly) {
+TEST(DecodeKinematics, RoundTripsEncodedFramesWithinTheirFixedDecimals) {
   std::mt19937_64 rng(21);
   for (int i = 0; i < 300; ++i) {
     const core::Kinematics k = random_kinematics(rng);

@@ -5,6 +5,7 @@
 #include "samples.hpp"
 
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include <charconv>
@@ -12,6 +13,7 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <regex>
 
 namespace pigstream::protocol {
 namespace {
@@ -98,7 +100,9 @@ TEST(EncodeKinematics, WritesTheInterfacesShape) {
   EXPECT_EQ(j["joints"]["LEJC"], json::parse("[102,-2.5,0.1]"));
   ASSERT_EQ(j["segments"].size(), core::kSegmentCount);
   EXPECT_TRUE(j["segments"].contains("Pelvis"));
-  EXPECT_EQ(j["segments"]["Thorax"]["origin"][1].get<double>(), 1.0 / 3.0);
+  EXPECT_NE(out.find(R"("Head":{"origin":[0,0.333333,1500],"axes":[[0,1,0],[-1,0,0],[0,0,1]]})"),
+            std::string::npos)
+      << out;
   ASSERT_EQ(j["angles"].size(), core::kAngleCount);
   EXPECT_EQ(j["angles"]["RWristAngles"], json::parse("[13.125,-90,179.99]"));
   EXPECT_EQ(out.find('\n'), std::string::npos);
@@ -165,23 +169,78 @@ TEST(EncodeKinematics, AppendsToTheCallersBuffer) {
   EXPECT_EQ(out.rfind("prefix{", 0), 0u);
 }
 
-TEST(EncodeKinematics, NumbersReadBackAsTheSameDoubles) {
-  std::mt19937_64 rng(3);
-  std::uniform_real_distribution<double> u(-3000.0, 3000.0);
-  auto k = testing::full_kinematics();
-  for (auto& v : k.joints) v = core::Vec3(u(rng), u(rng), u(rng));
-  for (auto& a : k.angles_deg) a = core::Vec3(u(rng), u(rng), u(rng));
-  std::string out;
-  encode_kinematics("S01", k, std::nullopt, PartsFilter{}, out);
-  const json j = json::parse(out);
+// Reads `text` back and checks every vector against `k`: within the documented tolerance.
+void expect_within_fixed_decimals(const std::string& text, const core::Kinematics& k) {
+  const json j = json::parse(text);
+  const auto near = [](const json& arr, const core::Vec3& v, double tol, const std::string& what) {
+    ASSERT_TRUE(arr.is_array()) << what;
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_NEAR(arr[c].get<double>(), v[c], tol + std::ldexp(std::fabs(v[c]), -52)) << what;
+    }
+  };
   for (std::size_t i = 0; i < core::kJointCount; ++i) {
-    const auto& arr = j["joints"][std::string(core::name(static_cast<core::Joint>(i)))];
-    for (int c = 0; c < 3; ++c) EXPECT_EQ(arr[c].get<double>(), k.joints[i][c]);
+    const std::string name(core::name(static_cast<core::Joint>(i)));
+    near(j["joints"][name], k.joints[i], kKinematicsTolerance, name);
+  }
+  for (std::size_t i = 0; i < core::kSegmentCount; ++i) {
+    const std::string name(core::name(static_cast<core::Segment>(i)));
+    const json& s = j["segments"][name];
+    near(s["origin"], k.segments[i].origin, kKinematicsTolerance, name);
+    for (int c = 0; c < 3; ++c) {
+      near(s["axes"][c], k.segments[i].R_lab_segment.col(c), kKinematicsAxisTolerance, name);
+    }
   }
   for (std::size_t i = 0; i < core::kAngleCount; ++i) {
-    const auto& arr = j["angles"][std::string(core::name(static_cast<core::Angle>(i)))];
-    for (int c = 0; c < 3; ++c) EXPECT_EQ(arr[c].get<double>(), k.angles_deg[i][c]);
+    const std::string name(core::name(static_cast<core::Angle>(i)));
+    near(j["angles"][name], k.angles_deg[i], kKinematicsTolerance, name);
   }
+}
+
+TEST(EncodeKinematics, NumbersReadBackWithinTheirFixedDecimals) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int n = 0; n < 2000; ++n) {
+    // Magnitudes from 1e-9 to 1e8: the range of millimetres and degrees, and beyond.
+    const double scale = std::pow(10.0, static_cast<double>(n % 18) - 9.0);
+    auto k = testing::full_kinematics();
+    for (auto& v : k.joints) v = scale * core::Vec3(u(rng), u(rng), u(rng));
+    for (auto& a : k.angles_deg) a = scale * core::Vec3(u(rng), u(rng), u(rng));
+    for (auto& s : k.segments) {
+      s.origin = scale * core::Vec3(u(rng), u(rng), u(rng));
+      s.R_lab_segment =
+          Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
+    }
+    std::string out;
+    encode_kinematics("S01", k, std::nullopt, PartsFilter{}, out);
+    expect_within_fixed_decimals(out, k);
+    // Never "-0", never a trailing zero in a fraction, never an exponent in this range.
+    EXPECT_FALSE(std::regex_search(out, std::regex(R"(-0[,\]])"))) << out;
+    EXPECT_FALSE(std::regex_search(out, std::regex(R"(\.[0-9]*0[,\]])"))) << out;
+    EXPECT_FALSE(std::regex_search(out, std::regex("[0-9]e[-+]"))) << out;
+    if (HasFailure()) break;
+  }
+}
+
+// One joint written with three given coordinates: its "[x,y,z]" text.
+std::string written(const core::Vec3& v) {
+  auto k = testing::full_kinematics();
+  k.joints[0] = v;
+  std::string out;
+  PartsFilter parts;
+  parts.segments = parts.angles = false;
+  encode_kinematics("S01", k, std::nullopt, parts, out);
+  const auto at = out.find(R"("LSJC":)") + 7;
+  return out.substr(at, out.find(']', at) + 1 - at);
+}
+
+TEST(EncodeKinematics, FixedDecimalsRoundHalfAwayDropTrailingZerosAndNeverWriteMinusZero) {
+  EXPECT_EQ(written({12.5, -2.25, 3}), "[12.5,-2.25,3]");
+  EXPECT_EQ(written({-0.0, -4e-7, 4e-7}), "[0,0,0]");
+  EXPECT_EQ(written({-6e-7, 6e-7, 0.1}), "[-0.000001,0.000001,0.1]");
+  EXPECT_EQ(written({1.0 / 3.0, -2.0 / 3.0, 999999.9999996}), "[0.333333,-0.666667,1000000]");
+  EXPECT_EQ(written({123456789.25, -1500, 179.99}), "[123456789.25,-1500,179.99]");
+  // Beyond the fixed range (10^9): the shortest round-trip form; not finite: null.
+  EXPECT_EQ(written({1e15, -2.5e9, std::nan("")}), "[1e+15,-2.5e+09,null]");
 }
 
 // ---------------------------------------------------------------- calibration
@@ -589,8 +648,10 @@ TEST(EncodeKinematics, NexusBonesWriteTheFourPointsOfEveryUpperBodyBone) {
   core::nexus::Bones bones;
   core::nexus::bones_from_kinematics(k, bones);
   const auto& thorax = bones.at(core::Segment::Thorax);
-  for (int c = 0; c < 3; ++c) EXPECT_EQ(b["TRXO"][c].get<double>(), thorax.p_lab_O[c]);
-  EXPECT_EQ(b["TRXP"][2].get<double>(), thorax.p_lab_P.z());
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(b["TRXO"][c].get<double>(), thorax.p_lab_O[c], kKinematicsTolerance);
+  }
+  EXPECT_NEAR(b["TRXP"][2].get<double>(), thorax.p_lab_P.z(), kKinematicsTolerance);
   for (const char* p : {"RHNO", "RHNA", "RHNL", "RHNP"}) EXPECT_TRUE(b[p].is_null()) << p;
   EXPECT_FALSE(b["LHNO"].is_null());
 }

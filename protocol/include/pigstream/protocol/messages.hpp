@@ -74,9 +74,15 @@ struct PartsFilter {
   bool named_only = false;
 };
 
+// Appends one JSON object, no newline. Its vectors are written with fixed decimals (docs/
+// messages.md, "Numbers"): a value read back is within kKinematicsTolerance (mm, degrees)
+// or kKinematicsAxisTolerance (unit axis components) of the double encoded, plus the
+// double's own rounding (2^-52 of the value).
 void encode_kinematics(std::string_view subject, const core::Kinematics& k,
                        std::optional<std::int64_t> latency_us, const PartsFilter& parts,
-                       std::string& out);  // appends one JSON object, no newline
+                       std::string& out);
+inline constexpr double kKinematicsTolerance = 0.5e-6;      // 6 decimals
+inline constexpr double kKinematicsAxisTolerance = 0.5e-9;  // 9 decimals
 
 // The calibration message; `progression` is the one currently used.
 void encode_calibration(std::string_view subject, const core::Calibration& c,
