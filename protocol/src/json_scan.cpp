@@ -1,7 +1,10 @@
 #include "json_scan.hpp"
 
+#include <bit>
 #include <charconv>
+#include <cstring>
 #include <limits>
+#include <optional>
 
 namespace pigstream::protocol::detail {
 namespace {
@@ -111,61 +114,180 @@ bool JsonScanner::string(std::string_view& raw, bool& escaped) {
   return syntax();
 }
 
+namespace {
+
+__extension__ using u128 = unsigned __int128;
+
+constexpr std::uint64_t pow10_u64(int k) { return k == 0 ? 1 : 10 * pow10_u64(k - 1); }
+constexpr std::uint64_t kPow10[20] = {pow10_u64(0),  pow10_u64(1),  pow10_u64(2),  pow10_u64(3),
+                                      pow10_u64(4),  pow10_u64(5),  pow10_u64(6),  pow10_u64(7),
+                                      pow10_u64(8),  pow10_u64(9),  pow10_u64(10), pow10_u64(11),
+                                      pow10_u64(12), pow10_u64(13), pow10_u64(14), pow10_u64(15),
+                                      pow10_u64(16), pow10_u64(17), pow10_u64(18), pow10_u64(19)};
+constexpr double kPow10Double[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
+                                     1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+                                     1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+int bit_length(std::uint64_t v) { return 64 - __builtin_clzll(v); }  // v > 0
+
+// The double nearest m / 10^k (ties to even), for 2^53 < m < 2^64 and 1 <= k <= 19, by
+// exact integer division: the quotient keeps 63 or 64 bits, the remainder decides ties.
+double divide_by_pow10(std::uint64_t m, int k) {
+  const std::uint64_t d = kPow10[k];
+  const int t = 63 + bit_length(d) - bit_length(m);  // m * 2^t / d lies in (2^62, 2^64)
+  const u128 num = static_cast<u128>(m) << t;
+  const auto q = static_cast<std::uint64_t>(num / d);
+  const bool inexact = num - static_cast<u128>(q) * d != 0;
+  const int drop = bit_length(q) - 53;  // 10 or 11 bits below the 53 kept
+  std::uint64_t mant = q >> drop;
+  const std::uint64_t rest = q & ((std::uint64_t{1} << drop) - 1);
+  const std::uint64_t half = std::uint64_t{1} << (drop - 1);
+  if (rest > half || (rest == half && (inexact || (mant & 1)))) ++mant;
+  int e2 = drop - t;  // the value is mant * 2^e2
+  if (mant == (std::uint64_t{1} << 53)) {
+    mant >>= 1;
+    ++e2;
+  }
+  const std::uint64_t bits =
+      (static_cast<std::uint64_t>(e2 + 52 + 1023) << 52) | (mant & ((std::uint64_t{1} << 52) - 1));
+  double v = 0;
+  std::memcpy(&v, &bits, sizeof v);
+  return v;
+}
+
+// The double nearest m * 10^-k when it can be had without a general algorithm (nullopt
+// otherwise); m < 10^19 holds every significant digit of the literal.
+std::optional<double> exact_decimal(std::uint64_t m, long k) {
+  if (m == 0) return 0.0;
+  if (k == 0) return static_cast<double>(m);  // one correctly rounded conversion
+  if (k < 0) {
+    std::uint64_t product = 0;
+    if (k < -19 || __builtin_mul_overflow(m, kPow10[-k], &product)) return std::nullopt;
+    return static_cast<double>(product);
+  }
+  if (m <= (std::uint64_t{1} << 53)) {
+    // Both exact doubles: one correctly rounded division (Clinger's fast path).
+    if (k <= 22) return static_cast<double>(m) / kPow10Double[k];
+    return std::nullopt;
+  }
+  if (k <= 19) return divide_by_pow10(m, static_cast<int>(k));
+  return std::nullopt;
+}
+
+// Appends the decimal digits at p to m (modulo 2^64), eight at a time while there are
+// eight (fast_float's technique); returns the end of the digits.
+inline const char* read_digits(const char* p, const char* end, std::uint64_t& m_io) {
+  std::uint64_t m = m_io;  // in a register: stores through m_io could alias the text
+  if constexpr (std::endian::native == std::endian::little) {
+    while (end - p >= 8) {
+      std::uint64_t w = 0;
+      std::memcpy(&w, p, 8);
+      constexpr std::uint64_t kHigh = 0xF0F0F0F0F0F0F0F0;
+      if (((w & kHigh) | (((w + 0x0606060606060606) & kHigh) >> 4)) != 0x3333333333333333) break;
+      w -= 0x3030303030303030;  // eight digit values, the first in the low byte
+      w = (w * 10) + (w >> 8);  // pairs
+      w = (((w & 0x000000FF000000FF) * 0x000F424000000064) +
+           (((w >> 16) & 0x000000FF000000FF) * 0x0000271000000001)) >>
+          32;
+      m = m * 100000000 + w;
+      p += 8;
+    }
+  }
+  while (p < end && is_digit(*p)) m = m * 10 + static_cast<std::uint64_t>(*p++ - '0');
+  m_io = m;
+  return p;
+}
+
+}  // namespace
+
+// One pass: validates the literal (RFC 8259) and gathers its digits; literals of up to 19
+// significant digits and small exponents (every coordinate a bridge or pigstream writes)
+// are converted exactly here, the rest by std::from_chars.
 bool JsonScanner::number(JsonNumber& n) {
   skip_ws();
-  const std::size_t start = i_;
-  if (i_ < s_.size() && s_[i_] == '-') ++i_;
-  if (i_ >= s_.size()) return syntax();
-  if (s_[i_] == '0') {
-    ++i_;
-  } else if (is_digit(s_[i_])) {
-    while (i_ < s_.size() && is_digit(s_[i_])) ++i_;
-  } else {
+  const char* const text = s_.data();
+  const char* const end = text + s_.size();
+  const char* const first = text + i_;
+  const char* p = first;
+  const auto fail = [&] {
+    i_ = static_cast<std::size_t>(p - text);
     return syntax();
+  };
+  const bool negative = p < end && *p == '-';
+  if (negative) ++p;
+  if (p >= end) return fail();
+  std::uint64_t m = 0;  // the digits (exact while there are at most 19 significant ones)
+  long significant = 0;
+  long fraction_digits = 0;
+  if (*p == '0') {
+    ++p;
+  } else if (is_digit(*p)) {
+    const char* const digits = p;
+    p = read_digits(p, end, m);
+    significant = p - digits;
+  } else {
+    return fail();
   }
-  const std::size_t int_end = i_;
+  const char* const int_end = p;
   n.integer = true;
-  if (i_ < s_.size() && s_[i_] == '.') {
+  if (p < end && *p == '.') {
     n.integer = false;
-    ++i_;
-    if (i_ >= s_.size() || !is_digit(s_[i_])) return syntax();
-    while (i_ < s_.size() && is_digit(s_[i_])) ++i_;
+    ++p;
+    if (p >= end || !is_digit(*p)) return fail();
+    const char* const fraction = p;
+    const char* digits = p;
+    if (significant == 0) {
+      while (digits < end && *digits == '0') ++digits;  // leading zeros of 0.000123
+    }
+    p = read_digits(digits, end, m);
+    significant += p - digits;
+    fraction_digits = p - fraction;
   }
   long exponent = 0;
-  if (i_ < s_.size() && (s_[i_] == 'e' || s_[i_] == 'E')) {
+  if (p < end && (*p == 'e' || *p == 'E')) {
     n.integer = false;
-    ++i_;
+    ++p;
     bool neg = false;
-    if (i_ < s_.size() && (s_[i_] == '+' || s_[i_] == '-')) neg = s_[i_++] == '-';
-    if (i_ >= s_.size() || !is_digit(s_[i_])) return syntax();
-    while (i_ < s_.size() && is_digit(s_[i_])) {
-      if (exponent < 100000) exponent = exponent * 10 + (s_[i_] - '0');
-      ++i_;
+    if (p < end && (*p == '+' || *p == '-')) neg = *p++ == '-';
+    if (p >= end || !is_digit(*p)) return fail();
+    while (p < end && is_digit(*p)) {
+      if (exponent < 100000) exponent = exponent * 10 + (*p - '0');
+      ++p;
     }
     if (neg) exponent = -exponent;
   }
-  const char* first = s_.data() + start;
-  const char* last = s_.data() + i_;
-  auto [p, ec] = std::from_chars(first, last, n.value);
-  if (ec == std::errc::result_out_of_range) {
-    // Overflow to +-inf, underflow to +-0: decided by the literal's decimal magnitude.
-    long digits = 0;
-    bool leading = true;
-    for (const char* c = first + (*first == '-'); c < s_.data() + int_end; ++c) {
-      if (leading && *c == '0') continue;
-      leading = false;
-      ++digits;
+  i_ = static_cast<std::size_t>(p - text);
+  const char* const last = p;
+  std::optional<double> fast;
+  if (significant <= 19) fast = exact_decimal(m, fraction_digits - exponent);
+  if (fast) {
+    n.value = negative ? -*fast : *fast;
+  } else {
+    auto [q, ec] = std::from_chars(first, last, n.value);
+    if (ec == std::errc::result_out_of_range) {
+      // Overflow to +-inf, underflow to +-0: decided by the literal's decimal magnitude.
+      long digits = 0;
+      bool leading = true;
+      for (const char* c = first + negative; c < int_end; ++c) {
+        if (leading && *c == '0') continue;
+        leading = false;
+        ++digits;
+      }
+      const double mag = (digits + exponent > 0) ? std::numeric_limits<double>::infinity() : 0.0;
+      n.value = negative ? -mag : mag;
+    } else if (ec != std::errc() || q != last) {
+      return syntax();
     }
-    const bool neg = *first == '-';
-    const double mag = (digits + exponent > 0) ? std::numeric_limits<double>::infinity() : 0.0;
-    n.value = neg ? -mag : mag;
-  } else if (ec != std::errc() || p != last) {
-    return syntax();
   }
   n.int_ok = false;
   if (n.integer) {
-    auto [q, iec] = std::from_chars(first, last, n.as_int);
-    n.int_ok = iec == std::errc() && q == last;
+    if (significant <= 18) {
+      n.as_int = negative ? -static_cast<std::int64_t>(m) : static_cast<std::int64_t>(m);
+      n.int_ok = true;
+    } else {
+      auto [q, iec] = std::from_chars(first, last, n.as_int);
+      n.int_ok = iec == std::errc() && q == last;
+    }
   }
   return true;
 }

@@ -384,6 +384,104 @@ ErrorKind decode_kind(std::string_view text, std::string* message = nullptr) {
   return e->kind;
 }
 
+// A random JSON number literal: the shortest forms of doubles and float32s of every
+// magnitude (what senders write), fixed decimals, and random digit strings with exponents.
+std::string random_literal(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double magnitude = std::pow(10.0, static_cast<double>(rng() % 61) - 30.0);
+  char buf[64];
+  switch (rng() % 4) {
+    case 0:
+      return std::string(buf, std::to_chars(buf, buf + 64, u(rng) * magnitude).ptr);
+    case 1: {
+      const auto f = static_cast<double>(static_cast<float>(u(rng) * 4000.0));
+      return std::string(buf, std::to_chars(buf, buf + 64, f).ptr);
+    }
+    case 2: {
+      const int decimals = static_cast<int>(rng() % 12);
+      return std::string(
+          buf, std::to_chars(buf, buf + 64, u(rng) * 1e4, std::chars_format::fixed, decimals).ptr);
+    }
+    default: {
+      std::string s = (rng() % 2) ? "-" : "";
+      const std::size_t whole = rng() % 22, fraction = rng() % 26;
+      s += static_cast<char>('1' + rng() % 9);
+      for (std::size_t i = 0; i < whole; ++i) s += static_cast<char>('0' + rng() % 10);
+      if (rng() % 5 == 0) s = s.substr(0, s[0] == '-' ? 1 : 0) + "0";
+      if (fraction) {
+        s += '.';
+        for (std::size_t i = 0; i < fraction; ++i) {
+          s += static_cast<char>('0' + (rng() % 3 == 0 ? 0 : rng() % 10));
+        }
+      }
+      if (rng() % 3 == 0) s += "e" + std::to_string(static_cast<int>(rng() % 61) - 30);
+      return s;
+    }
+  }
+}
+
+TEST(DecodeMarkers, CoordinatesAreTheDoublesStdFromCharsReads) {
+  std::mt19937_64 rng(11);
+  std::size_t compared = 0;
+  for (int n = 0; n < 20000; ++n) {
+    std::string literal[3];
+    double expected[3];
+    for (int c = 0; c < 3; ++c) {
+      literal[c] = random_literal(rng);
+      const auto [p, ec] =
+          std::from_chars(literal[c].data(), literal[c].data() + literal[c].size(), expected[c]);
+      ASSERT_EQ(p, literal[c].data() + literal[c].size()) << literal[c];
+      if (ec == std::errc::result_out_of_range) {  // overflow and underflow: tested elsewhere
+        literal[c] = "1";
+        expected[c] = 1.0;
+      }
+    }
+    const std::string text = R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[)" +
+                             literal[0] + "," + literal[1] + "," + literal[2] + "]}}";
+    const MarkerMessage m = decode_ok(text);
+    ASSERT_TRUE(m.frame.has(core::Marker::C7)) << text;
+    for (int c = 0; c < 3; ++c) {
+      const double got = m.frame.at(core::Marker::C7)[c];
+      ASSERT_EQ(std::memcmp(&got, &expected[c], sizeof got), 0)
+          << literal[c] << " read as " << got << ", std::from_chars reads " << expected[c];
+      ++compared;
+    }
+  }
+  EXPECT_EQ(compared, 60000u);
+}
+
+TEST(DecodeMarkers, LongAndShortLiteralsAtTheLimitsOfTheFastPaths) {
+  for (const char* literal : {"9007199254740993",
+                              "9007199254740993.5",
+                              "0.9007199254740993",
+                              "1234567890123456789",
+                              "12345678901234567890",
+                              "1.7976931348623157e308",
+                              "4.9e-324",
+                              "2.2250738585072014e-308",
+                              "-0",
+                              "-0.0",
+                              "0.000000000000000000000000000001",
+                              "123456789012345678.9e-10",
+                              "1e22",
+                              "1e23",
+                              "9999999999999999999e-19",
+                              "0.30000000000000004",
+                              "1645.4322509765625",
+                              "-1454.371826171875",
+                              "18446744073709551615",
+                              "18446744073709551616e-19"}) {
+    double expected = 0;
+    std::from_chars(literal, literal + std::strlen(literal), expected);
+    const MarkerMessage m =
+        decode_ok(std::string(R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[)") +
+                  literal + ",0,0]}}");
+    ASSERT_TRUE(m.frame.has(core::Marker::C7)) << literal;
+    const double got = m.frame.at(core::Marker::C7).x();
+    EXPECT_EQ(std::memcmp(&got, &expected, sizeof got), 0) << literal << " read as " << got;
+  }
+}
+
 TEST(DecodeMarkers, ReadsTheInterfacesExample) {
   const auto m = decode_ok(
       R"({"type":"markers","subject":"S01","frame":695,"time":5.7917,
