@@ -234,8 +234,12 @@ class MarkerDecoder {
       field_error(ErrorKind::BadType, shape_message(label));
       return sc_.skip_value();
     }
-    sc_.consume('[');
     double xyz[3] = {0, 0, 0};
+    if (sc_.plain_vec3(xyz)) {  // the common form, in one tight pass (always finite)
+      out_.frame.set(m, core::Vec3(xyz[0], xyz[1], xyz[2]));
+      return true;
+    }
+    sc_.consume('[');
     bool shape_ok = true;
     for (int k = 0; k < 3 && shape_ok; ++k) {
       if (k) {

@@ -192,13 +192,100 @@ inline const char* read_digits(const char* p, const char* end, std::uint64_t& m_
       m = m * 100000000 + w;
       p += 8;
     }
+    if (end - p >= 4) {  // then four
+      std::uint32_t w = 0;
+      std::memcpy(&w, p, 4);
+      constexpr std::uint32_t kHigh = 0xF0F0F0F0;
+      if (((w & kHigh) | (((w + 0x06060606) & kHigh) >> 4)) == 0x33333333) {
+        w -= 0x30303030;
+        w = (w * 10) + (w >> 8);  // pairs in bytes 0 and 2
+        m = m * 10000 + (w & 0xFF) * 100 + ((w >> 16) & 0xFF);
+        p += 4;
+      }
+    }
   }
-  while (p < end && is_digit(*p)) m = m * 10 + static_cast<std::uint64_t>(*p++ - '0');
+  while (p < end) {
+    const auto d = static_cast<unsigned>(static_cast<unsigned char>(*p)) - '0';
+    if (d > 9) break;
+    m = m * 10 + d;
+    ++p;
+  }
   m_io = m;
   return p;
 }
 
+// The part of a number literal before any exponent: -?(0|[1-9][0-9]*)(\.[0-9]+)?
+struct Mantissa {
+  std::uint64_t m = 0;  // the digits (exact while there are at most 19 significant ones)
+  long significant = 0;
+  long fraction_digits = 0;
+  bool negative = false;
+  bool integer = true;  // no fraction
+  const char* int_end = nullptr;
+};
+
+// Reads the mantissa at p into `out` and returns its end; on a syntax error returns where
+// it was found and sets `ok` to false.
+const char* read_mantissa(const char* p, const char* end, Mantissa& out, bool& ok) {
+  ok = false;
+  out.negative = p < end && *p == '-';
+  if (out.negative) ++p;
+  if (p >= end) return p;
+  if (*p == '0') {
+    ++p;
+  } else if (is_digit(*p)) {
+    const char* const digits = p;
+    p = read_digits(p, end, out.m);
+    out.significant = p - digits;
+  } else {
+    return p;
+  }
+  out.int_end = p;
+  if (p < end && *p == '.') {
+    out.integer = false;
+    ++p;
+    if (p >= end || !is_digit(*p)) return p;
+    const char* const fraction = p;
+    const char* digits = p;
+    if (out.significant == 0) {
+      while (digits < end && *digits == '0') ++digits;  // leading zeros of 0.000123
+    }
+    p = read_digits(digits, end, out.m);
+    out.significant += p - digits;
+    out.fraction_digits = p - fraction;
+  }
+  ok = true;
+  return p;
+}
+
+// A number without exponent that exact_decimal converts, directly followed by `stop`:
+// its value in v and the end after `stop`; nullptr otherwise.
+const char* plain_number(const char* p, const char* end, char stop, double& v) {
+  Mantissa mt;
+  bool ok = false;
+  p = read_mantissa(p, end, mt, ok);
+  if (!ok || p >= end || *p != stop || mt.significant > 19) return nullptr;
+  const auto x = exact_decimal(mt.m, mt.fraction_digits);
+  if (!x) return nullptr;
+  v = mt.negative ? -*x : *x;
+  return p + 1;
+}
+
 }  // namespace
+
+bool JsonScanner::plain_vec3(double (&xyz)[3]) {
+  const char* const text = s_.data();
+  const char* const end = text + s_.size();
+  const char* p = text + i_;
+  if (p >= end || *p != '[') return false;
+  ++p;
+  for (int k = 0; k < 3; ++k) {
+    p = plain_number(p, end, k < 2 ? ',' : ']', xyz[k]);
+    if (!p) return false;
+  }
+  i_ = static_cast<std::size_t>(p - text);
+  return true;
+}
 
 // One pass: validates the literal (RFC 8259) and gathers its digits; literals of up to 19
 // significant digits and small exponents (every coordinate a bridge or pigstream writes)
@@ -208,41 +295,18 @@ bool JsonScanner::number(JsonNumber& n) {
   const char* const text = s_.data();
   const char* const end = text + s_.size();
   const char* const first = text + i_;
-  const char* p = first;
+  bool ok = false;
+  Mantissa mt;
+  const char* p = read_mantissa(first, end, mt, ok);
   const auto fail = [&] {
     i_ = static_cast<std::size_t>(p - text);
     return syntax();
   };
-  const bool negative = p < end && *p == '-';
-  if (negative) ++p;
-  if (p >= end) return fail();
-  std::uint64_t m = 0;  // the digits (exact while there are at most 19 significant ones)
-  long significant = 0;
-  long fraction_digits = 0;
-  if (*p == '0') {
-    ++p;
-  } else if (is_digit(*p)) {
-    const char* const digits = p;
-    p = read_digits(p, end, m);
-    significant = p - digits;
-  } else {
-    return fail();
-  }
-  const char* const int_end = p;
-  n.integer = true;
-  if (p < end && *p == '.') {
-    n.integer = false;
-    ++p;
-    if (p >= end || !is_digit(*p)) return fail();
-    const char* const fraction = p;
-    const char* digits = p;
-    if (significant == 0) {
-      while (digits < end && *digits == '0') ++digits;  // leading zeros of 0.000123
-    }
-    p = read_digits(digits, end, m);
-    significant += p - digits;
-    fraction_digits = p - fraction;
-  }
+  if (!ok) return fail();
+  const bool negative = mt.negative;
+  const long significant = mt.significant;
+  const char* const int_end = mt.int_end;
+  n.integer = mt.integer;
   long exponent = 0;
   if (p < end && (*p == 'e' || *p == 'E')) {
     n.integer = false;
@@ -259,7 +323,7 @@ bool JsonScanner::number(JsonNumber& n) {
   i_ = static_cast<std::size_t>(p - text);
   const char* const last = p;
   std::optional<double> fast;
-  if (significant <= 19) fast = exact_decimal(m, fraction_digits - exponent);
+  if (significant <= 19) fast = exact_decimal(mt.m, mt.fraction_digits - exponent);
   if (fast) {
     n.value = negative ? -*fast : *fast;
   } else {
@@ -282,7 +346,7 @@ bool JsonScanner::number(JsonNumber& n) {
   n.int_ok = false;
   if (n.integer) {
     if (significant <= 18) {
-      n.as_int = negative ? -static_cast<std::int64_t>(m) : static_cast<std::int64_t>(m);
+      n.as_int = negative ? -static_cast<std::int64_t>(mt.m) : static_cast<std::int64_t>(mt.m);
       n.int_ok = true;
     } else {
       auto [q, iec] = std::from_chars(first, last, n.as_int);

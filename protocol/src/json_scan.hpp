@@ -46,6 +46,10 @@ class JsonScanner {
   // A string; `raw` is its text between the quotes, escapes not decoded.
   bool string(std::string_view& raw, bool& escaped);
   bool number(JsonNumber& n);
+  // The hot path of marker coordinates: exactly `[x,y,z]` at the scanner (no spaces, no
+  // exponents, at most 19 significant digits each) is consumed into xyz; anything else
+  // consumes nothing and returns false (then read it token by token).
+  bool plain_vec3(double (&xyz)[3]);
   bool literal(std::string_view word);  // `null`, `true`, `false`
   bool nonfinite_literal();             // the non-standard NaN, Infinity, -Infinity
   bool skip_value(int depth = 0);
