@@ -27,11 +27,26 @@ constexpr std::uint32_t pack(std::string_view s) {
   return v;
 }
 
+// Packed labels hashed into 64 slots by a multiplier with no collisions among the PiG
+// names (found once, at first use): one multiplication and one comparison per label.
 struct MarkerTable {
-  std::array<std::uint32_t, core::kMarkerCount> packed{};
+  static constexpr std::uint8_t kEmpty = 0xFF;
+  std::uint32_t multiplier = 0x9E3779B1u;
+  std::array<std::uint32_t, 64> packed{};
+  std::array<std::uint8_t, 64> marker{};
+  std::size_t slot(std::uint32_t key) const { return (key * multiplier) >> 26; }
   MarkerTable() {
-    for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
-      packed[i] = pack(core::name(static_cast<core::Marker>(i)));
+    for (;; multiplier += 2) {
+      marker.fill(kEmpty);
+      bool collision = false;
+      for (std::size_t i = 0; i < core::kMarkerCount && !collision; ++i) {
+        const std::uint32_t key = pack(core::name(static_cast<core::Marker>(i)));
+        const std::size_t s = slot(key);
+        collision = marker[s] != kEmpty;
+        packed[s] = key;
+        marker[s] = static_cast<std::uint8_t>(i);
+      }
+      if (!collision) return;
     }
   }
 };
@@ -43,10 +58,9 @@ std::optional<core::Marker> marker_of(std::string_view label) {
   if (colon != std::string_view::npos) label.remove_prefix(colon + 1);
   if (label.size() < 2 || label.size() > 4) return std::nullopt;  // PiG names: C7, LFHD...
   const std::uint32_t key = pack(label);
-  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
-    if (table.packed[i] == key) return static_cast<core::Marker>(i);
-  }
-  return std::nullopt;
+  const std::size_t s = table.slot(key);
+  if (table.marker[s] == MarkerTable::kEmpty || table.packed[s] != key) return std::nullopt;
+  return static_cast<core::Marker>(table.marker[s]);
 }
 
 // Calls member(key, escaped) for each member of the object at the scanner; member returns
