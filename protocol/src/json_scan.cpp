@@ -157,7 +157,7 @@ double divide_by_pow10(std::uint64_t m, int k) {
 
 // The double nearest m * 10^-k when it can be had without a general algorithm (nullopt
 // otherwise); m < 10^19 holds every significant digit of the literal.
-std::optional<double> exact_decimal(std::uint64_t m, long k) {
+[[gnu::always_inline]] inline std::optional<double> exact_decimal(std::uint64_t m, long k) {
   if (m == 0) return 0.0;
   if (k == 0) return static_cast<double>(m);  // one correctly rounded conversion
   if (k < 0) {
@@ -226,7 +226,8 @@ struct Mantissa {
 
 // Reads the mantissa at p into `out` and returns its end; on a syntax error returns where
 // it was found and sets `ok` to false.
-const char* read_mantissa(const char* p, const char* end, Mantissa& out, bool& ok) {
+[[gnu::always_inline]] inline const char* read_mantissa(const char* p, const char* end,
+                                                        Mantissa& out, bool& ok) {
   ok = false;
   out.negative = p < end && *p == '-';
   if (out.negative) ++p;
