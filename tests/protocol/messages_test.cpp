@@ -13,7 +13,6 @@
 #include <cstring>
 #include <limits>
 #include <random>
-#include <regex>
 
 namespace pigstream::protocol {
 namespace {
@@ -214,9 +213,16 @@ TEST(EncodeKinematics, NumbersReadBackWithinTheirFixedDecimals) {
     encode_kinematics("S01", k, std::nullopt, PartsFilter{}, out);
     expect_within_fixed_decimals(out, k);
     // Never "-0", never a trailing zero in a fraction, never an exponent in this range.
-    EXPECT_FALSE(std::regex_search(out, std::regex(R"(-0[,\]])"))) << out;
-    EXPECT_FALSE(std::regex_search(out, std::regex(R"(\.[0-9]*0[,\]])"))) << out;
-    EXPECT_FALSE(std::regex_search(out, std::regex("[0-9]e[-+]"))) << out;
+    EXPECT_EQ(out.find("-0,"), std::string::npos) << out;
+    EXPECT_EQ(out.find("-0]"), std::string::npos) << out;
+    for (std::size_t i = 1; i + 1 < out.size(); ++i) {
+      const bool digit_before = out[i - 1] >= '0' && out[i - 1] <= '9';
+      ASSERT_FALSE(digit_before && out[i] == 'e') << out;
+      if (out[i] != '.') continue;
+      std::size_t end = i + 1;
+      while (end < out.size() && out[end] >= '0' && out[end] <= '9') ++end;
+      ASSERT_NE(out[end - 1], '0') << out.substr(i - 1, end - i + 1);
+    }
     if (HasFailure()) break;
   }
 }
