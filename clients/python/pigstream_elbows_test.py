@@ -16,7 +16,7 @@ import time
 import unittest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "..", "tests", "browser"))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "tests", "web"))
 sys.path.insert(0, HERE)
 import live_stack  # noqa: E402
 import pigstream_elbows  # noqa: E402

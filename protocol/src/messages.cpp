@@ -395,9 +395,9 @@ void SubjectUpdate::apply(core::InputConvention& conv) const {
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
   std::optional<DecodeError> error;
   auto parsed = parse_object(body, error);
-  if (!parsed) return Status::Error(error->message);
+  if (!parsed) return Status::InvalidArgument(error->message);
   const json& j = *parsed;
-  if (auto e = check_version(j)) return Status::Error(e->message);
+  if (auto e = check_version(j)) return Status::InvalidArgument(e->message);
   SubjectUpdate u;
   for (const auto& [key, value] : j.items()) {
     if (key == "v") continue;
@@ -407,17 +407,18 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
         continue;
       }
       if (!value.is_number()) {
-        return Status::Error("\"" + key + "\" must be a number of millimetres (or null)");
+        return Status::InvalidArgument("\"" + key + "\" must be a number of millimetres (or null)");
       }
       const double mm = value.get<double>();
       if (!std::isfinite(mm) || mm < 0) {
-        return Status::Error("\"" + key + "\" must be finite and >= 0 (got " + value.dump() + ")");
+        return Status::InvalidArgument("\"" + key + "\" must be finite and >= 0 (got " +
+                                       value.dump() + ")");
       }
       u.measurements[static_cast<std::size_t>(*m)] = mm;
     } else if (key == "HeadOffsetPolicy") {
       auto p = head_policy_from_json(value);
       if (!p) {
-        return Status::Error(
+        return Status::InvalidArgument(
             "\"HeadOffsetPolicy\" must be \"off\", \"auto\" or a number of radians (got " +
             value.dump().substr(0, 40) + ")");
       }
@@ -427,7 +428,7 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       if (value.is_string())
         p = core::progression_policy_from_name(value.get_ref<const std::string&>());
       if (!p) {
-        return Status::Error(
+        return Status::InvalidArgument(
             "\"ProgressionPolicy\" must be one of auto, facing, travel, +X, -X, +Y, -Y (got " +
             value.dump().substr(0, 40) + ")");
       }
@@ -443,8 +444,8 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       } else if (v == "Y" || v == "y") {
         u.up_axis = core::UpAxis::Y;
       } else {
-        return Status::Error("\"up_axis\" must be \"Z\" or \"Y\" (got " +
-                             value.dump().substr(0, 40) + ")");
+        return Status::InvalidArgument("\"up_axis\" must be \"Z\" or \"Y\" (got " +
+                                       value.dump().substr(0, 40) + ")");
       }
     } else if (key == "units") {
       const std::string v = value.is_string() ? value.get<std::string>() : "";
@@ -453,11 +454,11 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       } else if (v == "m") {
         u.units = core::Units::Metres;
       } else {
-        return Status::Error("\"units\" must be \"mm\" or \"m\" (got " +
-                             value.dump().substr(0, 40) + ")");
+        return Status::InvalidArgument("\"units\" must be \"mm\" or \"m\" (got " +
+                                       value.dump().substr(0, 40) + ")");
       }
     } else {
-      return Status::Error(
+      return Status::InvalidArgument(
           "unknown key \"" + key.substr(0, 60) +
           "\" (expected measurement names such as LShoulderOffset or "
           "LeftShoulderOffset, HeadOffsetPolicy, ProgressionPolicy, CalibrationLimits, up_axis, "

@@ -4,6 +4,8 @@
 #include "control.hpp"
 #include "listeners.hpp"
 
+#include "pigstream/protocol/control_api.hpp"
+
 #include <spdlog/spdlog.h>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
@@ -142,11 +144,10 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
       hub_.metrics().control_requests.fetch_add(1);
       HttpResponse r;
       r.status = ec == http::error::body_limit ? 413 : 400;
-      r.body = "{\"error\":\"" +
-               std::string(ec == http::error::body_limit
-                               ? "body over " + std::to_string(kMaxHttpBody) + " bytes"
-                               : "bad HTTP request: " + ec.message()) +
-               "\"}";
+      protocol::encode_api_error(ec == http::error::body_limit
+                                     ? "body over " + std::to_string(kMaxHttpBody) + " bytes"
+                                     : "bad HTTP request: " + ec.message(),
+                                 r.body);
       hub_.metrics().control_errors.fetch_add(1);
       return write(std::move(r));
     }

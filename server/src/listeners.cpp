@@ -45,8 +45,8 @@ namespace {
 
 class UdpIngest final : public Listener, public std::enable_shared_from_this<UdpIngest> {
  public:
-  UdpIngest(asio::io_context& ioc, Hub& hub)
-      : socket_(asio::make_strand(ioc)), hub_(hub), buffer_(protocol::kMaxMessageBytes + 1) {}
+  UdpIngest(asio::io_context& ioc, Ingest& ingest)
+      : socket_(asio::make_strand(ioc)), ingest_(ingest), buffer_(protocol::kMaxMessageBytes + 1) {}
 
   core::Status open(const udp::endpoint& at) {
     boost::system::error_code ec;
@@ -83,11 +83,11 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
     const auto received = Clock::now();
     if (!ec) {
       if (n > protocol::kMaxMessageBytes) {
-        hub_.reject(protocol::ErrorKind::TooLarge, "udp",
-                    "datagram from " + from_.address().to_string() + " over " +
-                        std::to_string(protocol::kMaxMessageBytes) + " bytes");
+        ingest_.reject(protocol::ErrorKind::TooLarge, "udp",
+                       "datagram from " + from_.address().to_string() + " over " +
+                           std::to_string(protocol::kMaxMessageBytes) + " bytes");
       } else {
-        hub_.ingest(std::string_view(buffer_.data(), n), Transport::Udp, received);
+        ingest_.message(std::string_view(buffer_.data(), n), Transport::Udp, received);
       }
     } else {
       spdlog::warn("udp ingest: receive error: {}", ec.message());
@@ -96,7 +96,7 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
   }
 
   StrandUdpSocket socket_;
-  Hub& hub_;
+  Ingest& ingest_;
   std::vector<char> buffer_;
   udp::endpoint from_;
   std::uint16_t port_ = 0;
@@ -106,14 +106,14 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
 
 class IngestConnection final : public std::enable_shared_from_this<IngestConnection> {
  public:
-  IngestConnection(StrandSocket socket, Hub& hub)
+  IngestConnection(StrandSocket socket, Ingest& ingest)
       : socket_(std::move(socket)),
-        hub_(hub),
+        ingest_(ingest),
         lines_(protocol::kMaxMessageBytes),
         peer_(peer_name(socket_)) {}
 
   void start() {
-    hub_.metrics().ingest_connections.fetch_add(1);
+    ingest_.metrics().ingest_connections.fetch_add(1);
     spdlog::info("tcp ingest: bridge {} connected", peer_);
     read();
   }
@@ -133,7 +133,7 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
   }
   void on_read(const boost::system::error_code& ec, std::size_t n) {
     if (ec) {
-      hub_.metrics().ingest_connections.fetch_sub(1);
+      ingest_.metrics().ingest_connections.fetch_sub(1);
       if (ec == asio::error::eof) {
         spdlog::info("tcp ingest: bridge {} disconnected ({} lines)", peer_, lines_seen_);
       } else if (ec != asio::error::operation_aborted) {
@@ -149,19 +149,20 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
         std::string_view(chunk_.data(), n),
         [&](std::string_view line) {
           ++lines_seen_;
-          hub_.ingest(line, Transport::Tcp, received);
+          ingest_.message(line, Transport::Tcp, received);
         },
         [&] {
           ++lines_seen_;
-          hub_.reject(protocol::ErrorKind::TooLarge, "tcp",
-                      "line from " + peer_ + " over " + std::to_string(protocol::kMaxMessageBytes) +
-                          " bytes discarded up to its newline (connection kept)");
+          ingest_.reject(protocol::ErrorKind::TooLarge, "tcp",
+                         "line from " + peer_ + " over " +
+                             std::to_string(protocol::kMaxMessageBytes) +
+                             " bytes discarded up to its newline (connection kept)");
         });
     read();
   }
 
   StrandSocket socket_;
-  Hub& hub_;
+  Ingest& ingest_;
   LineSplitter lines_;
   std::string peer_;
   std::array<char, 65536> chunk_;
@@ -172,11 +173,12 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
 
 class TcpSubscriber final : public SubscriberSession {
  public:
-  TcpSubscriber(StrandSocket socket, Hub& hub, SessionLimits limits)
+  TcpSubscriber(StrandSocket socket, Hub& hub, Ingest& ingest, SessionLimits limits)
       : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Tcp, limits,
                           peer_name(socket)),
         socket_(std::move(socket)),
         hub_(hub),
+        ingest_(ingest),
         lines_(protocol::kMaxMessageBytes) {
     buffers_.reserve(2 * kMaxBatch + 2);
   }
@@ -234,9 +236,10 @@ class TcpSubscriber final : public SubscriberSession {
         std::string_view(chunk_.data(), n),
         [&](std::string_view line) { hub_.subscriber_message(self, line, subscription_); },
         [&] {
-          hub_.reject(protocol::ErrorKind::TooLarge, "tcp subscriber",
-                      "line from " + peer() + " over " +
-                          std::to_string(protocol::kMaxMessageBytes) + " bytes (connection kept)");
+          ingest_.reject(protocol::ErrorKind::TooLarge, "tcp subscriber",
+                         "line from " + peer() + " over " +
+                             std::to_string(protocol::kMaxMessageBytes) +
+                             " bytes (connection kept)");
           auto reply = std::make_shared<std::string>();
           protocol::encode_error(
               "line over " + std::to_string(protocol::kMaxMessageBytes) + " bytes", *reply);
@@ -249,18 +252,19 @@ class TcpSubscriber final : public SubscriberSession {
 
   StrandSocket socket_;
   Hub& hub_;
+  Ingest& ingest_;
   LineSplitter lines_;
   std::array<char, 4096> chunk_;
   std::vector<asio::const_buffer> buffers_;
 };
 
 struct IngestAccept {
-  Hub* hub;
+  Ingest* ingest;
   std::shared_ptr<Tracked<IngestConnection>> conns = std::make_shared<Tracked<IngestConnection>>();
   void operator()(StrandSocket socket) {
     boost::system::error_code ec;
     socket.set_option(asio::socket_base::receive_buffer_size(1 << 20), ec);
-    auto c = std::make_shared<IngestConnection>(std::move(socket), *hub);
+    auto c = std::make_shared<IngestConnection>(std::move(socket), *ingest);
     conns->add(c);
     c->start();
   }
@@ -271,10 +275,11 @@ struct IngestAccept {
 
 struct SubscriberAccept {
   Hub* hub;
+  Ingest* ingest;
   SubscriberOptions options;
   void operator()(StrandSocket socket) {
     apply_send_buffer(socket, options.send_buffer_bytes);
-    auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, options.limits);
+    auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, *ingest, options.limits);
     s->start();
   }
   void close_all() {}  // sessions are closed through Hub::shutdown_sessions
@@ -282,21 +287,21 @@ struct SubscriberAccept {
 
 }  // namespace
 
-ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Hub& hub) {
-  auto u = std::make_shared<UdpIngest>(ioc, hub);
+ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Ingest& ingest) {
+  auto u = std::make_shared<UdpIngest>(ioc, ingest);
   if (auto st = u->open(at); !st.ok()) return st;
   u->start();
   return std::shared_ptr<Listener>(u);
 }
 
-ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub) {
-  return start_acceptor(ioc, ioc, at, "TCP ingest", IngestAccept{&hub});
+ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Ingest& ingest) {
+  return start_acceptor(ioc, ioc, at, "TCP ingest", IngestAccept{&ingest});
 }
 
 ListenerResult start_tcp_subscribers(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
-                                     SubscriberOptions options) {
+                                     Ingest& ingest, SubscriberOptions options) {
   return start_acceptor(ioc, *options.session_context, at, "TCP subscribers",
-                        SubscriberAccept{&hub, options});
+                        SubscriberAccept{&hub, &ingest, options});
 }
 
 }  // namespace pigstream::server

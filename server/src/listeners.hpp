@@ -5,6 +5,7 @@
 
 #include "asio.hpp"
 #include "hub.hpp"
+#include "ingest.hpp"
 #include "session.hpp"
 
 #include "pigstream/core/status.hpp"
@@ -30,10 +31,11 @@ struct SubscriberOptions {
 using ListenerResult = core::Result<std::shared_ptr<Listener>>;
 
 // plain Asio (listeners.cpp)
-ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Hub& hub);
-ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub);
+ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Ingest& ingest);
+ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Ingest& ingest);
+// `ingest` counts and logs oversize subscriber lines.
 ListenerResult start_tcp_subscribers(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
-                                     SubscriberOptions options);
+                                     Ingest& ingest, SubscriberOptions options);
 // Beast (http.cpp): HTTP routes of control.hpp and WebSocket subscribers at /ws.
 ListenerResult start_http(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
                           SubscriberOptions options);

@@ -1,7 +1,12 @@
 #include "metrics.hpp"
 
+#include "hub.hpp"
+
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
+#include <vector>
 
 namespace pigstream::server {
 
@@ -74,6 +79,123 @@ std::string label_value(std::string_view v) {
     }
   }
   return s;
+}
+
+void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
+  const std::vector<std::shared_ptr<Subject>> subs = hub.subjects();
+  const std::vector<std::shared_ptr<SubscriberSession>> sessions = hub.sessions();
+  auto help = [&](std::string_view n, std::string_view type, std::string_view text) {
+    out += "# HELP ";
+    out += n;
+    out += ' ';
+    out += text;
+    out += "\n# TYPE ";
+    out += n;
+    out += ' ';
+    out += type;
+    out += '\n';
+  };
+  help("pigstream_frames_in_total", "counter", "Marker frames accepted, by subject and transport.");
+  for (auto& s : subs) {
+    const std::string subj = "subject=\"" + label_value(s->name()) + "\"";
+    for (Transport t : {Transport::Udp, Transport::Tcp}) {
+      append_sample(out, "pigstream_frames_in_total",
+                    subj + ",transport=\"" + std::string(name(t)) + "\"",
+                    static_cast<double>(s->frames_in(t)));
+    }
+  }
+  help("pigstream_frames_out_total", "counter", "Kinematics frames encoded and fanned out.");
+  for (auto& s : subs) {
+    append_sample(out, "pigstream_frames_out_total", "subject=\"" + label_value(s->name()) + "\"",
+                  static_cast<double>(s->counters().frames_out));
+  }
+  help("pigstream_parse_errors_total", "counter", "Ingest messages rejected, by kind.");
+  for (std::size_t i = 0; i < kErrorKindCount; ++i) {
+    append_sample(
+        out, "pigstream_parse_errors_total",
+        "kind=\"" + std::string(protocol::name(static_cast<protocol::ErrorKind>(i))) + "\"",
+        static_cast<double>(metrics.parse_errors[i].load()));
+  }
+  help("pigstream_frames_dropped_total", "counter",
+       "Frames not processed, by subject and reason (late, lost, invalid, limit).");
+  for (auto& s : subs) {
+    const std::string subj = "subject=\"" + label_value(s->name()) + "\",reason=";
+    append_sample(out, "pigstream_frames_dropped_total", subj + "\"late\"",
+                  static_cast<double>(s->counters().late));
+    append_sample(out, "pigstream_frames_dropped_total", subj + "\"lost\"",
+                  static_cast<double>(s->counters().lost));
+    append_sample(out, "pigstream_frames_dropped_total", subj + "\"invalid\"",
+                  static_cast<double>(s->counters().invalid));
+  }
+  append_sample(out, "pigstream_frames_dropped_total", "subject=\"\",reason=\"limit\"",
+                static_cast<double>(metrics.dropped_limit.load()));
+  help("pigstream_sequences_total", "counter", "Frame sequences started, by subject.");
+  for (auto& s : subs) {
+    append_sample(out, "pigstream_sequences_total", "subject=\"" + label_value(s->name()) + "\"",
+                  static_cast<double>(s->counters().sequences));
+  }
+  help("pigstream_subject_state", "gauge", "1 for the state each subject is in.");
+  for (auto& s : subs) {
+    append_sample(out, "pigstream_subject_state",
+                  "subject=\"" + label_value(s->name()) + "\",state=\"" +
+                      std::string(core::name(s->state())) + "\"",
+                  1);
+  }
+  help("pigstream_subject_pending_frames", "gauge",
+       "Frames waiting for a subject's pipeline (its strand queue depth).");
+  for (auto& s : subs) {
+    append_sample(out, "pigstream_subject_pending_frames",
+                  "subject=\"" + label_value(s->name()) + "\"", static_cast<double>(s->pending()));
+  }
+  help("pigstream_subjects", "gauge", "Subjects that exist.");
+  append_sample(out, "pigstream_subjects", "", static_cast<double>(subs.size()));
+  help("pigstream_subscriber_dropped_total", "counter",
+       "Queued messages dropped (oldest first) because a subscriber fell behind.");
+  append_sample(out, "pigstream_subscriber_dropped_total", "",
+                static_cast<double>(metrics.subscriber_dropped.load()));
+  help("pigstream_subscribers_stalled_total", "counter",
+       "Subscribers disconnected after making no progress for the stall timeout.");
+  append_sample(out, "pigstream_subscribers_stalled_total", "",
+                static_cast<double>(metrics.subscribers_stalled.load()));
+  help("pigstream_subscribers", "gauge", "Connected subscribers, by transport.");
+  for (Transport t : {Transport::Tcp, Transport::Ws}) {
+    append_sample(out, "pigstream_subscribers", "transport=\"" + std::string(name(t)) + "\"",
+                  static_cast<double>(metrics.subscribers[static_cast<std::size_t>(t)].load()));
+  }
+  help("pigstream_subscriber_queue_depth", "gauge",
+       "Messages queued for each subscriber (id is the session number in the logs).");
+  std::size_t depth_total = 0, depth_max = 0;
+  for (auto& s : sessions) {
+    if (s->closed()) continue;
+    const std::size_t d = s->queue_depth();
+    depth_total += d;
+    depth_max = std::max(depth_max, d);
+    append_sample(out, "pigstream_subscriber_queue_depth",
+                  "transport=\"" + std::string(name(s->transport())) + "\",id=\"" +
+                      std::to_string(s->id()) + "\"",
+                  static_cast<double>(d));
+  }
+  help("pigstream_subscriber_queue_depth_max", "gauge", "Deepest subscriber queue.");
+  append_sample(out, "pigstream_subscriber_queue_depth_max", "", static_cast<double>(depth_max));
+  help("pigstream_subscriber_queue_depth_total", "gauge", "Messages queued for all subscribers.");
+  append_sample(out, "pigstream_subscriber_queue_depth_total", "",
+                static_cast<double>(depth_total));
+  help("pigstream_ingest_connections", "gauge", "Open TCP ingest (bridge) connections.");
+  append_sample(out, "pigstream_ingest_connections", "",
+                static_cast<double>(metrics.ingest_connections.load()));
+  help("pigstream_control_requests_total", "counter", "HTTP requests served.");
+  append_sample(out, "pigstream_control_requests_total", "",
+                static_cast<double>(metrics.control_requests.load()));
+  help("pigstream_control_errors_total", "counter", "HTTP requests answered with 4xx/5xx.");
+  append_sample(out, "pigstream_control_errors_total", "",
+                static_cast<double>(metrics.control_errors.load()));
+  help("pigstream_latency_seconds", "histogram",
+       "Marker datagram or line received -> its kinematics frame handed to the subscriber queues.");
+  metrics.latency.render("pigstream_latency_seconds", out);
+  help("pigstream_delivery_latency_seconds", "histogram",
+       "Marker datagram or line received -> the write of its kinematics (or raw markers) to one "
+       "subscriber socket started; one observation per subscriber and message.");
+  metrics.delivery_latency.render("pigstream_delivery_latency_seconds", out);
 }
 
 }  // namespace pigstream::server

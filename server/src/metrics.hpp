@@ -51,6 +51,10 @@ struct Metrics {
   }
 };
 
+class Hub;
+// The Prometheus text of /metrics: these counters and every subject's and session's.
+void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out);
+
 // Appends `name{labels} value\n`.
 void append_sample(std::string& out, std::string_view name, std::string_view labels, double value);
 // Prometheus label value escaping (\\, \", \n).

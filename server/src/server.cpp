@@ -2,7 +2,9 @@
 
 #include "asio.hpp"
 #include "hub.hpp"
+#include "ingest.hpp"
 #include "listeners.hpp"
+#include "state_store.hpp"
 
 #include <spdlog/spdlog.h>
 
@@ -23,10 +25,10 @@ struct Server::Impl {
         out_ioc(options.subscriber_threads),
         out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
-        hub(ioc,
-            HubOptions{options.max_subjects, options.input,
-                       std::filesystem::path(options.state_dir), options.calibration_limits},
-            metrics) {}
+        store(options.state_dir.empty() ? make_null_state_store()
+                                        : make_directory_state_store(options.state_dir)),
+        hub(ioc, HubOptions{options.max_subjects, options.input, options.calibration_limits}, *store, metrics),
+        ingest(hub) {}
 
   Options options;
   asio::io_context ioc;      // ingest, subject strands, HTTP
@@ -34,7 +36,9 @@ struct Server::Impl {
   std::optional<asio::executor_work_guard<asio::io_context::executor_type>> out_work;
   asio::signal_set signals;
   Metrics metrics;
+  std::unique_ptr<StateStore> store;
   Hub hub;
+  Ingest ingest;
   std::vector<std::shared_ptr<Listener>> listeners;
   Ports ports;
   std::atomic<bool> stopping{false};
@@ -112,14 +116,14 @@ core::Status Server::start() {
     m.listeners.clear();
     return st;
   };
-  auto udp_l = start_udp_ingest(m.ioc, udp::endpoint(address, m.options.ingest_udp), m.hub);
+  auto udp_l = start_udp_ingest(m.ioc, udp::endpoint(address, m.options.ingest_udp), m.ingest);
   if (!udp_l.ok()) return fail(udp_l.status());
   m.listeners.push_back(*udp_l);
-  auto tcp_l = start_tcp_ingest(m.ioc, tcp::endpoint(address, m.options.ingest_tcp), m.hub);
+  auto tcp_l = start_tcp_ingest(m.ioc, tcp::endpoint(address, m.options.ingest_tcp), m.ingest);
   if (!tcp_l.ok()) return fail(tcp_l.status());
   m.listeners.push_back(*tcp_l);
-  auto sub_l =
-      start_tcp_subscribers(m.ioc, tcp::endpoint(address, m.options.subscribe_tcp), m.hub, sub);
+  auto sub_l = start_tcp_subscribers(m.ioc, tcp::endpoint(address, m.options.subscribe_tcp), m.hub,
+                                     m.ingest, sub);
   if (!sub_l.ok()) return fail(sub_l.status());
   m.listeners.push_back(*sub_l);
   auto http_l = start_http(m.ioc, tcp::endpoint(address, m.options.http), m.hub, sub);

@@ -1,6 +1,6 @@
 #include "session.hpp"
 
-#include "hub.hpp"  // Subscription, complete for subscription_.reset()
+#include "subscription.hpp"  // complete for subscription_.reset()
 
 #include <spdlog/spdlog.h>
 

@@ -238,7 +238,8 @@ Expected expected_output(const TestFiles& t, std::string_view subject) {
     if (o.progression_changed) {
       line.clear();
       protocol::encode_calibration(subject, *p.calibration(), p.progression(), line);
-      e.calibration_lines.push_back(line);
+      // The server announces a calibration message only when it differs from the last.
+      if (line != e.calibration_lines.back()) e.calibration_lines.push_back(line);
     }
     line.clear();
     protocol::encode_kinematics(subject, k, std::nullopt, protocol::PartsFilter{}, line);
@@ -1088,6 +1089,128 @@ TEST(ServerControl, LockLimitsFromServerDefaultsAndTheApiRefuseUntilForcedWithTh
             400);
   server.reset();
   std::filesystem::remove_all(dir);
+}
+
+// Calibrates `subject` on synthetic frames (start, frames 1..n over UDP, forced lock).
+void force_lock_synthetic(const ServerProcess& server, std::string_view subject, int n) {
+  const std::uint16_t http = server.ports().http;
+  const std::string base = "/api/subjects/" + std::string(subject);
+  ASSERT_EQ(http_request(http, "POST", base + "/calibration/start").status, 200);
+  UdpSender udp(server.ports().ingest_udp);
+  for (int i = 1; i <= n; ++i) {
+    ASSERT_TRUE(udp.send(marker_message(subject, i)));
+    pigstream::testing::sleep_for_us(kUdpPaceUs);
+  }
+  ASSERT_TRUE(eventually([&] {
+    const auto j = json::parse(http_get(http, base).body, nullptr, false);
+    return j.is_object() && j["counters"]["frames_processed"] == n;
+  }));
+  const auto r = http_request(http, "POST", base + "/calibration/lock", R"({"force":true})");
+  ASSERT_EQ(r.status, 200) << r.body;
+}
+
+TEST(ServerControl, PolicyChangedAfterALockReachesSubscribersAndTheStateDirAndSurvivesRestart) {
+  std::string dir_template =
+      (std::filesystem::temp_directory_path() / "pigstream-policy-XXXXXX").string();
+  ASSERT_TRUE(::mkdtemp(dir_template.data()));
+  const std::filesystem::path dir = dir_template;
+  const std::string state = (dir / "state").string();
+  {
+    auto server = start_server({"--state-dir", state}, dir / "first");
+    ASSERT_TRUE(server);
+    auto c = tcp_collector(server->ports().subscribe_tcp);
+    ASSERT_TRUE(c);
+    wait_subscribers(*server, 1, 0);
+    force_lock_synthetic(*server, "S01", 20);
+    const auto r = http_request(server->ports().http, "PUT", "/api/subjects/S01/measurements",
+                                R"({"HeadOffsetPolicy":0.5})");
+    ASSERT_EQ(r.status, 200) << r.body;
+    // The subscriber is told: the newest calibration message has the new policy applied.
+    ASSERT_TRUE(eventually([&] {
+      const auto cals = c->of_type("calibration", "\"head_offset_policy\":0.5");
+      return !cals.empty();
+    })) << "no calibration message with the new policy";
+    const auto last = json::parse(c->of_type("calibration").back());
+    EXPECT_EQ(last["locked"], true);
+    EXPECT_EQ(last["head_offset_rad"], 0.5);
+    EXPECT_EQ(last["head_offset_applied"], true);
+    EXPECT_EQ(server->stop(SIGTERM), 0);
+  }
+  auto second = start_server({"--state-dir", state}, dir / "second");
+  ASSERT_TRUE(second);
+  const auto j = json::parse(http_get(second->ports().http, "/api/subjects/S01").body);
+  EXPECT_EQ(j["state"], "tracking");
+  EXPECT_EQ(j["HeadOffsetPolicy"], 0.5);
+  EXPECT_EQ(j["calibration"]["head_offset_rad"], 0.5);
+  EXPECT_EQ(j["calibration"]["head_offset_policy"], 0.5);
+  second.reset();
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ServerControl, OneCalibrationMessagePerChangeNeverTwoIdenticalInARow) {
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  auto c = tcp_collector(server->ports().subscribe_tcp);
+  ASSERT_TRUE(c);
+  wait_subscribers(*server, 1, 0);
+  force_lock_synthetic(*server, "S01", 20);
+  // Frames after the lock (the live progression is decided again on the first one).
+  UdpSender udp(server->ports().ingest_udp);
+  for (int i = 21; i <= 40; ++i) {
+    ASSERT_TRUE(udp.send(marker_message("S01", i)));
+    pigstream::testing::sleep_for_us(kUdpPaceUs);
+  }
+  ASSERT_TRUE(eventually([&] { return c->count("kinematics", frame_key("S01", 40)) == 1; }));
+  const auto cals = c->of_type("calibration", "\"subject\":\"S01\"");
+  ASSERT_FALSE(cals.empty());
+  EXPECT_EQ(c->count("calibration", "\"locked\":true"), 1u);
+  for (std::size_t i = 1; i < cals.size(); ++i) EXPECT_NE(cals[i], cals[i - 1]) << i;
+}
+
+TEST(ServerControl, ApiCountersAreTheOnesInMetrics) {
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  const auto http = server->ports().http;
+  UdpSender udp(server->ports().ingest_udp);
+  for (int i : {1, 2, 3, 3, 2, 6, 7}) {  // two late, two lost
+    ASSERT_TRUE(udp.send(marker_message("S01", i)));
+    pigstream::testing::sleep_for_us(kUdpPaceUs);
+  }
+  ASSERT_TRUE(eventually([&] {
+    return json::parse(http_get(http, "/api/subjects/S01").body)["counters"]["frames_processed"] ==
+           5;
+  }));
+  const auto counters = json::parse(http_get(http, "/api/subjects/S01").body)["counters"];
+  const std::string text = http_get(http, "/metrics").body;
+  EXPECT_EQ(counters["frames_in"],
+            metric(text, "pigstream_frames_in_total{subject=\"S01\",transport=\"udp\"}"));
+  EXPECT_EQ(counters["late"],
+            metric(text, "pigstream_frames_dropped_total{subject=\"S01\",reason=\"late\"}"));
+  EXPECT_EQ(counters["lost"],
+            metric(text, "pigstream_frames_dropped_total{subject=\"S01\",reason=\"lost\"}"));
+  EXPECT_EQ(counters["sequences"], metric(text, "pigstream_sequences_total{subject=\"S01\"}"));
+  EXPECT_EQ(counters["frames_out"], metric(text, "pigstream_frames_out_total{subject=\"S01\"}"));
+  EXPECT_EQ(counters["frames_in"], 7);
+  EXPECT_EQ(counters["late"], 2);
+  EXPECT_EQ(counters["lost"], 2);
+}
+
+TEST(ServerControl, ErrorsNameTheDecodedSubjectAndSayLockRefusedOnce) {
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  const auto http = server->ports().http;
+  const auto bad = http_get(http, "/api/subjects/bad%20name");
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_EQ(json::parse(bad.body)["error"],
+            "bad subject name 'bad name' (expected [A-Za-z0-9_.-]{1,64})");
+  // An escaped valid name is the same subject.
+  ASSERT_EQ(http_request(http, "POST", "/api/subjects/S%30/calibration/start").status, 200);
+  EXPECT_EQ(json::parse(http_get(http, "/api/subjects/S0").body)["state"], "calibrating");
+  const auto refused = http_request(http, "POST", "/api/subjects/S0/calibration/lock");
+  EXPECT_EQ(refused.status, 409);
+  const std::string error = json::parse(refused.body)["error"];
+  EXPECT_TRUE(error.starts_with("lock refused: ")) << error;
+  EXPECT_EQ(error.find("lock: "), std::string::npos) << error;
 }
 
 TEST(ServerControl, MetresAndYUpStreamsGiveTheSameKinematicsAsMillimetresZUp) {

@@ -1,4 +1,5 @@
-# End-to-end tests of the display and the Python subscriber example, run against the real
+# The web component's end-to-end test (the display in headless Chromium) and the Python
+# subscriber example's, run against the real
 # pigstream-server and pigstream-replay in build/bin (ctest does not build them: the whole
 # build comes first, as in scripts/test.sh). Configured when /usr/bin/python3 (and, for
 # the display, Chromium) is present (pigstream_test_tool in tests/CMakeLists.txt); at run

@@ -2,14 +2,9 @@
 // (for the figure), a bounded ring of every frame's angles (for the plots), rates,
 // latencies and drop counters. Plain data; the page's only thread touches it.
 
-export const ANGLE_NAMES = [
-  'LHeadAngles', 'RHeadAngles', 'LThoraxAngles', 'RThoraxAngles', 'LNeckAngles', 'RNeckAngles',
-  'LSpineAngles', 'RSpineAngles', 'LShoulderAngles', 'RShoulderAngles', 'LElbowAngles',
-  'RElbowAngles', 'LWristAngles', 'RWristAngles',
-];
-export const JOINT_NAMES = ['LSJC', 'RSJC', 'LEJC', 'REJC', 'LWJC', 'RWJC'];
-export const SEGMENT_NAMES = ['Head', 'Thorax', 'LClavicle', 'RClavicle', 'LHumerus', 'RHumerus',
-  'LRadius', 'RRadius', 'LHand', 'RHand'];
+import { ANGLE_NAMES, JOINT_NAMES, SEGMENT_NAMES } from './names.js';
+
+export { ANGLE_NAMES, JOINT_NAMES, SEGMENT_NAMES };
 export const CHANNELS = ANGLE_NAMES.length * 3;
 export const RING_CAPACITY = 8192;
 

@@ -1,4 +1,5 @@
-// The browser display's files (clients/web), compiled into the server binary.
+// The browser display's files (web/static and the generated names.js), compiled into
+// the server binary.
 // Immutable static data; thread-safe.
 #pragma once
 

@@ -1,0 +1,68 @@
+#include "ingest.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <string>
+
+namespace pigstream::server {
+
+void Ingest::message(std::string_view bytes, Transport transport, Clock::time_point received) {
+  thread_local protocol::MarkerMessage msg;
+  if (bytes.size() > protocol::kMaxMessageBytes) {
+    reject(protocol::ErrorKind::TooLarge, name(transport),
+           "message of " + std::to_string(bytes.size()) + " bytes over the limit of " +
+               std::to_string(protocol::kMaxMessageBytes));
+    return;
+  }
+  msg.subject.clear();
+  if (auto err = protocol::decode_markers(bytes, msg)) {
+    metrics_.count(err->kind);
+    if (protocol::valid_subject_name(msg.subject)) {
+      if (auto s = hub_.find(msg.subject)) s->count_invalid();
+    }
+    log_rejected(name(transport), err->message);
+    return;
+  }
+  std::shared_ptr<Subject> s = hub_.find(msg.subject);
+  if (!s) {
+    auto created = hub_.get_or_create(msg.subject, name(transport));
+    if (!created.ok()) {
+      metrics_.dropped_limit.fetch_add(1, std::memory_order_relaxed);
+      log_rejected(name(transport), created.status().message());
+      return;
+    }
+    s = std::move(created.value());
+  }
+  s->count_received(transport);
+  Message raw;
+  if (s->wants_raw_markers()) raw = std::make_shared<const std::string>(bytes);
+  s->count_posted();
+  asio::post(s->strand(), [s, frame = msg.frame, received, raw = std::move(raw)]() mutable {
+    s->ingest(frame, received, raw);
+  });
+}
+
+void Ingest::reject(protocol::ErrorKind kind, std::string_view source, std::string_view message) {
+  metrics_.count(kind);
+  log_rejected(source, message);
+}
+
+void Ingest::log_rejected(std::string_view source, std::string_view message) {
+  const std::int64_t now = Clock::now().time_since_epoch().count();
+  std::int64_t last = last_reject_log_ns_.load(std::memory_order_relaxed);
+  if (now - last >= 1'000'000'000 &&
+      last_reject_log_ns_.compare_exchange_strong(last, now, std::memory_order_relaxed)) {
+    const std::uint64_t suppressed = suppressed_rejects_.exchange(0);
+    if (suppressed > 0) {
+      spdlog::warn("{} ingest: rejected: {} ({} more rejected in the last second, see /metrics)",
+                   source, message, suppressed);
+    } else {
+      spdlog::warn("{} ingest: rejected: {}", source, message);
+    }
+  } else {
+    suppressed_rejects_.fetch_add(1, std::memory_order_relaxed);
+    spdlog::debug("{} ingest: rejected: {}", source, message);
+  }
+}
+
+}  // namespace pigstream::server

@@ -1,0 +1,38 @@
+// The ingest path shared by the UDP and TCP listeners: one marker message in, decoded on
+// the receiving I/O thread, counted, and posted to its subject's strand (Subject::ingest).
+// Bad input is counted by kind and logged at most once a second (the rest summed up).
+// Thread-safe: any I/O thread calls it concurrently.
+#pragma once
+
+#include "asio.hpp"
+#include "hub.hpp"
+#include "metrics.hpp"
+
+#include "pigstream/protocol/messages.hpp"
+
+#include <atomic>
+#include <cstdint>
+#include <string_view>
+
+namespace pigstream::server {
+
+class Ingest {
+ public:
+  explicit Ingest(Hub& hub) : hub_(hub), metrics_(hub.metrics()) {}
+  Metrics& metrics() { return metrics_; }
+
+  // One marker message (a datagram or a line) received at `received`.
+  void message(std::string_view bytes, Transport transport, Clock::time_point received);
+  // Counts a message rejected before decoding (e.g. too large) and logs it.
+  void reject(protocol::ErrorKind kind, std::string_view source, std::string_view message);
+
+ private:
+  void log_rejected(std::string_view source, std::string_view message);
+
+  Hub& hub_;
+  Metrics& metrics_;
+  std::atomic<std::int64_t> last_reject_log_ns_{0};
+  std::atomic<std::uint64_t> suppressed_rejects_{0};
+};
+
+}  // namespace pigstream::server

@@ -1,0 +1,29 @@
+// One subscriber's choice of subjects and parts, shared by the Hub's registry and the
+// subjects it is attached to. Immutable after creation except `cancelled` (atomic).
+#pragma once
+
+#include "asio.hpp"
+#include "session.hpp"
+
+#include "pigstream/protocol/messages.hpp"
+
+#include <atomic>
+#include <memory>
+#include <string_view>
+
+namespace pigstream::server {
+
+struct Subscription {
+  std::shared_ptr<SubscriberSession> session;
+  protocol::SubscribeRequest req;
+  bool default_parts = true;           // parts == all: shares the common encoding
+  Clock::duration min_interval{0};     // from max_rate_hz
+  std::atomic<bool> cancelled{false};  // replaced by a later subscribe message
+
+  bool active() const { return !cancelled.load(std::memory_order_relaxed) && !session->closed(); }
+  bool wants(std::string_view subject) const;
+};
+
+bool same_parts(const protocol::PartsFilter& a, const protocol::PartsFilter& b);
+
+}  // namespace pigstream::server
