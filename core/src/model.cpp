@@ -2,6 +2,7 @@
 // segments and angles of one frame. Every output is computed only from the markers it
 // needs, so an occluded marker nulls exactly its dependents.
 #include "pigstream/core/model.hpp"
+#include "pigstream/core/nexus.hpp"
 
 #include "pigstream/core/rotation.hpp"
 
@@ -97,18 +98,16 @@ struct Arm {
   Marker sho, elb, wra, wrb, fin;
   Joint sjc, ejc, wjc;
   Segment clavicle, humerus, radius, hand;
-  double elbow_sign;  // chord side for the EJC
-  double wrist_sign;  // side of the WJC offset
-  double wand_sign;   // clavicle Y = wand_sign * wand direction
-  double hand_sign;   // hand Y = hand_sign * (WRI - WRA)
+  nexus::Side side;
+  nexus::ArmSigns sign;
 };
 constexpr Arm kArms[2] = {
     {Marker::LSHO, Marker::LELB, Marker::LWRA, Marker::LWRB, Marker::LFIN, Joint::LSJC, Joint::LEJC,
-     Joint::LWJC, Segment::LClavicle, Segment::LHumerus, Segment::LRadius, Segment::LHand, +1.0,
-     +1.0, +1.0, +1.0},
+     Joint::LWJC, Segment::LClavicle, Segment::LHumerus, Segment::LRadius, Segment::LHand,
+     nexus::Side::Left, nexus::arm_signs(nexus::Side::Left)},
     {Marker::RSHO, Marker::RELB, Marker::RWRA, Marker::RWRB, Marker::RFIN, Joint::RSJC, Joint::REJC,
-     Joint::RWJC, Segment::RClavicle, Segment::RHumerus, Segment::RRadius, Segment::RHand, -1.0,
-     -1.0, -1.0, -1.0},
+     Joint::RWJC, Segment::RClavicle, Segment::RHumerus, Segment::RRadius, Segment::RHand,
+     nexus::Side::Right, nexus::arm_signs(nexus::Side::Right)},
 };
 
 inline std::size_t idx(Joint j) { return static_cast<std::size_t>(j); }
@@ -125,26 +124,21 @@ inline void set_joint(Kinematics& out, Joint j, const Vec3& p) {
 // finite), so only the origin can still be non-finite (an overflowing midpoint).
 inline bool finite_pose(const SegmentPose& s) { return finite(s.origin); }
 
-inline void set_angle(Kinematics& out, Angle a, double x, double y, double z) {
-  const Vec3 deg(wrap_deg(x * kDegPerRad), wrap_deg(y * kDegPerRad), wrap_deg(z * kDegPerRad));
+inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
+  const Vec3 deg(wrap_deg(rad.x() * kDegPerRad), wrap_deg(rad.y() * kDegPerRad),
+                 wrap_deg(rad.z() * kDegPerRad));
   if (!finite(deg)) return;
   out.angles_deg[idx(a)] = deg;
   out.angle_valid.set(idx(a));
 }
 
-// Left/right pair of Nexus angle outputs from one Cardan decomposition (radians), per
-// the conventions table of pig-upper-body.md. `left`/`right` map (alpha, beta, gamma).
-inline void set_pair_yxz_global(Kinematics& out, Angle left, Angle right, const Vec3& c,
-                                double alpha_sign) {
-  // Thorax (alpha_sign +1) and Head (alpha_sign -1): L (sa, b, -g), R (sa, -b, g).
-  set_angle(out, left, alpha_sign * c.x(), c.y(), -c.z());
-  set_angle(out, right, alpha_sign * c.x(), -c.y(), c.z());
-}
-
-inline void set_pair_zxy(Kinematics& out, Angle left, Angle right, const Vec3& c) {
-  // Neck and Spine: L (g, -b, a), R (g, b, -a).
-  set_angle(out, left, c.z(), -c.y(), c.x());
-  set_angle(out, right, c.z(), c.y(), -c.x());
+// Left/right pair of Nexus angle outputs from one Cardan decomposition (radians), by the
+// side's convention in nexus.hpp.
+template <class Convention>
+inline void set_pair(Kinematics& out, Angle left, Angle right, const Vec3& c,
+                     Convention convention) {
+  set_angle(out, left, convention(nexus::Side::Left, c));
+  set_angle(out, right, convention(nexus::Side::Right, c));
 }
 
 }  // namespace
@@ -221,9 +215,7 @@ std::optional<double> head_offset_angle(const MarkerFrame& in) {
   if (!u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD)) return std::nullopt;
   SegmentPose head;
   if (!head_frame(in, head)) return std::nullopt;
-  // R_head_lab = R_lab_head^T = Ry(a) Rx(b) Rz(c): a = atan2(R_head_lab(0,2), R_head_lab(2,2)).
-  const Mat3& R = head.R_lab_segment;
-  const double a = std::atan2(R(2, 0), R(2, 2));
+  const double a = nexus::head_offset_of(head.R_lab_segment);
   if (!std::isfinite(a)) return std::nullopt;
   return a;
 }
@@ -289,7 +281,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   if (head_offset_known && u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD) &&
       head_frame(in, head)) {
     if (params.head_offset_rad) {
-      head.R_lab_segment = head.R_lab_segment * rotation_y(*params.head_offset_rad);
+      head.R_lab_segment = nexus::head_with_offset(head.R_lab_segment, *params.head_offset_rad);
     }
     head_ok = finite_pose(head);
     out.segment_valid[idx(Segment::Head)] = head_ok;
@@ -347,7 +339,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
 
     SegmentPose& clavicle = out.segments[idx(arm.clavicle)];
     clavicle.origin = *sjc;
-    if (frame_from<Z, Y>(O - *sjc, arm.wand_sign * wand_dir, clavicle.R_lab_segment)) {
+    if (frame_from<Z, Y>(O - *sjc, arm.sign.clavicle_wand * wand_dir, clavicle.R_lab_segment)) {
       out.segment_valid[idx(arm.clavicle)] = finite_pose(clavicle);
     }
 
@@ -360,16 +352,19 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     Vec3 construction_dir;
     if (!normalized((*sjc - elb).cross(wri - elb), construction_dir)) continue;
     const auto ejc =
-        chord(elb, *sjc, elb + construction_dir, arm.elbow_sign * fixed.elbow_offset[s]);
+        chord(elb, *sjc, elb + construction_dir, arm.sign.elbow_chord * fixed.elbow_offset[s]);
     if (!ejc) continue;
     Vec3 wrist_dir;
     if (!normalized((wra - wrb).cross(*ejc - wri), wrist_dir)) continue;
-    const Vec3 wjc = wri + arm.wrist_sign * fixed.wrist_offset[s] * wrist_dir;
+    const Vec3 wjc = wri + arm.sign.wrist_offset * fixed.wrist_offset[s] * wrist_dir;
     set_joint(out, arm.ejc, *ejc);
     set_joint(out, arm.wjc, wjc);
 
     humerus[s]->origin = *ejc;
-    if (!frame_from<Z, X>(*sjc - *ejc, *ejc - wjc, humerus[s]->R_lab_segment)) continue;
+    if (!frame_from<Z, X>(*sjc - *ejc, nexus::humerus_secondary_x(*ejc, wjc),
+                          humerus[s]->R_lab_segment)) {
+      continue;
+    }
     humerus_ok[s] = finite_pose(*humerus[s]);
     if (!humerus_ok[s]) continue;
     out.segment_valid[idx(arm.humerus)] = true;
@@ -387,7 +382,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const auto ho = chord(in.at(arm.fin), wjc, wri, fixed.hand_offset[s]);
     if (!ho) continue;
     hand[s]->origin = *ho;
-    if (!frame_from<Z, Y>(wjc - *ho, arm.hand_sign * (wri - wra), hand[s]->R_lab_segment)) continue;
+    if (!frame_from<Z, Y>(wjc - *ho, arm.sign.hand_y * (wri - wra), hand[s]->R_lab_segment))
+      continue;
     hand_ok[s] = finite_pose(*hand[s]);
     out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
@@ -397,20 +393,22 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const Mat3 R_lab_prog = R_lab_progression(*params.progression);
     if (thorax_ok) {
       const Vec3 c = cardan_yxz(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
-      set_pair_yxz_global(out, Angle::LThorax, Angle::RThorax, c, +1.0);
+      set_pair(out, Angle::LThorax, Angle::RThorax, c, nexus::thorax_angles);
     }
     if (head_ok) {
       const Vec3 c = cardan_yxz(RelativeRotation{R_lab_prog, head.R_lab_segment});
-      set_pair_yxz_global(out, Angle::LHead, Angle::RHead, c, -1.0);
+      set_pair(out, Angle::LHead, Angle::RHead, c, nexus::head_angles);
     }
   }
   if (head_ok && thorax_ok) {
-    set_pair_zxy(out, Angle::LNeck, Angle::RNeck,
-                 cardan_zxy(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment}));
+    set_pair(out, Angle::LNeck, Angle::RNeck,
+             cardan_zxy(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment}),
+             nexus::neck_spine_angles);
   }
   if (pelvis_ok && thorax_ok) {
-    set_pair_zxy(out, Angle::LSpine, Angle::RSpine,
-                 cardan_zxy(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment}));
+    set_pair(out, Angle::LSpine, Angle::RSpine,
+             cardan_zxy(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment}),
+             nexus::neck_spine_angles);
   }
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
@@ -418,25 +416,17 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   for (int s = kL; s <= kR; ++s) {
     if (thorax_ok && humerus_ok[s]) {
       const Vec3 c = cardan_xyz(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment});
-      if (s == kL) {
-        set_angle(out, kShoulder[s], -c.y(), c.x(), kPi - c.z());
-      } else {
-        set_angle(out, kShoulder[s], -c.y(), -c.x(), c.z() + kPi);
-      }
+      set_angle(out, kShoulder[s], nexus::shoulder_angles(kArms[s].side, c));
     }
     if (humerus_ok[s] && radius_ok[s]) {
       // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
       // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
       const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
-      set_angle(out, kElbow[s], fast_atan2(R(0, 2), R(2, 2)), 0.0, 0.0);
+      set_angle(out, kElbow[s], Vec3(fast_atan2(R(0, 2), R(2, 2)), 0.0, 0.0));
     }
     if (radius_ok[s] && hand_ok[s]) {
       const Vec3 c = cardan_yxz(RelativeRotation{radius[s]->R_lab_segment, hand[s]->R_lab_segment});
-      if (s == kL) {
-        set_angle(out, kWrist[s], c.x(), -c.y(), -c.z());
-      } else {
-        set_angle(out, kWrist[s], c.x(), c.y(), c.z());
-      }
+      set_angle(out, kWrist[s], nexus::wrist_angles(kArms[s].side, c));
     }
   }
 }

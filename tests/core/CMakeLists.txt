@@ -1,7 +1,7 @@
 pigstream_test(rotation_test SOURCES rotation_test.cpp LIBS pigstream::core)
 pigstream_test(status_test SOURCES status_test.cpp LIBS pigstream::core)
-pigstream_test(model_test SOURCES model_test.cpp LIBS pigstream::core)
 pigstream_test(nexus_test SOURCES nexus_test.cpp LIBS pigstream::core)
+pigstream_test(model_test SOURCES model_test.cpp LIBS pigstream::core)
 pigstream_test(pipeline_test SOURCES pipeline_test.cpp LIBS pigstream::core)
 pigstream_test(golden_test SOURCES golden_test.cpp LIBS pigstream::core pigstream::protocol LABELS refdata)
 

@@ -6,7 +6,7 @@ that frames arrive, the figure moves, the plots have data, the first streaming s
 shown without a click, the viewer can switch subjects and rotate the view; saves a
 screenshot.
 
-    display_test.py --bin-dir build/bin --out build/tests/browser [--chromium PATH]
+    display_test.py --bin-dir build/bin --out build/tests/web [--chromium PATH]
 
 Exits 77 (ctest: skipped) when Chromium or the programs are missing, except under CI=true.
 """

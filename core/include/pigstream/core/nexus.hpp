@@ -1,15 +1,19 @@
-// Nexus conventions, named. This part: how the "bones" Nexus stores in its C3D files (points
+// Nexus conventions, named. Two parts: how the "bones" Nexus stores in its C3D files (points
 // XXXO, XXXA, XXXL, XXXP per segment) relate to pigstream's segment frames
-// (docs/nexus-bones.md). Pure functions over values: no allocation, no state, thread-safe.
-// tests/core/nexus_test.cpp pins each relation; tests/core/golden_test.cpp checks them
-// against Nexus's own files.
+// (docs/nexus-bones.md), and every sign, turn and axis choice of the model that makes its
+// numbers Nexus's (inline: the model's hot path calls them; docs/model.md, "Nexus
+// conventions"). Pure functions over values: no allocation, no state, thread-safe.
+// tests/core/nexus_test.cpp pins each one; tests/core/golden_test.cpp checks the bone
+// relations against Nexus's own files.
 #pragma once
 
+#include "pigstream/core/rotation.hpp"
 #include "pigstream/core/types.hpp"
 
 #include <array>
 #include <bitset>
 #include <cstddef>
+#include <cstdint>
 #include <string_view>
 
 namespace pigstream::core::nexus {
@@ -72,5 +76,80 @@ struct Bones {
 
 // Every bone of one frame of kinematics, as Nexus would store it (all but the pelvis).
 void bones_from_kinematics(const Kinematics& k, Bones& out);
+
+// ---------------------------------------------------------------- model conventions
+
+enum class Side : std::uint8_t { Left, Right };
+
+// +1 on the left, -1 on the right: Nexus mirrors every left-right construction by it.
+constexpr double side_sign(Side s) { return s == Side::Left ? 1.0 : -1.0; }
+
+// The signed choices of one arm's construction (all side_sign(s)):
+//  - elbow_chord: side of the chord solution for the elbow joint centre (chord() offset);
+//  - wrist_offset: WJC = WRI + wrist_offset * (WristWidth + md)/2 * unit((WRA-WRB) x (EJC-WRI));
+//  - clavicle_wand: clavicle Y = clavicle_wand * the shoulder wand direction;
+//  - hand_y: hand Y = hand_y * (WRI - WRA).
+struct ArmSigns {
+  double elbow_chord, wrist_offset, clavicle_wand, hand_y;
+};
+constexpr ArmSigns arm_signs(Side s) {
+  const double k = side_sign(s);
+  return {k, k, k, k};
+}
+
+// The humerus frame: Z from EJC to SJC, X (the secondary direction) from the WJC to the
+// EJC. With the elbow bent 90 deg and the forearm pointing forward, humerus X therefore
+// points backwards: the neutral arm is the thorax frame turned 180 deg about Z.
+inline Vec3 humerus_secondary_x(const Vec3& p_lab_EJC, const Vec3& p_lab_WJC) {
+  return p_lab_EJC - p_lab_WJC;
+}
+
+// The head offset is a turn of the head frame about its own Y axis by +offset.
+inline Mat3 head_with_offset(const Mat3& R_lab_head, double head_offset_rad) {
+  return R_lab_head * rotation_y(head_offset_rad);
+}
+// The offset measured from a head frame (at calibration): minus its pitch about its own
+// Y axis, so that head_with_offset(R, head_offset_of(R)) has a level X axis.
+// R_head_lab = R_lab_head^T = Ry(a) Rx(b) Rz(c): a = atan2(R_lab_head(2,0), R_lab_head(2,2)).
+inline double head_offset_of(const Mat3& R_lab_head) {
+  return std::atan2(R_lab_head(2, 0), R_lab_head(2, 2));
+}
+
+// Nexus's angle outputs (x, y, z of LShoulderAngles...: radians here, before the wrap to
+// degrees) from the Cardan angles `c` of the relative rotation named on each. A mirrored
+// pose gives the same numbers on both sides.
+
+// Shoulder, from cardan_xyz(R_thorax_humerus): the neutral arm is a half turn about Z, so
+// the rotation is taken from 180 deg: L (-b, a, 180 - c), R (-b, -a, c + 180).
+inline Vec3 shoulder_angles(Side s, const Vec3& c) {
+  if (s == Side::Left) return {-c.y(), c.x(), kPi - c.z()};
+  return {-c.y(), -c.x(), c.z() + kPi};
+}
+
+// Wrist, from cardan_yxz(R_radius_hand): L (a, -b, -c), R (a, b, c).
+inline Vec3 wrist_angles(Side s, const Vec3& c) {
+  if (s == Side::Left) return {c.x(), -c.y(), -c.z()};
+  return c;
+}
+
+// Thorax, from cardan_yxz(R_progression_thorax): L (a, b, -c), R (a, -b, c).
+inline Vec3 thorax_angles(Side s, const Vec3& c) {
+  if (s == Side::Left) return {c.x(), c.y(), -c.z()};
+  return {c.x(), -c.y(), c.z()};
+}
+
+// Head, from cardan_yxz(R_progression_head): as the thorax with the first angle negated
+// (Nexus's sign for the head): L (-a, b, -c), R (-a, -b, c).
+inline Vec3 head_angles(Side s, const Vec3& c) {
+  if (s == Side::Left) return {-c.x(), c.y(), -c.z()};
+  return {-c.x(), -c.y(), c.z()};
+}
+
+// Neck (thorax -> head) and spine (pelvis -> thorax), from cardan_zxy: the components come
+// out in (c, b, a) order: L (c, -b, a), R (c, b, -a).
+inline Vec3 neck_spine_angles(Side s, const Vec3& c) {
+  if (s == Side::Left) return {c.z(), -c.y(), c.x()};
+  return {c.z(), c.y(), -c.x()};
+}
 
 }  // namespace pigstream::core::nexus
