@@ -158,26 +158,8 @@ const std::atomic<bool>& install_stop_handler() {
 
 core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path) {
   auto text = read_file(path);
-  if (!text) return core::Status::Error("ports file: " + text.status().message());
-  const auto j = nlohmann::json::parse(*text, nullptr, false);
-  if (!j.is_object())
-    return core::Status::Error("ports file '" + path.string() + "' is not a JSON object");
-  ServerPorts p;
-  const auto get = [&](const char* key, std::uint16_t& out) -> core::Status {
-    const auto it = j.find(key);
-    if (it == j.end()) return {};
-    if (!it->is_number_unsigned() || it->get<unsigned>() > 65535) {
-      return core::Status::Error("ports file '" + path.string() + "': bad \"" + key + "\"");
-    }
-    out = static_cast<std::uint16_t>(it->get<unsigned>());
-    return {};
-  };
-  for (auto [key, field] :
-       {std::pair{"ingest_udp", &p.ingest_udp}, std::pair{"ingest_tcp", &p.ingest_tcp},
-        std::pair{"subscribe_tcp", &p.subscribe_tcp}, std::pair{"http", &p.http}}) {
-    if (auto st = get(key, *field); !st.ok()) return st;
-  }
-  return p;
+  if (!text) return core::Status::IOError("ports file: " + text.status().message());
+  return protocol::decode_ports(*text, path.string());
 }
 
 bool stderr_is_tty() { return ::isatty(STDERR_FILENO) == 1; }

@@ -115,10 +115,6 @@ core::Result<protocol::LabelMap> load_label_map(const std::filesystem::path& pat
   return map;
 }
 
-std::optional<core::Marker> map_label(std::string_view label, const protocol::LabelMap& map) {
-  return protocol::marker_for_label(label, map);
-}
-
 core::Result<Take> load_take(const std::filesystem::path& path, const protocol::LabelMap& map,
                              double default_rate_hz) {
   auto bytes = read_file(path);

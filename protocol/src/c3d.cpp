@@ -356,7 +356,7 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
 }
 
 std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map) {
-  // marker -> first point that carries it (exact stripped name, else case-insensitive).
+  // marker -> first point that carries it (labels.hpp).
   std::array<std::optional<std::size_t>, core::kMarkerCount> point_of{};
   // Whether point i belongs to map.subject (or to no subject).
   const auto wanted = [&](std::size_t i) {
@@ -365,24 +365,18 @@ std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap
     const auto colon = label.rfind(':');
     return colon == std::string::npos || label.compare(0, colon, map.subject) == 0;
   };
-  for (std::size_t i = 0; i < file.point_count(); ++i) {
-    if (!wanted(i)) continue;
-    std::optional<core::Marker> m;
-    auto e = map.extra.find(file.labels[i]);
-    if (e == map.extra.end()) e = map.extra.find(file.names[i]);
-    if (e != map.extra.end()) {
-      m = core::marker_from_name(e->second);
-    } else {
-      m = core::marker_from_name(file.names[i]);
-    }
-    if (m && !point_of[static_cast<std::size_t>(*m)]) point_of[static_cast<std::size_t>(*m)] = i;
-  }
-  // Case-insensitive fallback ("lfhd"), as pigcheck.py's point lookup.
-  for (std::size_t k = 0; k < core::kMarkerCount; ++k) {
-    if (point_of[k]) continue;
-    const std::string want = upper(core::name(static_cast<core::Marker>(k)));
-    for (std::size_t i = 0; i < file.point_count() && !point_of[k]; ++i) {
-      if (wanted(i) && upper(file.names[i]) == want) point_of[k] = i;
+  // Two passes: a mapped or exact name first, then the case-folded rest.
+  for (int pass = 0; pass < 2; ++pass) {
+    for (std::size_t i = 0; i < file.point_count(); ++i) {
+      if (!wanted(i)) continue;
+      std::optional<core::Marker> m;
+      if (pass == 0) {
+        m = mapped_marker(file.labels[i], map);
+        if (!m) m = core::marker_from_name(file.names[i]);
+      } else {
+        m = marker_for_label(file.names[i]);
+      }
+      if (m && !point_of[static_cast<std::size_t>(*m)]) point_of[static_cast<std::size_t>(*m)] = i;
     }
   }
 

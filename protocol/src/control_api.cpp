@@ -15,16 +15,11 @@ std::string text(const json& j) {
   return shortest_json(j.dump(-1, ' ', false, json::error_handler_t::replace));
 }
 
+// The one measurements/policy codec (messages.hpp), as JSON values.
 json policy_json(const core::HeadOffsetPolicy& p) {
-  switch (p.mode) {
-    case core::HeadOffsetPolicy::Mode::Off:
-      return "off";
-    case core::HeadOffsetPolicy::Mode::Auto:
-      return "auto";
-    case core::HeadOffsetPolicy::Mode::Given:
-      return p.given_rad;
-  }
-  return nullptr;
+  std::string text;
+  encode_head_offset_policy(p, text);
+  return json::parse(text);
 }
 
 json measurements_json(const core::Measurements& m) {
@@ -84,7 +79,8 @@ void encode_subject(const SubjectReport& r, std::string& out) {
 
 void encode_subject_list(std::span<const SubjectSummary> subjects, std::string& out) {
   json list = json::array();
-  for (const auto& s : subjects) list.push_back(json{{"name", s.name}, {"state", core::name(s.state)}});
+  for (const auto& s : subjects)
+    list.push_back(json{{"name", s.name}, {"state", core::name(s.state)}});
   out += text(json{{"subjects", list}});
 }
 
@@ -119,7 +115,9 @@ core::Result<bool> decode_lock_request(std::string_view body) {
   return force;
 }
 
-std::string head_offset_policy_text(const core::HeadOffsetPolicy& p) { return text(policy_json(p)); }
+std::string head_offset_policy_text(const core::HeadOffsetPolicy& p) {
+  return text(policy_json(p));
+}
 
 std::string input_convention_text(const core::InputConvention& c) { return text(input_json(c)); }
 

@@ -2,6 +2,7 @@
 // the allocation-free JsonScanner; no DOM, no allocation once `out.subject` has capacity.
 #include "json_scan.hpp"
 #include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/labels.hpp"
 #include "pigstream/protocol/messages.hpp"
 
 #include <array>
@@ -20,10 +21,14 @@ DecodeError err(ErrorKind k, std::string message) { return DecodeError{k, std::m
 
 bool starts_number(char c) { return c == '-' || (c >= '0' && c <= '9'); }
 
-// A label of up to four characters packed into one word, for a cheap table lookup.
+// A label of up to four characters packed into one word, ASCII letters upper-cased, for a
+// cheap table lookup by labels.hpp's rule (case ignored).
 constexpr std::uint32_t pack(std::string_view s) {
   std::uint32_t v = 0;
-  for (char c : s) v = (v << 8) | static_cast<unsigned char>(c);
+  for (char c : s) {
+    if (c >= 'a' && c <= 'z') c = static_cast<char>(c - 'a' + 'A');
+    v = (v << 8) | static_cast<unsigned char>(c);
+  }
   return v;
 }
 
@@ -36,11 +41,11 @@ struct MarkerTable {
   }
 };
 
-// Marker label after an optional "Subject:" prefix.
+// labels.hpp's rule (no map), allocation-free: the "Subject:" prefix stripped, the name
+// compared ignoring case.
 std::optional<core::Marker> marker_of(std::string_view label) {
   static const MarkerTable table;
-  const auto colon = label.rfind(':');
-  if (colon != std::string_view::npos) label.remove_prefix(colon + 1);
+  label = strip_subject_prefix(label);
   if (label.size() < 2 || label.size() > 4) return std::nullopt;  // PiG names: C7, LFHD...
   const std::uint32_t key = pack(label);
   for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
@@ -131,12 +136,12 @@ class MarkerDecoder {
     if (starts_number(c)) {
       JsonNumber n;
       if (!sc_.number(n)) return false;
-      ok = n.value == kProtocolVersion;
+      ok = supported_version(n.value);
     } else if (!sc_.skip_value()) {
       return false;
     }
     if (!ok && !bad_version_) {
-      bad_version_ = err(ErrorKind::BadVersion, "unsupported protocol version (supported: 1)");
+      bad_version_ = unsupported_version();
     }
     return true;
   }
@@ -277,16 +282,6 @@ class MarkerDecoder {
 
 }  // namespace
 
-std::optional<core::Marker> marker_for_label(std::string_view label, const LabelMap& map) {
-  const auto colon = label.rfind(':');
-  const std::string_view stripped =
-      colon == std::string_view::npos ? label : label.substr(colon + 1);
-  for (const std::string_view key : {label, stripped}) {
-    if (auto e = map.extra.find(std::string(key)); e != map.extra.end())
-      return core::marker_from_name(e->second);
-  }
-  return marker_of(label);
-}
 
 std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
                                           const LabelMap* labels) {

@@ -54,8 +54,8 @@ std::optional<DecodeError> read_part(const json& j, const char* key, std::bitset
 
 std::optional<DecodeError> kinematics_from_json(const json& j, KinematicsMessage& out) {
   auto v = j.find("v");
-  if (v != j.end() && !(v->is_number() && v->get<double>() == kProtocolVersion)) {
-    return bad(ErrorKind::BadVersion, "unsupported protocol version (supported: 1)");
+  if (v != j.end() && !(v->is_number() && supported_version(v->get<double>()))) {
+    return unsupported_version();
   }
   auto t = j.find("type");
   if (t == j.end() || !t->is_string() || t->get_ref<const std::string&>() != "kinematics") {

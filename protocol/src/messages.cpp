@@ -37,9 +37,8 @@ std::optional<json> parse_object(std::string_view bytes, std::optional<DecodeErr
 std::optional<DecodeError> check_version(const json& j) {
   auto it = j.find("v");
   if (it == j.end()) return std::nullopt;
-  if (it->is_number() && it->get<double>() == kProtocolVersion) return std::nullopt;
-  return DecodeError{ErrorKind::BadVersion, "unsupported protocol version " +
-                                                it->dump().substr(0, 32) + " (supported: 1)"};
+  if (it->is_number() && supported_version(it->get<double>())) return std::nullopt;
+  return unsupported_version(it->dump().substr(0, 32));
 }
 
 std::optional<DecodeError> check_type(const json& j, std::string_view want) {
@@ -152,6 +151,13 @@ std::optional<std::string> quality_from_json(const json& v, core::CalibrationQua
 }
 
 }  // namespace
+
+DecodeError unsupported_version(std::string_view got) {
+  std::string m = "unsupported protocol version";
+  if (!got.empty()) m.append(" ").append(got);
+  return DecodeError{ErrorKind::BadVersion,
+                     m + " (supported: " + std::to_string(kProtocolVersion) + ")"};
+}
 
 // ---------------------------------------------------------------- subscribe
 
@@ -390,6 +396,56 @@ void SubjectUpdate::apply(core::SubjectConfig& cfg) const {
 void SubjectUpdate::apply(core::InputConvention& conv) const {
   if (up_axis) conv.up = *up_axis;
   if (units) conv.units = *units;
+}
+
+void encode_subject_update(const SubjectUpdate& u, std::string& out) {
+  using namespace detail;
+  out.push_back('{');
+  bool first = true;
+  auto key = [&](std::string_view k) {
+    if (!first) out.push_back(',');
+    first = false;
+    append_string(k, out);
+    out.push_back(':');
+  };
+  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
+    if (!u.measurements[i]) continue;
+    key(core::name(static_cast<core::Measure>(i)));
+    if (*u.measurements[i]) {
+      append_double(**u.measurements[i], out);
+    } else {
+      out.append("null");  // cleared
+    }
+  }
+  if (u.limits) {
+    key("CalibrationLimits");
+    encode_limits(*u.limits, out);
+  }
+  if (u.head_offset) {
+    key("HeadOffsetPolicy");
+    append_head_offset_policy(*u.head_offset, out);
+  }
+  if (u.progression) {
+    key("ProgressionPolicy");
+    append_string(core::name(*u.progression), out);
+  }
+  if (u.up_axis) {
+    key("up_axis");
+    append_string(*u.up_axis == core::UpAxis::Y ? "Y" : "Z", out);
+  }
+  if (u.units) {
+    key("units");
+    append_string(*u.units == core::Units::Metres ? "m" : "mm", out);
+  }
+  out.push_back('}');
+}
+
+void encode_measurements(const core::Measurements& m, std::string& out) {
+  detail::append_measurements(m, out);
+}
+
+void encode_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out) {
+  detail::append_head_offset_policy(p, out);
 }
 
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {

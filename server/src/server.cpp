@@ -6,6 +6,8 @@
 #include "listeners.hpp"
 #include "state_store.hpp"
 
+#include "pigstream/protocol/ports.hpp"
+
 #include <spdlog/spdlog.h>
 
 #include <condition_variable>
@@ -86,8 +88,7 @@ core::Status write_ports_file(const std::string& path, const Ports& p) {
   const std::string tmp = path + ".tmp";
   {
     std::ofstream out(tmp, std::ios::trunc);
-    out << "{\"ingest_udp\":" << p.ingest_udp << ",\"ingest_tcp\":" << p.ingest_tcp
-        << ",\"subscribe_tcp\":" << p.subscribe_tcp << ",\"http\":" << p.http << "}\n";
+    out << protocol::encode_ports({p.ingest_udp, p.ingest_tcp, p.subscribe_tcp, p.http});
     if (!out.flush()) return core::Status::Error("--ports-file: cannot write " + tmp);
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {

@@ -69,8 +69,8 @@ class DirectoryStateStore final : public StateStore {
     if (std::filesystem::remove(file(subject), ec)) {
       spdlog::info("subject {}: saved calibration removed", subject);
     }
-    if (ec) return core::Status::IOError("cannot remove " + file(subject).string() + ": " +
-                                         ec.message());
+    if (ec)
+      return core::Status::IOError("cannot remove " + file(subject).string() + ": " + ec.message());
     return core::Status::Ok();
   }
 

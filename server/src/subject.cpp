@@ -134,8 +134,8 @@ core::Status Subject::configure(const protocol::SubjectUpdate& u) {
     input_ = in;
   }
   spdlog::info(
-      "subject {}: measurements and policies set (head offset {}, progression {}, input {})",
-      name_, protocol::head_offset_policy_text(cfg.head_offset), core::name(cfg.progression),
+      "subject {}: measurements and policies set (head offset {}, progression {}, input {})", name_,
+      protocol::head_offset_policy_text(cfg.head_offset), core::name(cfg.progression),
       protocol::input_convention_text(input()));
   mirror_state();
   const core::Status saved = locked() ? save() : core::Status::Ok();

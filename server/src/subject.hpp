@@ -87,7 +87,9 @@ class Subject {
   void count_posted() { pending_.fetch_add(1, std::memory_order_relaxed); }
   // A markers subscriber is about to be attached: keep raw bytes from now on.
   void expect_markers_subscriber() { markers_subscribers_.fetch_add(1); }
-  bool wants_raw_markers() const { return markers_subscribers_.load(std::memory_order_relaxed) > 0; }
+  bool wants_raw_markers() const {
+    return markers_subscribers_.load(std::memory_order_relaxed) > 0;
+  }
   std::uint64_t frames_in(Transport t) const {
     return frames_in_[static_cast<std::size_t>(t)].load(std::memory_order_relaxed);
   }
@@ -126,8 +128,8 @@ class Subject {
 
   // any thread
   std::array<std::atomic<std::uint64_t>, kTransportCount> frames_in_{};
-  std::atomic<std::uint64_t> frames_processed_{0}, frames_out_{0}, late_{0}, lost_{0},
-      invalid_{0}, sequences_{0};
+  std::atomic<std::uint64_t> frames_processed_{0}, frames_out_{0}, late_{0}, lost_{0}, invalid_{0},
+      sequences_{0};
   std::atomic<std::int64_t> pending_{0};  // frames posted to the strand, not yet run
   std::atomic<std::uint8_t> state_{0};    // core::State
   std::atomic<int> markers_subscribers_{0};

@@ -31,9 +31,9 @@ TEST(LabelMap, ReadsBothSpellingsAndComments) {
   ASSERT_TRUE(map.ok()) << map.status().message();
   EXPECT_EQ(map->extra.at("HeadFrontLeft"), "LFHD");
   EXPECT_EQ(map->extra.at("Sternum"), "STRN");
-  EXPECT_EQ(clients::map_label("Bob:Sternum", *map), core::Marker::STRN);
-  EXPECT_EQ(clients::map_label("Bob:C7", *map), core::Marker::C7);
-  EXPECT_FALSE(clients::map_label("Bob:Nose", *map).has_value());
+  EXPECT_EQ(protocol::marker_for_label("Bob:Sternum", *map), core::Marker::STRN);
+  EXPECT_EQ(protocol::marker_for_label("Bob:C7", *map), core::Marker::C7);
+  EXPECT_FALSE(protocol::marker_for_label("Bob:Nose", *map).has_value());
 }
 
 TEST(LabelMap, RejectsAnUnknownPigNameWithItsLine) {

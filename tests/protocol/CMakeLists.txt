@@ -5,6 +5,7 @@ pigstream_test(protocol_c3d_results_test SOURCES c3d_results_test.cpp LIBS pigst
 pigstream_test(protocol_vsk_test SOURCES vsk_test.cpp LIBS pigstream::protocol)
 pigstream_test(protocol_messages_test SOURCES messages_test.cpp LIBS pigstream::protocol nlohmann_json::nlohmann_json)
 pigstream_test(protocol_jsonl_test SOURCES jsonl_test.cpp LIBS pigstream::protocol)
+pigstream_test(protocol_labels_test SOURCES labels_test.cpp c3d_writer.cpp LIBS pigstream::protocol)
 pigstream_test(protocol_hot_path_test SOURCES hot_path_test.cpp LIBS pigstream::protocol)
 
 # Benchmark of the per-frame codecs (a program, not a ctest test).

@@ -355,11 +355,19 @@ TEST(DecodeMarkers, VersionOneAndFieldOrderAndUnknownFieldsAreAccepted) {
 TEST(DecodeMarkers, SubjectPrefixesAreStrippedAndUnknownLabelsCounted) {
   const auto m = decode_ok(
       R"({"type":"markers","subject":"S01","frame":2,
-          "markers":{"S01:LFHD":[1,2,3],"Other:RBHD":[4,5,6],"LUPA":[7,8,9],"*12":null,"lfhd":[1,1,1]}})");
+          "markers":{"S01:LFHD":[1,2,3],"Other:RBHD":[4,5,6],"LUPA":[7,8,9],"*12":null,"lfhdx":[1,1,1]}})");
   EXPECT_TRUE(m.frame.has(core::Marker::LFHD));
   EXPECT_TRUE(m.frame.has(core::Marker::RBHD));
   EXPECT_EQ(m.frame.at(core::Marker::LFHD), core::Vec3(1, 2, 3));
   EXPECT_EQ(m.unknown_labels, 3u);
+}
+
+TEST(DecodeMarkers, LabelsMatchIgnoringCaseAsFromAC3d) {
+  const auto m = decode_ok(
+      R"({"type":"markers","subject":"S01","frame":2,"markers":{"S01:lfhd":[1,2,3],"c7":[4,5,6]}})");
+  EXPECT_EQ(m.frame.at(core::Marker::LFHD), core::Vec3(1, 2, 3));
+  EXPECT_EQ(m.frame.at(core::Marker::C7), core::Vec3(4, 5, 6));
+  EXPECT_EQ(m.unknown_labels, 0u);
 }
 
 TEST(DecodeMarkers, NonFiniteMarkersAreOccluded) {
@@ -852,6 +860,30 @@ TEST(SubjectUpdate, HeadOffsetPolicyMayBeANumberOrNumericText) {
     EXPECT_EQ(u->head_offset->mode, core::HeadOffsetPolicy::Mode::Given);
     EXPECT_EQ(u->head_offset->given_rad, 0.2906);
   }
+}
+
+TEST(SubjectUpdate, EncodedUpdatesDecodeToTheSameUpdate) {
+  SubjectUpdate u;
+  u.measurements[static_cast<std::size_t>(core::Measure::LShoulderOffset)] = 50.5;
+  u.measurements[static_cast<std::size_t>(core::Measure::MarkerDiameter)] = 16;
+  u.head_offset = core::HeadOffsetPolicy{core::HeadOffsetPolicy::Mode::Given, 0.25};
+  u.progression = core::ProgressionPolicy::NegY;
+  u.up_axis = core::UpAxis::Y;
+  u.units = core::Units::Metres;
+  std::string body;
+  encode_subject_update(u, body);
+  auto back = decode_subject_update(body);
+  ASSERT_TRUE(back.ok()) << back.status().message() << ": " << body;
+  EXPECT_EQ(back->measurements, u.measurements) << body;
+  ASSERT_TRUE(back->head_offset);
+  EXPECT_EQ(back->head_offset->mode, core::HeadOffsetPolicy::Mode::Given);
+  EXPECT_EQ(back->head_offset->given_rad, 0.25);
+  EXPECT_EQ(back->progression, u.progression);
+  EXPECT_EQ(back->up_axis, u.up_axis);
+  EXPECT_EQ(back->units, u.units);
+  std::string empty;
+  encode_subject_update(SubjectUpdate{}, empty);
+  EXPECT_EQ(empty, "{}");
 }
 
 TEST(SubjectUpdate, EmptyBodyChangesNothing) {

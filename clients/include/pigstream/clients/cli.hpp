@@ -4,6 +4,7 @@
 
 #include "pigstream/core/status.hpp"
 #include "pigstream/core/types.hpp"
+#include "pigstream/protocol/ports.hpp"
 
 #include <boost/program_options.hpp>
 
@@ -44,10 +45,8 @@ boost::program_options::typed_value<std::string>* number_option(const char* name
 // Process-wide; call once.
 const std::atomic<bool>& install_stop_handler();
 
-// The ports a server wrote with --ports-file.
-struct ServerPorts {
-  std::uint16_t ingest_udp = 9870, ingest_tcp = 9871, subscribe_tcp = 9872, http = 9873;
-};
+// The ports a server wrote with --ports-file (protocol/ports.hpp).
+using ServerPorts = protocol::Ports;
 core::Result<ServerPorts> read_ports_file(const std::filesystem::path& path);
 
 bool stderr_is_tty();

@@ -32,10 +32,6 @@ struct Take {
 // Errors name the line. PiG names are checked (core::marker_from_name).
 core::Result<protocol::LabelMap> load_label_map(const std::filesystem::path& path);
 
-// The PiG marker a file label stands for: prefix up to ':' stripped, then `map.extra`
-// applied (on the full label first, then on the stripped one), then the PiG name.
-std::optional<core::Marker> map_label(std::string_view label, const protocol::LabelMap& map);
-
 // C3D (by content: the magic byte 0x50 at offset 1) or JSON Lines (lines of type
 // "markers"; other types are skipped). `default_rate_hz` gives JSON Lines without a
 // "time" field their times (frame / rate). Unreadable or empty input is an error.

@@ -6,6 +6,7 @@
 
 #include "pigstream/core/status.hpp"
 #include "pigstream/core/types.hpp"
+#include "pigstream/protocol/labels.hpp"
 
 #include <cstddef>
 #include <cstdint>
@@ -48,20 +49,9 @@ struct C3dFile {
 
 core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes);
 
-// Label -> PiG marker mapping: identity on the stripped names, plus `extra`
-// (label -> PiG name) for other labelling. With `subject` set, only that subject's labels
-// ("subject:LFHD") and unprefixed ones are used (files holding several subjects).
-struct LabelMap {
-  std::map<std::string, std::string> extra;
-  std::string subject;
-};
-
-// The PiG marker a label of a marker stream stands for: `map.extra` on the full label,
-// then on the label without its "Subject:" prefix, then the PiG name itself.
-std::optional<core::Marker> marker_for_label(std::string_view label, const LabelMap& map);
-
-// The frames of the file as model input (C3D frame numbers, time = frame / rate, so that
-// frame 695 at 120 Hz is at 5.7917 s).
+// The frames of the file as model input, each point mapped by labels.hpp's rule (an
+// exact name is preferred to a case-folded one when a file holds both); C3D frame
+// numbers, time = frame / rate, so that frame 695 at 120 Hz is at 5.7917 s.
 std::vector<core::MarkerFrame> marker_frames(const C3dFile& file, const LabelMap& map = {});
 
 // Subject measurements from the PROCESSING group (e.g. LShoulderOffset, MarkerDiameter);

@@ -22,7 +22,7 @@ struct SubjectCounters {
   std::uint64_t frames_in = 0;         // marker frames accepted (every transport)
   std::uint64_t frames_processed = 0;  // frames that produced kinematics
   std::uint64_t late = 0, lost = 0, sequences = 0, invalid = 0;
-  std::uint64_t frames_out = 0;                               // kinematics frames fanned out
+  std::uint64_t frames_out = 0;                                // kinematics frames fanned out
   std::array<std::uint64_t, core::kMarkerCount> occlusions{};  // per marker, processed frames
 };
 

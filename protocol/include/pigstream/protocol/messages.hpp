@@ -40,6 +40,11 @@ struct DecodeError {
 
 bool valid_subject_name(std::string_view s);
 
+// The one protocol-version rule of every message read: "v" absent, or a number equal to
+// kProtocolVersion. The error names what was found when `got` is given.
+constexpr bool supported_version(double v) { return v == kProtocolVersion; }
+DecodeError unsupported_version(std::string_view got = {});
+
 // ---------------------------------------------------------------- in: marker frames
 
 struct MarkerMessage {
@@ -128,6 +133,14 @@ struct SubjectUpdate {
   void apply(core::SubjectConfig& cfg) const;     // measurements and policies
   void apply(core::InputConvention& conv) const;  // up_axis and units
 };
+// The inverse (what the clients send): present measurements, then the policies and the
+// input convention that are set.
+void encode_subject_update(const SubjectUpdate& u, std::string& out);
+// The measurements and the head offset policy as every message writes them (calibration
+// messages, the state file, the control API): {"LShoulderOffset":50,...} with each
+// value as given, and "off" | "auto" | radians.
+void encode_measurements(const core::Measurements& m, std::string& out);
+void encode_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out);
 // Errors (one line, for a 400 answer): not a JSON object, unknown key, wrong type,
 // negative or non-finite measurement, unknown policy, over kMaxMessageBytes.
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body);
