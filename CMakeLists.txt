@@ -9,7 +9,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-# Programs land in build/bin (interfaces.md).
+# Programs land in build/bin (docs/clients.md).
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 set(PIGSTREAM_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")

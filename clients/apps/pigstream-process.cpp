@@ -1,4 +1,4 @@
-// pigstream-process: the pipeline offline (interfaces.md). Calibrates on a static C3D,
+// pigstream-process: the pipeline offline (docs/clients.md). Calibrates on a static C3D,
 // then writes one kinematics line per frame of a trial C3D, after a first calibration
 // line. Offline, the progression policy "auto" is decided from the whole trial.
 #include "pigstream/clients/c3d_file.hpp"

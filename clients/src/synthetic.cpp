@@ -1,5 +1,5 @@
 // The synthetic subject: skeleton poses as functions of time, and the inverse PiG
-// constructions that place the markers (see synthetic.hpp and pig-upper-body.md).
+// constructions that place the markers (see synthetic.hpp and docs/model.md).
 #include "pigstream/clients/synthetic.hpp"
 
 #include <Eigen/Geometry>

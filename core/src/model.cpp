@@ -1,4 +1,4 @@
-// The Plug-in Gait upper-body model (pig-upper-body.md, docs/model.md): joint centres,
+// The Plug-in Gait upper-body model (docs/model.md): joint centres,
 // segments and angles of one frame. Every output is computed only from the markers it
 // needs, so an occluded marker nulls exactly its dependents.
 #include "pigstream/core/model.hpp"
@@ -388,7 +388,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
 
-  // ---- angles (Nexus conventions, pig-upper-body.md)
+  // ---- angles (Nexus conventions, nexus.hpp)
   if (params.progression) {
     const Mat3 R_lab_prog = R_lab_progression(*params.progression);
     if (thorax_ok) {

@@ -1,5 +1,5 @@
 // The per-subject pipeline: states, calibration, progression policies and frame
-// sequencing (interfaces.md, docs/model.md) around compute_kinematics().
+// sequencing (docs/model.md) around compute_kinematics().
 #include "pigstream/core/pipeline.hpp"
 
 #include "pigstream/core/model.hpp"

@@ -1,5 +1,5 @@
-// C3D reader. Agrees with /work/shared/tools/pigcheck.py's C3D class on frame numbers,
-// labels and point validity; stricter than it on corrupt input (rejected, not tolerated).
+// C3D reader (docs/formats.md): frame numbers, labels and point validity as Nexus writes
+// them and as the acceptance checker reads them; corrupt input is rejected, not tolerated.
 #include "pigstream/protocol/c3d.hpp"
 
 #include <algorithm>
@@ -70,7 +70,7 @@ std::string upper(std::string_view s) {
   return out;
 }
 
-// 'Test:LSHO' -> 'LSHO' (after the last colon), as pigcheck's strip_label.
+// 'Test:LSHO' -> 'LSHO' (after the last colon; labels.hpp's rule 1).
 std::string strip_label(std::string_view label) {
   std::string s = trim(label);
   const auto colon = s.rfind(':');

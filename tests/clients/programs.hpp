@@ -51,7 +51,7 @@ std::vector<std::string> read_lines(const std::filesystem::path& p);
 std::vector<std::string> lines_of_type(const std::vector<std::string>& lines,
                                        const std::string& type);
 
-// /work/shared/tools/pigcheck.py (beside the refdata folder), if present; and a
+// pigcheck.py in the tools folder beside the refdata folder, if present; and a
 // command line running it on a Nexus C3D and a JSON Lines output at the acceptance
 // tolerances (0.001 mm, 0.001 deg, joints/segments/angles required, none missing).
 std::optional<std::filesystem::path> shared_tool(const std::string& name);

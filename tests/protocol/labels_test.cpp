@@ -1,8 +1,8 @@
 // One label rule (labels.hpp) from every source: a C3D file, a JSON Lines recording and a
 // live marker message map the same labels to the same markers.
+#include "pigstream/protocol/labels.hpp"
 #include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/jsonl.hpp"
-#include "pigstream/protocol/labels.hpp"
 #include "pigstream/protocol/messages.hpp"
 
 #include "c3d_writer.hpp"
@@ -51,9 +51,8 @@ TEST(Labels, TheSameLabelMapsTheSameFromC3dJsonLinesAndLiveMessages) {
   ASSERT_EQ(from_c3d.size(), 1u);
   EXPECT_TRUE(from_c3d[0].has(core::Marker::LFHD));
 
-  const std::string line =
-      R"({"v":1,"type":"markers","subject":"Bob","frame":1,"markers":{")" + label +
-      R"(":[1,2,3]}})";
+  const std::string line = R"({"v":1,"type":"markers","subject":"Bob","frame":1,"markers":{")" +
+                           label + R"(":[1,2,3]}})";
   MarkerMessage live;
   ASSERT_FALSE(decode_markers(line, live).has_value());
   EXPECT_TRUE(live.frame.has(core::Marker::LFHD));

@@ -4,7 +4,7 @@
 // (arm raises, elbow flexion, head turns, a turn to face -X and a walk along -X, so that
 // the `auto` progression switches from +X to -X once C7 has travelled 800 mm).
 //
-// The markers are placed by inverting the PiG constructions of pig-upper-body.md (chord
+// The markers are placed by inverting the PiG constructions of docs/model.md (chord
 // function, wand, elbow construction point, wrist bar), so that the model recovers the
 // skeleton's joint centres, thorax/head frames, elbow flexion and head offset exactly
 // (to rounding). Each pose carries that ground truth.
@@ -61,7 +61,7 @@ struct SyntheticPose {
   double time = 0;                                     // frame / rate, seconds
   std::array<core::Vec3, core::kJointCount> joints{};  // indexed by core::Joint
   core::SegmentPose thorax, head, pelvis;
-  std::array<core::SegmentPose, 2> humerus, radius;  // PiG frames (pig-upper-body.md)
+  std::array<core::SegmentPose, 2> humerus, radius;  // PiG frames (docs/model.md)
   std::array<core::Vec3, 2> hand_origin{};           // HO (chord of FIN, WJC, WRI)
   std::array<core::Vec3, 2> wrist_dorsal{};          // unit, WJC -> wrist bar side
   std::array<double, 2> elbow_flexion_deg{};         // = Nexus's L/RElbowAngles x

@@ -1,4 +1,4 @@
-// The Plug-in Gait upper-body model as pure functions (pig-upper-body.md). Stateless and
+// The Plug-in Gait upper-body model as pure functions (docs/model.md). Stateless and
 // thread-safe; no allocation. The Pipeline is built on these; tests call them directly.
 #pragma once
 

@@ -1,7 +1,7 @@
 // The per-subject stateful pipeline: one marker frame in, one kinematics frame out.
 // States: uncalibrated -> (start_calibration) calibrating -> (lock) tracking; reset()
 // returns to uncalibrated. Frame-number sequencing (late, lost, new sequences) lives
-// here too so that the server and the offline tools share one rule (interfaces.md).
+// here too so that the server and the offline tools share one rule (docs/model.md, "Sequencing").
 //
 // Thread safety: none; one owner (the server runs each subject on its own strand).
 // process() does not allocate: calibration storage is reserved by start_calibration().

@@ -78,7 +78,7 @@ struct MarkerFrame {
 enum class Joint : std::uint8_t { LSJC, RSJC, LEJC, REJC, LWJC, RWJC };
 inline constexpr std::size_t kJointCount = 6;
 
-// Pelvis is an extension of interfaces.md (present only with pelvis markers).
+// Pelvis is an extension of the documented outputs (present only with pelvis markers).
 enum class Segment : std::uint8_t {
   Head,
   Thorax,
@@ -120,7 +120,7 @@ std::optional<Segment> segment_from_name(std::string_view s);
 std::optional<Angle> angle_from_name(std::string_view s);
 
 // A segment frame: origin and R_lab_segment (columns are the segment's unit X, Y, Z axes
-// in lab coordinates), as the segment is defined in pig-upper-body.md.
+// in lab coordinates), as the segment is defined in docs/model.md.
 struct SegmentPose {
   Vec3 origin = Vec3::Zero();
   Mat3 R_lab_segment = Mat3::Identity();
@@ -209,7 +209,7 @@ struct HeadOffsetPolicy {
 // "off" | "auto" | a number in radians. Text form of a policy.
 std::optional<HeadOffsetPolicy> head_offset_policy_from_text(std::string_view s);
 
-// See interfaces.md: auto (facing at lock, then axis of travel once C7 moved 800 mm),
+// See docs/model.md: auto (facing at lock, then axis of travel once C7 moved 800 mm),
 // facing (fixed at lock), travel (none until travelled 800 mm), or a fixed axis.
 enum class ProgressionPolicy : std::uint8_t { Auto, Facing, Travel, PosX, NegX, PosY, NegY };
 std::string_view name(ProgressionPolicy p);  // "auto" "facing" "travel" "+X" ...

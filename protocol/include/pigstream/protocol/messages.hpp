@@ -1,4 +1,4 @@
-// The JSON messages of docs/messages.md (interfaces.md): decoding what comes in,
+// The JSON messages of docs/messages.md: decoding what comes in,
 // encoding what goes out. Pure functions over bytes; size limits enforced here.
 // Thread-safe (no shared state). Encoders append to a caller-owned string so that the
 // hot path reuses its buffer; numbers are written in the shortest round-trip form.

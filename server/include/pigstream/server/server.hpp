@@ -1,4 +1,4 @@
-// pigstream-server as a library: options (flags and --config JSON, interfaces.md) and the
+// pigstream-server as a library: options (flags and --config JSON, docs/server.md) and the
 // Server that owns the io_context, its threads, the listeners and the subjects.
 // Server: construct, start() (opens every listener, loads --state-dir, writes
 // --ports-file), run() (blocks on the calling thread plus the other worker threads
