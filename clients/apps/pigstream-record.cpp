@@ -288,8 +288,8 @@ int main(int argc, char** argv) {
               field("subject") + " " + field("state") + " progression " + field("progression");
           out << text << '\n';
           if (c3d && c3d_status.ok()) {
-            if (auto e = protocol::decode_kinematics(text, c3d_kinematics)) {
-              spdlog::warn("C3D: kinematics line not recorded: {}", e->message);
+            if (auto e = protocol::decode_kinematics(text, c3d_kinematics); !e.ok()) {
+              spdlog::warn("C3D: kinematics line not recorded: {}", e.message());
             } else {
               c3d_check(c3d->kinematics(c3d_kinematics));
             }
@@ -316,8 +316,8 @@ int main(int argc, char** argv) {
           ++stats.markers;
           out << text << '\n';
           if (c3d && c3d_status.ok()) {
-            if (auto e = protocol::decode_markers(text, c3d_markers)) {
-              spdlog::warn("C3D: marker line not recorded: {}", e->message);
+            if (auto e = protocol::decode_markers(text, c3d_markers); !e.ok()) {
+              spdlog::warn("C3D: marker line not recorded: {}", e.message());
             } else {
               c3d_check(c3d->markers(c3d_markers));
             }

@@ -55,7 +55,7 @@ core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::stri
   while (std::getline(in, line)) {
     ++line_no;
     if (trim(line).empty()) continue;
-    if (auto e = protocol::decode_markers(line, msg, &map)) {
+    if (auto e = protocol::decode_markers(line, msg, &map); !e.ok()) {
       const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
       if (j.is_object()) {
         const auto type = j.find("type");
@@ -64,7 +64,7 @@ core::Result<Take> load_jsonl(const std::filesystem::path& path, const std::stri
       }
       return core::Status::Error(
           path.string() + ":" + std::to_string(line_no) + ": " +
-          (j.is_discarded() || j.is_object() ? e->message : "not a JSON object"));
+          (j.is_discarded() || j.is_object() ? e.message() : "not a JSON object"));
     }
     if (!msg.frame.time) all_timed = false;
     if (take.subject.empty()) take.subject = msg.subject;

@@ -17,7 +17,7 @@ using detail::JsonScanner;
 
 constexpr std::int64_t kMaxFrame = (std::int64_t{1} << 53) - 1;
 
-DecodeError err(ErrorKind k, std::string message) { return DecodeError{k, std::move(message)}; }
+core::Status err(ErrorKind k, std::string message) { return decode_error(k, std::move(message)); }
 
 bool starts_number(char c) { return c == '-' || (c >= '0' && c <= '9'); }
 
@@ -74,7 +74,7 @@ class MarkerDecoder {
   MarkerDecoder(std::string_view bytes, MarkerMessage& out, const LabelMap* labels)
       : sc_(bytes), out_(out), labels_(labels && !labels->extra.empty() ? labels : nullptr) {}
 
-  std::optional<DecodeError> run() {
+  core::Status run() {
     if (sc_.peek() != '{') {
       if (sc_.at_end()) return err(ErrorKind::BadJson, "empty message");
       return err(ErrorKind::BadJson,
@@ -87,19 +87,19 @@ class MarkerDecoder {
                  "unexpected text after the JSON object at byte " + std::to_string(sc_.pos()));
     }
     // A version error first: a message of another version may differ in every field.
-    if (bad_version_) return bad_version_;
-    if (field_error_) return field_error_;
+    if (!bad_version_.ok()) return bad_version_;
+    if (!field_error_.ok()) return field_error_;
     if (!have_type_) return err(ErrorKind::BadType, "missing \"type\" (expected \"markers\")");
     if (!have_subject_) return err(ErrorKind::BadSubject, "missing \"subject\"");
     if (!have_frame_) return err(ErrorKind::BadFrame, "missing \"frame\"");
     if (!have_markers_) return err(ErrorKind::BadType, "missing \"markers\" object");
-    return std::nullopt;
+    return {};
   }
 
  private:
   // Field errors are reported once the whole text is known to be JSON.
   void field_error(ErrorKind k, std::string_view m) {
-    if (!field_error_) field_error_ = err(k, std::string(m));
+    if (field_error_.ok()) field_error_ = err(k, std::string(m));
   }
   // Skips a value of the wrong JSON type and records the error.
   bool wrong_type(ErrorKind k, std::string_view m) {
@@ -140,7 +140,7 @@ class MarkerDecoder {
     } else if (!sc_.skip_value()) {
       return false;
     }
-    if (!ok && !bad_version_) {
+    if (!ok && bad_version_.ok()) {
       bad_version_ = unsupported_version();
     }
     return true;
@@ -277,14 +277,12 @@ class MarkerDecoder {
   MarkerMessage& out_;
   const LabelMap* labels_;  // null: PiG names only
   bool have_type_ = false, have_subject_ = false, have_frame_ = false, have_markers_ = false;
-  std::optional<DecodeError> field_error_, bad_version_;
+  core::Status field_error_, bad_version_;
 };
 
 }  // namespace
 
-
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
-                                          const LabelMap* labels) {
+core::Status decode_markers(std::string_view bytes, MarkerMessage& out, const LabelMap* labels) {
   if (bytes.size() > kMaxMessageBytes) {
     return err(ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
                                         " bytes is over the limit of " +

@@ -11,7 +11,7 @@ namespace {
 
 using nlohmann::json;
 
-DecodeError bad(ErrorKind k, std::string m) { return DecodeError{k, std::move(m)}; }
+core::Status bad(ErrorKind k, std::string m) { return decode_error(k, std::move(m)); }
 
 bool vec3_from(const json& v, core::Vec3& out) {
   if (!v.is_array() || v.size() != 3) return false;
@@ -31,10 +31,10 @@ std::optional<core::State> state_from_name(std::string_view s) {
 
 // Reads part `key` of a kinematics message: each member a named output or null.
 template <std::size_t N, class FromName, class Read>
-std::optional<DecodeError> read_part(const json& j, const char* key, std::bitset<N>& valid,
-                                     FromName&& from_name, Read&& read) {
+core::Status read_part(const json& j, const char* key, std::bitset<N>& valid, FromName&& from_name,
+                       Read&& read) {
   auto it = j.find(key);
-  if (it == j.end() || it->is_null()) return std::nullopt;
+  if (it == j.end() || it->is_null()) return {};
   if (!it->is_object())
     return bad(ErrorKind::BadType, std::string("\"") + key + "\" must be an object");
   for (const auto& [name, value] : it->items()) {
@@ -49,10 +49,10 @@ std::optional<DecodeError> read_part(const json& j, const char* key, std::bitset
     }
     valid.set(i);
   }
-  return std::nullopt;
+  return {};
 }
 
-std::optional<DecodeError> kinematics_from_json(const json& j, KinematicsMessage& out) {
+core::Status kinematics_from_json(const json& j, KinematicsMessage& out) {
   auto v = j.find("v");
   if (v != j.end() && !(v->is_number() && supported_version(v->get<double>()))) {
     return unsupported_version();
@@ -93,12 +93,14 @@ std::optional<DecodeError> kinematics_from_json(const json& j, KinematicsMessage
   }
   if (auto e =
           read_part(j, "joints", k.joint_valid, core::joint_from_name,
-                    [&](std::size_t i, const json& val) { return vec3_from(val, k.joints[i]); })) {
+                    [&](std::size_t i, const json& val) { return vec3_from(val, k.joints[i]); });
+      !e.ok()) {
     return e;
   }
   if (auto e = read_part(
           j, "angles", k.angle_valid, core::angle_from_name,
-          [&](std::size_t i, const json& val) { return vec3_from(val, k.angles_deg[i]); })) {
+          [&](std::size_t i, const json& val) { return vec3_from(val, k.angles_deg[i]); });
+      !e.ok()) {
     return e;
   }
   if (auto e =
@@ -118,16 +120,17 @@ std::optional<DecodeError> kinematics_from_json(const json& j, KinematicsMessage
                         pose.R_lab_segment.col(c) = axis;  // rows are the columns of R
                       }
                       return true;
-                    })) {
+                    });
+      !e.ok()) {
     return e;
   }
   out = std::move(m);
-  return std::nullopt;
+  return {};
 }
 
 }  // namespace
 
-std::optional<DecodeError> decode_kinematics(std::string_view bytes, KinematicsMessage& out) {
+core::Status decode_kinematics(std::string_view bytes, KinematicsMessage& out) {
   if (bytes.size() > kMaxMessageBytes * 4) {
     return bad(ErrorKind::TooLarge,
                "kinematics message over " + std::to_string(kMaxMessageBytes * 4) + " bytes");
@@ -169,11 +172,11 @@ core::Result<JsonlRecording> read_jsonl(std::string_view text, const JsonlOption
     const std::string type = (t != j.end() && t->is_string()) ? t->get<std::string>() : "";
     if (type == "markers" && options.markers) {
       MarkerMessage m;
-      if (auto e = decode_markers(line, m)) return fail(e->message);
+      if (auto e = decode_markers(line, m); !e.ok()) return fail(e.message());
       rec.markers.push_back(std::move(m));
     } else if (type == "kinematics" && options.kinematics) {
       KinematicsMessage k;
-      if (auto e = kinematics_from_json(j, k)) return fail(e->message);
+      if (auto e = kinematics_from_json(j, k); !e.ok()) return fail(e.message());
       rec.kinematics.push_back(std::move(k));
     } else if (type == "calibration") {
       rec.calibrations.emplace_back(line);

@@ -14,44 +14,44 @@ using core::Status;
 using nlohmann::json;
 
 // Parses `bytes` as one JSON object; nullopt (and `error`) when it is not.
-std::optional<json> parse_object(std::string_view bytes, std::optional<DecodeError>& error) {
+std::optional<json> parse_object(std::string_view bytes, core::Status& error) {
   if (bytes.size() > kMaxMessageBytes) {
-    error = DecodeError{ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
-                                                 " bytes is over the limit of " +
-                                                 std::to_string(kMaxMessageBytes)};
+    error = decode_error(ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
+                                                  " bytes is over the limit of " +
+                                                  std::to_string(kMaxMessageBytes));
     return std::nullopt;
   }
   json j = json::parse(bytes.begin(), bytes.end(), nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded()) {
-    error = DecodeError{ErrorKind::BadJson, "not valid JSON"};
+    error = decode_error(ErrorKind::BadJson, "not valid JSON");
     return std::nullopt;
   }
   if (!j.is_object()) {
-    error = DecodeError{ErrorKind::BadJson, "not a JSON object"};
+    error = decode_error(ErrorKind::BadJson, "not a JSON object");
     return std::nullopt;
   }
   return j;
 }
 
 // "v" absent or 1.
-std::optional<DecodeError> check_version(const json& j) {
+core::Status check_version(const json& j) {
   auto it = j.find("v");
-  if (it == j.end()) return std::nullopt;
-  if (it->is_number() && supported_version(it->get<double>())) return std::nullopt;
+  if (it == j.end()) return {};
+  if (it->is_number() && supported_version(it->get<double>())) return {};
   return unsupported_version(it->dump().substr(0, 32));
 }
 
-std::optional<DecodeError> check_type(const json& j, std::string_view want) {
+core::Status check_type(const json& j, std::string_view want) {
   auto it = j.find("type");
   if (it == j.end()) {
-    return DecodeError{ErrorKind::BadType,
-                       "missing \"type\" (expected \"" + std::string(want) + "\")"};
+    return decode_error(ErrorKind::BadType,
+                        "missing \"type\" (expected \"" + std::string(want) + "\")");
   }
   if (!it->is_string() || it->get_ref<const std::string&>() != want) {
-    return DecodeError{ErrorKind::BadType, "unknown message type " + it->dump().substr(0, 40) +
-                                               " (expected \"" + std::string(want) + "\")"};
+    return decode_error(ErrorKind::BadType, "unknown message type " + it->dump().substr(0, 40) +
+                                                " (expected \"" + std::string(want) + "\")");
   }
-  return std::nullopt;
+  return {};
 }
 
 std::optional<std::size_t> output_index(std::string_view name, int& kind) {
@@ -152,24 +152,24 @@ std::optional<std::string> quality_from_json(const json& v, core::CalibrationQua
 
 }  // namespace
 
-DecodeError unsupported_version(std::string_view got) {
+core::Status unsupported_version(std::string_view got) {
   std::string m = "unsupported protocol version";
   if (!got.empty()) m.append(" ").append(got);
-  return DecodeError{ErrorKind::BadVersion,
-                     m + " (supported: " + std::to_string(kProtocolVersion) + ")"};
+  return decode_error(ErrorKind::BadVersion,
+                      m + " (supported: " + std::to_string(kProtocolVersion) + ")");
 }
 
 // ---------------------------------------------------------------- subscribe
 
-std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeRequest& out) {
-  std::optional<DecodeError> error;
+core::Status decode_subscribe(std::string_view bytes, SubscribeRequest& out) {
+  core::Status error;
   auto parsed = parse_object(bytes, error);
   if (!parsed) return error;
   const json& j = *parsed;
-  if (auto e = check_version(j)) return e;
-  if (auto e = check_type(j, "subscribe")) return e;
+  if (auto e = check_version(j); !e.ok()) return e;
+  if (auto e = check_type(j, "subscribe"); !e.ok()) return e;
   SubscribeRequest req;
-  auto bad = [](std::string m) { return DecodeError{ErrorKind::BadType, std::move(m)}; };
+  auto bad = [](std::string m) { return decode_error(ErrorKind::BadType, std::move(m)); };
 
   if (auto it = j.find("subjects"); it != j.end() && !it->is_null()) {
     if (!it->is_array()) return bad("\"subjects\" must be an array of subject names");
@@ -177,8 +177,8 @@ std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeReq
       if (!s.is_string()) return bad("\"subjects\" must be an array of subject names");
       const auto& name = s.get_ref<const std::string&>();
       if (!valid_subject_name(name)) {
-        return DecodeError{ErrorKind::BadSubject, "subject name \"" + name.substr(0, 80) +
-                                                      "\" does not match [A-Za-z0-9_.-]{1,64}"};
+        return decode_error(ErrorKind::BadSubject, "subject name \"" + name.substr(0, 80) +
+                                                       "\" does not match [A-Za-z0-9_.-]{1,64}");
       }
       req.subjects.push_back(name);
     }
@@ -240,7 +240,7 @@ std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeReq
     req.max_rate_hz = it->get<double>();
   }
   out = std::move(req);
-  return std::nullopt;
+  return {};
 }
 
 void encode_subscribed(const SubscribeRequest& req, std::string& out) {
@@ -315,13 +315,14 @@ std::string encode_calibration_state(std::string_view subject, const core::Calib
 
 core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
                                                          std::string* subject) {
-  std::optional<DecodeError> error;
+  core::Status error;
   auto parsed = parse_object(bytes, error);
-  if (!parsed) return Status::Error("calibration state: " + error->message);
+  if (!parsed) return Status::Corruption("calibration state: " + error.message());
   const json& j = *parsed;
-  if (auto e = check_version(j)) return Status::Error("calibration state: " + e->message);
-  if (auto e = check_type(j, "calibration_state")) {
-    return Status::Error("calibration state: " + e->message);
+  if (auto e = check_version(j); !e.ok())
+    return Status::Corruption("calibration state: " + e.message());
+  if (auto e = check_type(j, "calibration_state"); !e.ok()) {
+    return Status::Error("calibration state: " + e.message());
   }
   auto fail = [](const std::string& what) { return Status::Error("calibration state: " + what); };
   core::Calibration c;
@@ -449,11 +450,11 @@ void encode_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out
 }
 
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
-  std::optional<DecodeError> error;
+  core::Status error;
   auto parsed = parse_object(body, error);
-  if (!parsed) return Status::InvalidArgument(error->message);
+  if (!parsed) return Status::InvalidArgument(error.message());
   const json& j = *parsed;
-  if (auto e = check_version(j)) return Status::InvalidArgument(e->message);
+  if (auto e = check_version(j); !e.ok()) return Status::InvalidArgument(e.message());
   SubjectUpdate u;
   for (const auto& [key, value] : j.items()) {
     if (key == "v") continue;

@@ -20,6 +20,17 @@ std::string_view name(ErrorKind k) {
   return "unknown";
 }
 
+core::Status decode_error(ErrorKind kind, std::string message) {
+  return core::Status::Coded(core::StatusCode::InvalidArgument, std::move(message),
+                             static_cast<std::uint8_t>(kind));
+}
+
+ErrorKind error_kind(const core::Status& s) {
+  return s.detail() <= static_cast<std::uint8_t>(ErrorKind::BadFrame)
+             ? static_cast<ErrorKind>(s.detail())
+             : ErrorKind::BadJson;
+}
+
 bool valid_subject_name(std::string_view s) {
   if (s.empty() || s.size() > 64) return false;
   for (char c : s) {

@@ -175,11 +175,11 @@ void Hub::subscriber_message(const std::shared_ptr<SubscriberSession>& session,
   if (session->closed()) return;  // (a subscription would hold a closed session alive)
   protocol::SubscribeRequest req;
   auto reply = std::make_shared<std::string>();
-  if (auto err = protocol::decode_subscribe(bytes, req)) {
-    metrics_.count(err->kind);
+  if (auto err = protocol::decode_subscribe(bytes, req); !err.ok()) {
+    metrics_.count(protocol::error_kind(err));
     spdlog::warn("{} subscriber {} #{}: bad message: {}", name(session->transport()),
-                 session->peer(), session->id(), err->message);
-    protocol::encode_error(err->message, *reply);
+                 session->peer(), session->id(), err.message());
+    protocol::encode_error(err.message(), *reply);
     session->enqueue(std::move(reply));
     return;
   }

@@ -15,12 +15,12 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
     return;
   }
   msg.subject.clear();
-  if (auto err = protocol::decode_markers(bytes, msg)) {
-    metrics_.count(err->kind);
+  if (auto err = protocol::decode_markers(bytes, msg); !err.ok()) {
+    metrics_.count(protocol::error_kind(err));
     if (protocol::valid_subject_name(msg.subject)) {
       if (auto s = hub_.find(msg.subject)) s->count_invalid();
     }
-    log_rejected(name(transport), err->message);
+    log_rejected(name(transport), err.message());
     return;
   }
   std::shared_ptr<Subject> s = hub_.find(msg.subject);

@@ -112,7 +112,7 @@ TEST(JsonlTake, NanInfinityAnd1e999CoordinatesAreOcclusionsAsOnTheServer) {
   ASSERT_EQ(take->frames.size(), 4u);
   for (std::size_t i = 0; i < 4; ++i) {
     protocol::MarkerMessage server;
-    ASSERT_FALSE(protocol::decode_markers(lines[i], server).has_value()) << lines[i];
+    ASSERT_TRUE(protocol::decode_markers(lines[i], server).ok()) << lines[i];
     EXPECT_EQ(take->frames[i].present, server.frame.present) << lines[i];
     EXPECT_FALSE(take->frames[i].has(core::Marker::C7)) << lines[i];
     EXPECT_EQ(take->frames[i].at(core::Marker::T10), core::Vec3(1, 2, 3));

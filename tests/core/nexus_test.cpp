@@ -148,7 +148,6 @@ void expect_same_angles(const Vec3& a, const Vec3& b, const char* what) {
   }
 }
 
-
 // A pose mirrored through the sagittal plane: lab y -> -y, and each segment's Y axis
 // negated so that its frame stays right-handed (the right side's frames are built so).
 // A relative rotation R becomes N R N, N = diag(1, -1, 1).

@@ -52,10 +52,10 @@ TEST(HotPath, DecodeMarkersAllocatesNothingIntoAWarmMessage) {
   std::string datagram;
   encode_markers("Subject_01", f, datagram);
   MarkerMessage msg;
-  ASSERT_FALSE(decode_markers(datagram, msg));  // warm up: subject capacity
+  ASSERT_TRUE(decode_markers(datagram, msg).ok());  // warm up: subject capacity
   const std::size_t before = g_allocations.load();
   for (int i = 0; i < 100; ++i) {
-    ASSERT_FALSE(decode_markers(datagram, msg));
+    ASSERT_TRUE(decode_markers(datagram, msg).ok());
   }
   EXPECT_EQ(g_allocations.load() - before, 0u);
   EXPECT_EQ(msg.frame.present.count(), core::kMarkerCount);
@@ -66,7 +66,7 @@ TEST(HotPath, CountingAllocatorSeesAllocations) {
   MarkerMessage msg;
   const std::string big(kMaxMessageBytes + 1, ' ');
   const std::size_t before = g_allocations.load();
-  EXPECT_TRUE(decode_markers(big, msg).has_value());
+  EXPECT_FALSE(decode_markers(big, msg).ok());
   EXPECT_GT(g_allocations.load() - before, 0u);
 }
 

@@ -67,7 +67,7 @@ TEST(DecodeKinematics, RoundTripsEncodedFramesExactly) {
     encode_kinematics("S01", k, latency, PartsFilter{}, text);
     KinematicsMessage back;
     auto e = decode_kinematics(text, back);
-    ASSERT_FALSE(e.has_value()) << e->message;
+    ASSERT_TRUE(e.ok()) << e.message();
     EXPECT_EQ(back.subject, "S01");
     EXPECT_EQ(back.latency_us, latency);
     expect_same(k, back.kinematics);
@@ -83,7 +83,7 @@ TEST(DecodeKinematics, FilteredOutPartsAreInvalid) {
   std::string text;
   encode_kinematics("S01", k, std::nullopt, parts, text);
   KinematicsMessage back;
-  ASSERT_FALSE(decode_kinematics(text, back));
+  ASSERT_TRUE(decode_kinematics(text, back).ok());
   EXPECT_TRUE(back.kinematics.joint_valid.none());
 }
 
@@ -98,8 +98,8 @@ TEST(DecodeKinematics, RejectsBadMessages) {
         R"({"type":"kinematics","subject":"S","frame":1,"segments":{"Head":{"origin":[1,2,3]}}})",
         R"({"v":2,"type":"kinematics","subject":"S","frame":1})"}) {
     auto e = decode_kinematics(bad, m);
-    ASSERT_TRUE(e.has_value()) << bad;
-    EXPECT_FALSE(e->message.empty());
+    ASSERT_FALSE(e.ok()) << bad;
+    EXPECT_FALSE(e.message().empty());
   }
 }
 

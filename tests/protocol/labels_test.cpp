@@ -54,7 +54,7 @@ TEST(Labels, TheSameLabelMapsTheSameFromC3dJsonLinesAndLiveMessages) {
   const std::string line = R"({"v":1,"type":"markers","subject":"Bob","frame":1,"markers":{")" +
                            label + R"(":[1,2,3]}})";
   MarkerMessage live;
-  ASSERT_FALSE(decode_markers(line, live).has_value());
+  ASSERT_TRUE(decode_markers(line, live).ok());
   EXPECT_TRUE(live.frame.has(core::Marker::LFHD));
   EXPECT_EQ(live.unknown_labels, 0u);
 

@@ -311,18 +311,18 @@ namespace {
 MarkerMessage decode_ok(std::string_view text) {
   MarkerMessage m;
   auto e = decode_markers(text, m);
-  EXPECT_FALSE(e.has_value()) << (e ? e->message : "") << " in " << text;
+  EXPECT_TRUE(e.ok()) << e.message() << " in " << text;
   return m;
 }
 
 ErrorKind decode_kind(std::string_view text, std::string* message = nullptr) {
   MarkerMessage m;
   auto e = decode_markers(text, m);
-  EXPECT_TRUE(e.has_value()) << text;
-  if (!e) return ErrorKind::BadJson;
-  EXPECT_FALSE(e->message.empty());
-  if (message) *message = e->message;
-  return e->kind;
+  EXPECT_FALSE(e.ok()) << text;
+  if (e.ok()) return ErrorKind::BadJson;
+  EXPECT_FALSE(e.message().empty());
+  if (message) *message = e.message();
+  return error_kind(e);
 }
 
 TEST(DecodeMarkers, ReadsTheInterfacesExample) {
@@ -385,12 +385,15 @@ TEST(DecodeMarkers, NonFiniteMarkersAreOccluded) {
 
 TEST(DecodeMarkers, ReusesTheMessageAndClearsThePreviousFrame) {
   MarkerMessage m;
-  ASSERT_FALSE(decode_markers(
-      R"({"type":"markers","subject":"S01","frame":1,"time":1,"markers":{"LFHD":[1,2,3],"X":1}})",
-      m));
+  ASSERT_TRUE(
+      decode_markers(
+          R"({"type":"markers","subject":"S01","frame":1,"time":1,"markers":{"LFHD":[1,2,3],"X":1}})",
+          m)
+          .ok());
   EXPECT_EQ(m.unknown_labels, 1u);
-  ASSERT_FALSE(
-      decode_markers(R"({"type":"markers","subject":"S2","frame":2,"markers":{"C7":[1,2,3]}})", m));
+  ASSERT_TRUE(
+      decode_markers(R"({"type":"markers","subject":"S2","frame":2,"markers":{"C7":[1,2,3]}})", m)
+          .ok());
   EXPECT_EQ(m.subject, "S2");
   EXPECT_FALSE(m.frame.has(core::Marker::LFHD));
   EXPECT_TRUE(m.frame.has(core::Marker::C7));
@@ -518,14 +521,14 @@ TEST(DecodeMarkers, RandomBytesAndMutationsNeverThrowOrCrash) {
       if (s.empty()) s.push_back('{');
     }
     auto e = decode_markers(s, m);
-    if (!e) {
+    if (e.ok()) {
       ++ok;
       // Whatever was accepted must also be valid JSON to a strict parser (NaN aside).
       if (s.find("NaN") == std::string::npos && s.find("Infinity") == std::string::npos) {
         EXPECT_FALSE(json::parse(s, nullptr, false).is_discarded()) << s;
       }
     } else {
-      EXPECT_FALSE(e->message.empty());
+      EXPECT_FALSE(e.message().empty());
     }
   }
   EXPECT_GT(ok, 0);
@@ -553,7 +556,7 @@ TEST(EncodeMarkers, RoundTripsRandomFramesExactly) {
     }
     text.clear();
     encode_markers("Sub_1", f, text);
-    ASSERT_FALSE(decode_markers(text, back)) << text;
+    ASSERT_TRUE(decode_markers(text, back).ok()) << text;
     EXPECT_EQ(back.subject, "Sub_1");
     EXPECT_EQ(back.frame.frame, f.frame);
     EXPECT_EQ(back.frame.time, f.time);
@@ -617,9 +620,9 @@ TEST(EncodeKinematics, NamedSegmentsLimitTheNexusBonesToTheirs) {
 
 TEST(DecodeSubscribe, NexusBonesIsAPartOfItsOwnNotInKinematics) {
   SubscribeRequest r;
-  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe","parts":["kinematics"]})", r));
+  ASSERT_TRUE(decode_subscribe(R"({"type":"subscribe","parts":["kinematics"]})", r).ok());
   EXPECT_FALSE(r.parts.nexus_bones);
-  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe","parts":["nexus_bones"]})", r));
+  ASSERT_TRUE(decode_subscribe(R"({"type":"subscribe","parts":["nexus_bones"]})", r).ok());
   EXPECT_TRUE(r.parts.nexus_bones);
   EXPECT_TRUE(r.kinematics);
   EXPECT_FALSE(r.parts.joints || r.parts.segments || r.parts.angles);
@@ -632,7 +635,7 @@ TEST(DecodeSubscribe, NexusBonesIsAPartOfItsOwnNotInKinematics) {
 
 TEST(DecodeSubscribe, DefaultsToEverythingButMarkers) {
   SubscribeRequest r;
-  ASSERT_FALSE(decode_subscribe(R"({"type":"subscribe"})", r));
+  ASSERT_TRUE(decode_subscribe(R"({"type":"subscribe"})", r).ok());
   EXPECT_TRUE(r.subjects.empty());
   EXPECT_TRUE(r.kinematics);
   EXPECT_TRUE(r.calibrations);
@@ -644,10 +647,11 @@ TEST(DecodeSubscribe, DefaultsToEverythingButMarkers) {
 
 TEST(DecodeSubscribe, ReadsTheInterfacesExample) {
   SubscribeRequest r;
-  ASSERT_FALSE(decode_subscribe(
-      R"({"type":"subscribe","subjects":["S01"],"parts":["joints","angles","markers"],
+  ASSERT_TRUE(decode_subscribe(
+                  R"({"type":"subscribe","subjects":["S01"],"parts":["joints","angles","markers"],
           "outputs":["LElbowAngles"],"max_rate_hz":60})",
-      r));
+                  r)
+                  .ok());
   EXPECT_EQ(r.subjects, std::vector<std::string>{"S01"});
   EXPECT_TRUE(r.parts.joints);
   EXPECT_FALSE(r.parts.segments);
@@ -672,8 +676,8 @@ TEST(DecodeSubscribe, ReadsTheInterfacesExample) {
 
 TEST(DecodeSubscribe, MarkersOnlyMeansNoKinematics) {
   SubscribeRequest r;
-  ASSERT_FALSE(
-      decode_subscribe(R"({"type":"subscribe","parts":["markers"],"calibrations":false})", r));
+  ASSERT_TRUE(
+      decode_subscribe(R"({"type":"subscribe","parts":["markers"],"calibrations":false})", r).ok());
   EXPECT_FALSE(r.kinematics);
   EXPECT_TRUE(r.markers);
   EXPECT_FALSE(r.calibrations);
@@ -699,9 +703,9 @@ TEST(DecodeSubscribe, RejectsBadRequestsClearly) {
        }) {
     SubscribeRequest r;
     auto e = decode_subscribe(c.text, r);
-    ASSERT_TRUE(e.has_value()) << c.text;
-    EXPECT_EQ(e->kind, c.kind) << c.text << ": " << e->message;
-    EXPECT_FALSE(e->message.empty());
+    ASSERT_FALSE(e.ok()) << c.text;
+    EXPECT_EQ(error_kind(e), c.kind) << c.text << ": " << e.message();
+    EXPECT_FALSE(e.message().empty());
   }
 }
 

@@ -22,7 +22,7 @@ struct KinematicsMessage {
   core::Kinematics kinematics;
   std::optional<std::int64_t> latency_us;
 };
-std::optional<DecodeError> decode_kinematics(std::string_view bytes, KinematicsMessage& out);
+core::Status decode_kinematics(std::string_view bytes, KinematicsMessage& out);
 
 struct JsonlRecording {
   std::vector<MarkerMessage> markers;         // "markers" lines, in file order

@@ -33,17 +33,17 @@ enum class ErrorKind : std::uint8_t {
 };
 std::string_view name(ErrorKind k);  // "too_large" "bad_json" ...
 
-struct DecodeError {
-  ErrorKind kind;
-  std::string message;  // one clear line
-};
+// Decoders answer a core::Status: ok, or InvalidArgument with a one-line message and
+// the ErrorKind as its detail (for pigstream_parse_errors_total{kind}).
+core::Status decode_error(ErrorKind kind, std::string message);
+ErrorKind error_kind(const core::Status& s);
 
 bool valid_subject_name(std::string_view s);
 
 // The one protocol-version rule of every message read: "v" absent, or a number equal to
 // kProtocolVersion. The error names what was found when `got` is given.
 constexpr bool supported_version(double v) { return v == kProtocolVersion; }
-DecodeError unsupported_version(std::string_view got = {});
+core::Status unsupported_version(std::string_view got = {});
 
 // ---------------------------------------------------------------- in: marker frames
 
@@ -58,9 +58,9 @@ struct LabelMap;  // c3d.hpp
 // Decodes {"type":"markers",...}. Labels may carry a "Subject:" prefix. A marker that is
 // null, absent or not finite (NaN, Infinity, 1e999) is occluded. Reuses `out`'s storage.
 // With `labels` (replays of other labellings), its `extra` names are tried first, on the
-// full label and then on the stripped one.
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
-                                          const LabelMap* labels = nullptr);
+// full label and then on the stripped one (labels.hpp).
+core::Status decode_markers(std::string_view bytes, MarkerMessage& out,
+                            const LabelMap* labels = nullptr);
 
 // Encodes a marker frame message (used by replay and the synthetic subject).
 void encode_markers(std::string_view subject, const core::MarkerFrame& frame, std::string& out);
@@ -105,7 +105,7 @@ struct SubscribeRequest {
   PartsFilter parts;
   double max_rate_hz = 0;  // 0: no limit
 };
-std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeRequest& out);
+core::Status decode_subscribe(std::string_view bytes, SubscribeRequest& out);
 
 void encode_subscribed(const SubscribeRequest& req, std::string& out);
 void encode_error(std::string_view message, std::string& out);
