@@ -492,7 +492,8 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       u.progression = *p;
     } else if (key == "CalibrationLimits") {
       core::CalibrationLimits l;
-      if (auto e = limits_from_json(value, l)) return Status::Error("\"CalibrationLimits\" " + *e);
+      if (auto e = limits_from_json(value, l))
+        return Status::InvalidArgument("\"CalibrationLimits\" " + *e);
       u.limits = l;
     } else if (key == "up_axis") {
       const std::string v = value.is_string() ? value.get<std::string>() : "";

@@ -184,6 +184,9 @@ void Hub::subscriber_message(const std::shared_ptr<SubscriberSession>& session,
     return;
   }
   protocol::encode_subscribed(req, *reply);
+  // The old subscription ends before the answer is queued, so that nothing it still had
+  // to send (a calibration message of a subject attached just now) follows the answer.
+  if (current) current->cancelled.store(true);
   session->enqueue(std::move(reply));
   std::string subjects;
   for (const auto& s : req.subjects) subjects += (subjects.empty() ? "" : ",") + s;

@@ -29,7 +29,8 @@ struct Server::Impl {
         signals(ioc, SIGINT, SIGTERM),
         store(options.state_dir.empty() ? make_null_state_store()
                                         : make_directory_state_store(options.state_dir)),
-        hub(ioc, HubOptions{options.max_subjects, options.input, options.calibration_limits}, *store, metrics),
+        hub(ioc, HubOptions{options.max_subjects, options.input, options.calibration_limits},
+            *store, metrics),
         ingest(hub) {}
 
   Options options;
