@@ -2,6 +2,7 @@
 // the allocation-free JsonScanner; no DOM, no allocation once `out.subject` has capacity.
 #include "json_scan.hpp"
 #include "pigstream/protocol/c3d.hpp"
+#include "pigstream/protocol/labels.hpp"
 #include "pigstream/protocol/messages.hpp"
 
 #include <array>
@@ -16,14 +17,18 @@ using detail::JsonScanner;
 
 constexpr std::int64_t kMaxFrame = (std::int64_t{1} << 53) - 1;
 
-DecodeError err(ErrorKind k, std::string message) { return DecodeError{k, std::move(message)}; }
+core::Status err(ErrorKind k, std::string message) { return decode_error(k, std::move(message)); }
 
 bool starts_number(char c) { return c == '-' || (c >= '0' && c <= '9'); }
 
-// A label of up to four characters packed into one word, for a cheap table lookup.
+// A label of up to four characters packed into one word, ASCII letters upper-cased, for a
+// cheap table lookup by labels.hpp's rule (case ignored).
 constexpr std::uint32_t pack(std::string_view s) {
   std::uint32_t v = 0;
-  for (char c : s) v = (v << 8) | static_cast<unsigned char>(c);
+  for (char c : s) {
+    if (c >= 'a' && c <= 'z') c = static_cast<char>(c - 'a' + 'A');
+    v = (v << 8) | static_cast<unsigned char>(c);
+  }
   return v;
 }
 
@@ -51,11 +56,11 @@ struct MarkerTable {
   }
 };
 
-// Marker label after an optional "Subject:" prefix.
+// labels.hpp's rule (no map), allocation-free: the "Subject:" prefix stripped, the name
+// compared ignoring case.
 std::optional<core::Marker> marker_of(std::string_view label) {
   static const MarkerTable table;
-  const auto colon = label.rfind(':');
-  if (colon != std::string_view::npos) label.remove_prefix(colon + 1);
+  label = strip_subject_prefix(label);
   if (label.size() < 2 || label.size() > 4) return std::nullopt;  // PiG names: C7, LFHD...
   const std::uint32_t key = pack(label);
   const std::size_t s = table.slot(key);
@@ -83,7 +88,7 @@ class MarkerDecoder {
   MarkerDecoder(std::string_view bytes, MarkerMessage& out, const LabelMap* labels)
       : sc_(bytes), out_(out), labels_(labels && !labels->extra.empty() ? labels : nullptr) {}
 
-  std::optional<DecodeError> run() {
+  core::Status run() {
     if (sc_.peek() != '{') {
       if (sc_.at_end()) return err(ErrorKind::BadJson, "empty message");
       return err(ErrorKind::BadJson,
@@ -96,19 +101,19 @@ class MarkerDecoder {
                  "unexpected text after the JSON object at byte " + std::to_string(sc_.pos()));
     }
     // A version error first: a message of another version may differ in every field.
-    if (bad_version_) return bad_version_;
-    if (field_error_) return field_error_;
+    if (!bad_version_.ok()) return bad_version_;
+    if (!field_error_.ok()) return field_error_;
     if (!have_type_) return err(ErrorKind::BadType, "missing \"type\" (expected \"markers\")");
     if (!have_subject_) return err(ErrorKind::BadSubject, "missing \"subject\"");
     if (!have_frame_) return err(ErrorKind::BadFrame, "missing \"frame\"");
     if (!have_markers_) return err(ErrorKind::BadType, "missing \"markers\" object");
-    return std::nullopt;
+    return {};
   }
 
  private:
   // Field errors are reported once the whole text is known to be JSON.
   void field_error(ErrorKind k, std::string_view m) {
-    if (!field_error_) field_error_ = err(k, std::string(m));
+    if (field_error_.ok()) field_error_ = err(k, std::string(m));
   }
   // Skips a value of the wrong JSON type and records the error.
   bool wrong_type(ErrorKind k, std::string_view m) {
@@ -145,12 +150,12 @@ class MarkerDecoder {
     if (starts_number(c)) {
       JsonNumber n;
       if (!sc_.number(n)) return false;
-      ok = n.value == kProtocolVersion;
+      ok = supported_version(n.value);
     } else if (!sc_.skip_value()) {
       return false;
     }
-    if (!ok && !bad_version_) {
-      bad_version_ = err(ErrorKind::BadVersion, "unsupported protocol version (supported: 1)");
+    if (!ok && bad_version_.ok()) {
+      bad_version_ = unsupported_version();
     }
     return true;
   }
@@ -290,24 +295,12 @@ class MarkerDecoder {
   MarkerMessage& out_;
   const LabelMap* labels_;  // null: PiG names only
   bool have_type_ = false, have_subject_ = false, have_frame_ = false, have_markers_ = false;
-  std::optional<DecodeError> field_error_, bad_version_;
+  core::Status field_error_, bad_version_;
 };
 
 }  // namespace
 
-std::optional<core::Marker> marker_for_label(std::string_view label, const LabelMap& map) {
-  const auto colon = label.rfind(':');
-  const std::string_view stripped =
-      colon == std::string_view::npos ? label : label.substr(colon + 1);
-  for (const std::string_view key : {label, stripped}) {
-    if (auto e = map.extra.find(std::string(key)); e != map.extra.end())
-      return core::marker_from_name(e->second);
-  }
-  return marker_of(label);
-}
-
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
-                                          const LabelMap* labels) {
+core::Status decode_markers(std::string_view bytes, MarkerMessage& out, const LabelMap* labels) {
   if (bytes.size() > kMaxMessageBytes) {
     return err(ErrorKind::TooLarge, "message of " + std::to_string(bytes.size()) +
                                         " bytes is over the limit of " +

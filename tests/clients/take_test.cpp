@@ -31,9 +31,9 @@ TEST(LabelMap, ReadsBothSpellingsAndComments) {
   ASSERT_TRUE(map.ok()) << map.status().message();
   EXPECT_EQ(map->extra.at("HeadFrontLeft"), "LFHD");
   EXPECT_EQ(map->extra.at("Sternum"), "STRN");
-  EXPECT_EQ(clients::map_label("Bob:Sternum", *map), core::Marker::STRN);
-  EXPECT_EQ(clients::map_label("Bob:C7", *map), core::Marker::C7);
-  EXPECT_FALSE(clients::map_label("Bob:Nose", *map).has_value());
+  EXPECT_EQ(protocol::marker_for_label("Bob:Sternum", *map), core::Marker::STRN);
+  EXPECT_EQ(protocol::marker_for_label("Bob:C7", *map), core::Marker::C7);
+  EXPECT_FALSE(protocol::marker_for_label("Bob:Nose", *map).has_value());
 }
 
 TEST(LabelMap, RejectsAnUnknownPigNameWithItsLine) {
@@ -112,7 +112,7 @@ TEST(JsonlTake, NanInfinityAnd1e999CoordinatesAreOcclusionsAsOnTheServer) {
   ASSERT_EQ(take->frames.size(), 4u);
   for (std::size_t i = 0; i < 4; ++i) {
     protocol::MarkerMessage server;
-    ASSERT_FALSE(protocol::decode_markers(lines[i], server).has_value()) << lines[i];
+    ASSERT_TRUE(protocol::decode_markers(lines[i], server).ok()) << lines[i];
     EXPECT_EQ(take->frames[i].present, server.frame.present) << lines[i];
     EXPECT_FALSE(take->frames[i].has(core::Marker::C7)) << lines[i];
     EXPECT_EQ(take->frames[i].at(core::Marker::T10), core::Vec3(1, 2, 3));

@@ -1,4 +1,4 @@
-// The JSON messages of docs/messages.md (interfaces.md): decoding what comes in,
+// The JSON messages of docs/messages.md: decoding what comes in,
 // encoding what goes out. Pure functions over bytes; size limits enforced here.
 // Thread-safe (no shared state). Encoders append to a caller-owned string so that the
 // hot path reuses its buffer; numbers are written in the shortest round-trip form.
@@ -33,12 +33,17 @@ enum class ErrorKind : std::uint8_t {
 };
 std::string_view name(ErrorKind k);  // "too_large" "bad_json" ...
 
-struct DecodeError {
-  ErrorKind kind;
-  std::string message;  // one clear line
-};
+// Decoders answer a core::Status: ok, or InvalidArgument with a one-line message and
+// the ErrorKind as its detail (for pigstream_parse_errors_total{kind}).
+core::Status decode_error(ErrorKind kind, std::string message);
+ErrorKind error_kind(const core::Status& s);
 
 bool valid_subject_name(std::string_view s);
+
+// The one protocol-version rule of every message read: "v" absent, or a number equal to
+// kProtocolVersion. The error names what was found when `got` is given.
+constexpr bool supported_version(double v) { return v == kProtocolVersion; }
+core::Status unsupported_version(std::string_view got = {});
 
 // ---------------------------------------------------------------- in: marker frames
 
@@ -53,9 +58,9 @@ struct LabelMap;  // c3d.hpp
 // Decodes {"type":"markers",...}. Labels may carry a "Subject:" prefix. A marker that is
 // null, absent or not finite (NaN, Infinity, 1e999) is occluded. Reuses `out`'s storage.
 // With `labels` (replays of other labellings), its `extra` names are tried first, on the
-// full label and then on the stripped one.
-std::optional<DecodeError> decode_markers(std::string_view bytes, MarkerMessage& out,
-                                          const LabelMap* labels = nullptr);
+// full label and then on the stripped one (labels.hpp).
+core::Status decode_markers(std::string_view bytes, MarkerMessage& out,
+                            const LabelMap* labels = nullptr);
 
 // Encodes a marker frame message (used by replay and the synthetic subject).
 void encode_markers(std::string_view subject, const core::MarkerFrame& frame, std::string& out);
@@ -106,7 +111,7 @@ struct SubscribeRequest {
   PartsFilter parts;
   double max_rate_hz = 0;  // 0: no limit
 };
-std::optional<DecodeError> decode_subscribe(std::string_view bytes, SubscribeRequest& out);
+core::Status decode_subscribe(std::string_view bytes, SubscribeRequest& out);
 
 void encode_subscribed(const SubscribeRequest& req, std::string& out);
 void encode_error(std::string_view message, std::string& out);
@@ -134,6 +139,14 @@ struct SubjectUpdate {
   void apply(core::SubjectConfig& cfg) const;     // measurements and policies
   void apply(core::InputConvention& conv) const;  // up_axis and units
 };
+// The inverse (what the clients send): present measurements, then the policies and the
+// input convention that are set.
+void encode_subject_update(const SubjectUpdate& u, std::string& out);
+// The measurements and the head offset policy as every message writes them (calibration
+// messages, the state file, the control API): {"LShoulderOffset":50,...} with each
+// value as given, and "off" | "auto" | radians.
+void encode_measurements(const core::Measurements& m, std::string& out);
+void encode_head_offset_policy(const core::HeadOffsetPolicy& p, std::string& out);
 // Errors (one line, for a 400 answer): not a JSON object, unknown key, wrong type,
 // negative or non-finite measurement, unknown policy, over kMaxMessageBytes.
 core::Result<SubjectUpdate> decode_subject_update(std::string_view body);
