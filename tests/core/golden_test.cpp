@@ -285,7 +285,7 @@ TEST_F(GoldenTestFiles, EncodedWalkingTrialReadsBackWithinTheFixedDecimals) {
     protocol::encode_kinematics("Test", k, std::nullopt, parts, line);
     protocol::KinematicsMessage back;
     const auto e = protocol::decode_kinematics(line, back);
-    ASSERT_FALSE(e) << e->message;
+    ASSERT_TRUE(e.ok()) << e.message();
     const Kinematics& b = back.kinematics;
     ASSERT_EQ(b.joint_valid, k.joint_valid);
     ASSERT_EQ(b.segment_valid, k.segment_valid);
