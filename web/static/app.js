@@ -198,7 +198,9 @@ function drawScene(subject, nowMs, dtS) {
   }
 }
 
-const fmtNum = (v, digits = 0) => (v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits));
+// Fixed decimals, never "-0" (a value that rounds to zero shows as 0; `|| 0` turns -0 into 0).
+const fmtNum = (v, digits = 0) => (v === null || v === undefined || !Number.isFinite(v)
+  ? '—' : (Math.round(v * 10 ** digits) / 10 ** digits || 0).toFixed(digits));
 
 function updateStatusText(subject, nowMs) {
   const k = subject?.latest;
@@ -224,7 +226,7 @@ function updateStatusText(subject, nowMs) {
   const c = view.selected ? api.counters.get(view.selected) : null;
   set('serverdrops', c ? `late ${c.late ?? '—'} · lost ${c.lost ?? '—'} · invalid ${c.invalid ?? '—'}` : '—');
   set('headoffset', cal && Number.isFinite(cal.head_offset_rad)
-    ? `${cal.head_offset_rad.toFixed(4)} rad${cal.head_offset_applied ? ' (applied)' : ''}` : '—');
+    ? `${fmtNum(cal.head_offset_rad, 4)} rad${cal.head_offset_applied ? ' (applied)' : ''}` : '—');
   set('errors', store.errors.length ? store.errors[store.errors.length - 1] : '');
   showCalibrationWarnings(cal);
 }
