@@ -202,8 +202,10 @@ int main(int argc, char** argv) {
           opt.trial_path);
     }
   }
-  spdlog::info("{}: calibrated on {} frames, head offset {:.6g} rad ({}), progression {}", subject,
-               calibration->frames_used, pipeline.calibration()->head_offset_rad,
+  const auto head_offset = pipeline.calibration()->head_offset_rad;
+  spdlog::info("{}: calibrated on {} frames, head offset {} ({}), progression {}", subject,
+               calibration->frames_used,
+               head_offset ? fmt::format("{:.6g} rad", *head_offset) : "not computed",
                pipeline.calibration()->head_offset_applied ? "applied" : "not applied",
                pipeline.progression() ? core::name(*pipeline.progression()) : "none");
 

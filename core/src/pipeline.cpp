@@ -200,7 +200,7 @@ void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
   if (!q.head_offset_spread_rad && !head_offset_needed) {
     warn(CalibrationWarningCode::NoHead,
          "no static frame has LFHD RFHD LBHD RBHD: the head offset could not be computed "
-         "(reported as 0, not applied)");
+         "(reported as null)");
   }
 }
 
@@ -256,7 +256,7 @@ struct Pipeline::Impl {
   FixedValues fixed;
   State state = State::Uncalibrated;
   std::optional<Calibration> calibration;
-  double computed_head_offset = 0.0;  // as computed at lock (policies off and auto)
+  std::optional<double> computed_head_offset;  // as computed at lock (policies off and auto)
 
   // Calibration being collected.
   std::vector<FacingSample> cal_facing;
@@ -457,7 +457,7 @@ struct Pipeline::Impl {
     }
     Calibration c;
     c.config = config;
-    computed_head_offset = head.value_or(0.0);
+    computed_head_offset = head;
     c.frames_used = static_cast<std::int64_t>(cal_frames);
     c.quality = std::move(q);
     if (cal_c7_first && cal_c7_last) c.facing = travel_axis(*cal_c7_first, *cal_c7_last);
@@ -567,8 +567,12 @@ void Pipeline::reset() {
 }
 
 Status Pipeline::import_calibration(const Calibration& c) {
-  if (!std::isfinite(c.head_offset_rad) || std::abs(c.head_offset_rad) > kPi) {
+  if (c.head_offset_rad &&
+      (!std::isfinite(*c.head_offset_rad) || std::abs(*c.head_offset_rad) > kPi)) {
     return Status::Error("calibration: head offset is not a finite angle in [-pi, pi]");
+  }
+  if (!c.head_offset_rad && c.config.head_offset.mode != HeadOffsetPolicy::Mode::Off) {
+    return Status::Error("calibration: no head offset, but the policy applies one");
   }
   for (std::size_t i = 0; i < kMeasureCount; ++i) {
     const auto v = c.config.measurements.mm[i];

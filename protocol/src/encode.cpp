@@ -447,7 +447,7 @@ void encode_calibration(std::string_view subject, const core::Calibration& c,
                         std::optional<core::Axis> progression, std::string& out) {
   append_head("calibration", subject, out);
   out.append(",\"locked\":true,\"head_offset_rad\":");
-  append_double(c.head_offset_rad, out);
+  append_optional_double(c.head_offset_rad, out);
   out.append(",\"head_offset_applied\":");
   out.append(c.head_offset_applied ? "true" : "false");
   append_calibration_tail(c.config, progression, out);

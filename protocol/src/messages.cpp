@@ -298,7 +298,11 @@ std::string encode_calibration_state(std::string_view subject, const core::Calib
   out.append(",\"progression_policy\":\"");
   out.append(core::name(c.config.progression));
   out.append("\",\"head_offset_rad\":");
-  append_double(c.head_offset_rad, out);
+  if (c.head_offset_rad) {
+    append_double(*c.head_offset_rad, out);
+  } else {
+    out.append("null");
+  }
   out.append(",\"head_offset_applied\":");
   out.append(c.head_offset_applied ? "true" : "false");
   out.append(",\"facing\":");
@@ -350,8 +354,9 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
   if (!prog) return fail("bad \"progression_policy\"");
   c.config.progression = *prog;
   auto r = j.find("head_offset_rad");
-  if (r == j.end() || !r->is_number()) return fail("missing or bad \"head_offset_rad\"");
-  c.head_offset_rad = r->get<double>();
+  if (r == j.end() || !(r->is_number() || r->is_null()))
+    return fail("missing or bad \"head_offset_rad\"");
+  if (r->is_number()) c.head_offset_rad = r->get<double>();  // null: could not be computed
   auto a = j.find("head_offset_applied");
   if (a == j.end() || !a->is_boolean()) return fail("missing or bad \"head_offset_applied\"");
   c.head_offset_applied = a->get<bool>();

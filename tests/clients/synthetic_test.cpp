@@ -158,7 +158,7 @@ TEST(SyntheticSubject, CalibrationFindsTheStaticHeadOffsetFacingPlusX) {
   core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
   auto c = calibrate(p, s);
   ASSERT_TRUE(c.ok()) << c.status().message();
-  EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);
+  EXPECT_NEAR(*c->head_offset_rad, s.head_offset_rad(), 1e-9);
   EXPECT_TRUE(c->head_offset_applied);
   ASSERT_TRUE(c->facing.has_value());
   EXPECT_EQ(*c->facing, s.static_facing());
@@ -192,7 +192,7 @@ TEST(SyntheticSubject, NoddingHeadStaticLocksWithoutForceAndGivesTheBuiltHeadOff
   core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
   auto c = calibrate(p, s);
   ASSERT_TRUE(c.ok()) << c.status().message();
-  EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);
+  EXPECT_NEAR(*c->head_offset_rad, s.head_offset_rad(), 1e-9);
   EXPECT_NEAR(*c->quality.markers[static_cast<std::size_t>(core::Marker::LFHD)].rms_motion_mm, rms,
               1e-9);
   EXPECT_TRUE(has_warning(*c, core::CalibrationWarningCode::HeadMotion));
@@ -208,7 +208,7 @@ TEST(SyntheticSubject, LooseArmsStaticLocksWithoutForceAndGivesTheBuiltHeadOffse
   core::Pipeline p(config_of(s, core::HeadOffsetPolicy::Mode::Auto));
   auto c = calibrate(p, s);
   ASSERT_TRUE(c.ok()) << c.status().message();
-  EXPECT_NEAR(c->head_offset_rad, s.head_offset_rad(), 1e-9);
+  EXPECT_NEAR(*c->head_offset_rad, s.head_offset_rad(), 1e-9);
   EXPECT_EQ(*c->facing, s.static_facing());
   EXPECT_TRUE(has_warning(*c, core::CalibrationWarningCode::ArmMotion));
   EXPECT_FALSE(has_warning(*c, core::CalibrationWarningCode::HeadMotion));

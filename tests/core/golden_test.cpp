@@ -388,7 +388,7 @@ TEST(Golden, Sample2HeadOffsetMatchesTheVsk) {
   const PipelineRun r = run_pipeline(file, file, config_with(m));
   // Nexus's head offset: the head frame of the marker means (the mean of per-frame
   // angles, 0.2906277, is 1.3e-6 away).
-  EXPECT_NEAR(r.calibration.head_offset_rad, *vsk_head, 1e-6);
+  EXPECT_NEAR(*r.calibration.head_offset_rad, *vsk_head, 1e-6);
   EXPECT_FALSE(r.calibration.head_offset_applied);  // policy off reports it only
   // The offset Nexus applied to its head bone, read back from HEDO/HEDA/HEDL/HEDP against
   // the head frame without offset, averaged over the frames.
@@ -410,7 +410,7 @@ TEST(Golden, Sample2HeadOffsetMatchesTheVsk) {
     ++n;
   }
   ASSERT_GT(n, 100u);
-  EXPECT_NEAR(r.calibration.head_offset_rad, sum / static_cast<double>(n), 1e-6);
+  EXPECT_NEAR(*r.calibration.head_offset_rad, sum / static_cast<double>(n), 1e-6);
 }
 
 TEST(Golden, EveryPublicStaticWithAHeadOffsetGivesNexussOffsetWithin1e6Rad) {
@@ -435,7 +435,7 @@ TEST(Golden, EveryPublicStaticWithAHeadOffsetGivesNexussOffsetWithin1e6Rad) {
     ++with_offset;
     const auto file = load_c3d(path);
     const PipelineRun r = run_pipeline(file, file, config_with(m, HeadOffsetPolicy::Mode::Auto));
-    EXPECT_NEAR(r.calibration.head_offset_rad, *vsk_head, 1e-6) << c.c3d;
+    EXPECT_NEAR(*r.calibration.head_offset_rad, *vsk_head, 1e-6) << c.c3d;
   }
   EXPECT_EQ(with_offset, 1u);
 }

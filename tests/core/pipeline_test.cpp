@@ -87,7 +87,7 @@ TEST(Pipeline, HeadOffsetAutoWaitsForTheLockAndAppliesTheMean) {
   EXPECT_FALSE(k.has(Segment::Head));
   EXPECT_FALSE(k.has(Angle::LNeck));
   const Calibration c = calibrate(p);
-  EXPECT_NEAR(c.head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
+  EXPECT_NEAR(*c.head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
   EXPECT_TRUE(c.head_offset_applied);
   feed_static(p, 100, 1);
   p.process(testpose::frame(101), k);
@@ -99,7 +99,7 @@ TEST(Pipeline, HeadOffsetAutoWaitsForTheLockAndAppliesTheMean) {
 TEST(Pipeline, HeadOffsetOffIsReportedButNotApplied) {
   Pipeline p(config());
   const Calibration c = calibrate(p);
-  EXPECT_NEAR(c.head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
+  EXPECT_NEAR(*c.head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
   EXPECT_FALSE(c.head_offset_applied);
   Kinematics k;
   p.process(testpose::frame(500), k);
@@ -144,7 +144,7 @@ TEST(Pipeline, LockAcceptsASingleFrameAndWarnsOfFewFrames) {
   EXPECT_EQ(p.state(), State::Tracking);
   EXPECT_EQ(r->quality.frames_used, 1);
   EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::FewFrames, "only 1 static frame"));
-  EXPECT_NEAR(r->head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
+  EXPECT_NEAR(*r->head_offset_rad, std::atan2(-20.0, 150.0), 1e-12);
   EXPECT_EQ(r->quality.head_offset_spread_rad, 0.0);
 }
 
@@ -261,6 +261,13 @@ TEST(Pipeline, LockRefusesOnlyWhatCannotBeComputedEvenWhenForced) {
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::NoHead));
   EXPECT_FALSE(r->quality.head_offset_spread_rad);
+  EXPECT_FALSE(r->head_offset_rad);  // not computed: null, never a made-up 0
+  // Such a calibration imports under policy off, not under one that applies the offset.
+  Pipeline off;
+  EXPECT_TRUE(off.import_calibration(*r).ok());
+  Calibration applied = *r;
+  applied.config.head_offset.mode = HeadOffsetPolicy::Mode::Auto;
+  EXPECT_FALSE(Pipeline().import_calibration(applied).ok());
 
   p.start_calibration();
   for (int i = 0; i < 20; ++i) {
@@ -308,8 +315,8 @@ TEST(Pipeline, HeadOffsetComesFromTheMarkerMeansNotTheMeanOfPerFrameAngles) {
   const double expected = *head_offset_angle(means);
   const auto r = p.lock();
   ASSERT_TRUE(r.ok()) << r.status().message();
-  EXPECT_NEAR(r->head_offset_rad, expected, 1e-12);
-  EXPECT_GT(std::abs(r->head_offset_rad - per_frame_sum / per_frame_n), 1e-3);
+  EXPECT_NEAR(*r->head_offset_rad, expected, 1e-12);
+  EXPECT_GT(std::abs(*r->head_offset_rad - per_frame_sum / per_frame_n), 1e-3);
   ASSERT_TRUE(r->quality.head_offset_spread_rad);
   EXPECT_GT(*r->quality.head_offset_spread_rad, Pipeline::kHeadOffsetSpreadWarningRad);
   EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::HeadOffsetSpread));

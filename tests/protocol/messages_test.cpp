@@ -318,6 +318,17 @@ TEST(EncodeCalibration, ProgressionNullWhileThereIsNone) {
   EXPECT_TRUE(json::parse(out)["progression"].is_null());
 }
 
+TEST(EncodeCalibration, AHeadOffsetThatCouldNotBeComputedIsNull) {
+  core::Calibration c = sample_calibration();
+  c.head_offset_rad.reset();
+  c.head_offset_applied = false;
+  std::string out;
+  encode_calibration("S01", c, core::Axis::PosX, out);
+  const json j = json::parse(out);
+  ASSERT_TRUE(j.contains("head_offset_rad"));
+  EXPECT_TRUE(j["head_offset_rad"].is_null());
+}
+
 TEST(EncodeCalibration, NoCalibrationHasNullHeadOffset) {
   core::SubjectConfig cfg;
   cfg.measurements.set(core::Measure::MarkerDiameter, 16);
@@ -910,6 +921,7 @@ TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
     }
     c.config.progression = static_cast<core::ProgressionPolicy>(rng() % 7);
     c.head_offset_rad = u(rng) / 300.0 - 0.3;
+    if (rng() % 5 == 0) c.head_offset_rad.reset();  // not computed (no head frame): null
     c.head_offset_applied = rng() % 2;
     if (rng() % 4) c.facing = static_cast<core::Axis>(rng() % 4);
     c.frames_used = static_cast<std::int64_t>(rng() % 120000);

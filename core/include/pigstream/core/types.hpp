@@ -274,8 +274,10 @@ struct CalibrationQuality {
 
 // A locked calibration, exported and imported as a value (the server persists it).
 struct Calibration {
-  SubjectConfig config;              // measurements and policies in force at lock
-  double head_offset_rad = 0.0;      // computed (off/auto) or given
+  SubjectConfig config;  // measurements and policies in force at lock
+  // Computed (off/auto) or given; nullopt when it could not be computed (policy off and no
+  // static frame with the four head markers: the no_head warning).
+  std::optional<double> head_offset_rad;
   bool head_offset_applied = false;  // whether dynamic frames rotate the head by it
   std::optional<Axis> facing;        // progression from the calibration's facing direction
   std::int64_t frames_used = 0;      // static frames that entered the calibration
