@@ -571,9 +571,6 @@ Status Pipeline::import_calibration(const Calibration& c) {
       (!std::isfinite(*c.head_offset_rad) || std::abs(*c.head_offset_rad) > kPi)) {
     return Status::Error("calibration: head offset is not a finite angle in [-pi, pi]");
   }
-  if (!c.head_offset_rad && c.config.head_offset.mode != HeadOffsetPolicy::Mode::Off) {
-    return Status::Error("calibration: no head offset, but the policy applies one");
-  }
   for (std::size_t i = 0; i < kMeasureCount; ++i) {
     const auto v = c.config.measurements.mm[i];
     if (v && (!std::isfinite(*v) || *v < 0)) {

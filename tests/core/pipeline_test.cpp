@@ -262,12 +262,19 @@ TEST(Pipeline, LockRefusesOnlyWhatCannotBeComputedEvenWhenForced) {
   EXPECT_TRUE(has_warning(*r, CalibrationWarningCode::NoHead));
   EXPECT_FALSE(r->quality.head_offset_spread_rad);
   EXPECT_FALSE(r->head_offset_rad);  // not computed: null, never a made-up 0
-  // Such a calibration imports under policy off, not under one that applies the offset.
+  // Such a calibration imports (a restart restores it), also when the policy was changed to
+  // one that applies the offset afterwards: the head outputs are then null, as they are live.
   Pipeline off;
   EXPECT_TRUE(off.import_calibration(*r).ok());
   Calibration applied = *r;
   applied.config.head_offset.mode = HeadOffsetPolicy::Mode::Auto;
-  EXPECT_FALSE(Pipeline().import_calibration(applied).ok());
+  applied.head_offset_applied = true;
+  Pipeline restored;
+  ASSERT_TRUE(restored.import_calibration(applied).ok());
+  Kinematics kr;
+  restored.process(testpose::frame(100), kr);
+  EXPECT_FALSE(kr.has(Segment::Head));
+  EXPECT_TRUE(kr.has(Segment::Thorax));
 
   p.start_calibration();
   for (int i = 0; i < 20; ++i) {
