@@ -32,25 +32,17 @@ core::Result<std::string> call(const HttpClient& c, std::string_view method,
 std::string measurements_body(const core::Measurements& m, std::string_view head_offset_policy,
                               std::string_view progression_policy,
                               const std::optional<core::CalibrationLimits>& limits) {
-  nlohmann::json j = nlohmann::json::object();
+  // The protocol's one codec for the PUT body (the callers have checked both policies).
+  protocol::SubjectUpdate u;
   for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
-    const auto k = static_cast<core::Measure>(i);
-    if (const auto v = m.get(k)) j[std::string(core::name(k))] = *v;  // 0 is a value
+    if (const auto v = m.get(static_cast<core::Measure>(i))) u.measurements[i] = v;  // 0 is a value
   }
-  // A head offset given as a number goes as a number.
-  const auto policy = core::head_offset_policy_from_text(head_offset_policy);
-  if (policy && policy->mode == core::HeadOffsetPolicy::Mode::Given) {
-    j["HeadOffsetPolicy"] = policy->given_rad;
-  } else {
-    j["HeadOffsetPolicy"] = std::string(head_offset_policy);
-  }
-  j["ProgressionPolicy"] = std::string(progression_policy);
-  if (limits) {
-    std::string text;
-    protocol::encode_limits(*limits, text);
-    j["CalibrationLimits"] = nlohmann::json::parse(text);
-  }
-  return j.dump();
+  u.head_offset = core::head_offset_policy_from_text(head_offset_policy);
+  u.progression = core::progression_policy_from_name(progression_policy);
+  u.limits = limits;
+  std::string body;
+  protocol::encode_subject_update(u, body);
+  return body;
 }
 
 core::Result<std::string> put_measurements(const HttpClient& c, std::string_view subject,

@@ -22,15 +22,12 @@ json policy_json(const core::HeadOffsetPolicy& p) {
   return json::parse(text);
 }
 
+// Each measurement as given, null when absent (the marker diameter in force is written
+// beside it as marker_diameter_mm, as in the calibration message).
 json measurements_json(const core::Measurements& m) {
-  json out = json::object();
-  for (std::size_t i = 0; i < core::kMeasureCount; ++i) {
-    const auto which = static_cast<core::Measure>(i);
-    const auto v = m.get(which);
-    out[std::string(core::name(which))] = v ? json(*v) : json(nullptr);  // absent: null
-  }
-  out["MarkerDiameter"] = m.marker_diameter();
-  return out;
+  std::string text;
+  encode_measurements(m, text);
+  return json::parse(text);
 }
 
 json limits_json(const core::CalibrationLimits& l) {
@@ -60,7 +57,7 @@ void encode_subject(const SubjectReport& r, std::string& out) {
       {"measurements", measurements_json(r.config.measurements)},
       {"HeadOffsetPolicy", policy_json(r.config.head_offset)},
       {"ProgressionPolicy", core::name(r.config.progression)},
-      {"CalibrationLimits", limits_json(r.config.limits)},
+      {"marker_diameter_mm", r.config.measurements.marker_diameter()},
       {"CalibrationLimits", limits_json(r.config.limits)},
       {"progression", r.progression ? json(core::name(*r.progression)) : json(nullptr)},
       {"input", input_json(r.input)},

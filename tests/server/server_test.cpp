@@ -1032,6 +1032,10 @@ TEST(ServerControl, LockLimitsFromServerDefaultsAndTheApiRefuseUntilForcedWithTh
   auto j = json::parse(r.body);
   EXPECT_EQ(j["measurements"]["LWristWidth"], 0.0);
   EXPECT_TRUE(j["measurements"]["RWristWidth"].is_null());
+  // Written as the calibration messages write it: MarkerDiameter as given (null), the
+  // diameter in force beside it.
+  EXPECT_TRUE(j["measurements"]["MarkerDiameter"].is_null());
+  EXPECT_EQ(j["marker_diameter_mm"], 14.0);
   EXPECT_EQ(j["CalibrationLimits"]["min_frames"], 5);  // the server's default
   EXPECT_TRUE(j["CalibrationLimits"]["max_arm_motion_mm"].is_null());
 
