@@ -567,8 +567,7 @@ void Pipeline::reset() {
 }
 
 Status Pipeline::import_calibration(const Calibration& c) {
-  if (c.head_offset_rad &&
-      (!std::isfinite(*c.head_offset_rad) || std::abs(*c.head_offset_rad) > kPi)) {
+  if (c.head_offset_rad && !head_offset_in_range(*c.head_offset_rad)) {
     return Status::Error("calibration: head offset is not a finite angle in [-pi, pi]");
   }
   for (std::size_t i = 0; i < kMeasureCount; ++i) {

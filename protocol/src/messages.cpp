@@ -2,6 +2,7 @@
 // persisted calibration state and the control API's measurement updates.
 #include "pigstream/protocol/messages.hpp"
 #include "json_text.hpp"
+#include "pigstream/core/pipeline.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -150,6 +151,16 @@ std::optional<std::string> quality_from_json(const json& v, core::CalibrationQua
   return std::nullopt;
 }
 
+// A policy whose given angle the calibration loader would refuse is refused here first.
+std::optional<core::HeadOffsetPolicy> loadable_head_policy(const json& v) {
+  auto p = head_policy_from_json(v);
+  if (p && p->mode == core::HeadOffsetPolicy::Mode::Given &&
+      !core::head_offset_in_range(p->given_rad)) {
+    return std::nullopt;
+  }
+  return p;
+}
+
 }  // namespace
 
 core::Status unsupported_version(std::string_view got) {
@@ -287,7 +298,8 @@ void encode_subscribed(const SubscribeRequest& req, std::string& out) {
 
 // ---------------------------------------------------------------- calibration state
 
-std::string encode_calibration_state(std::string_view subject, const core::Calibration& c) {
+std::string encode_calibration_state(std::string_view subject, const core::Calibration& c,
+                                     const core::InputConvention* input) {
   using namespace detail;
   std::string out;
   append_head("calibration_state", subject, out);
@@ -313,12 +325,19 @@ std::string encode_calibration_state(std::string_view subject, const core::Calib
   append_limits(c.config.limits, out);
   out.append(",\"quality\":");
   append_quality(c.quality, out);
+  if (input) {
+    out.append(",\"input\":{\"up_axis\":");
+    append_string(input->up == core::UpAxis::Y ? "Y" : "Z", out);
+    out.append(",\"units\":");
+    append_string(input->units == core::Units::Metres ? "m" : "mm", out);
+    out.push_back('}');
+  }
   out.push_back('}');
   return out;
 }
 
-core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
-                                                         std::string* subject) {
+core::Result<core::Calibration> decode_calibration_state(
+    std::string_view bytes, std::string* subject, std::optional<core::InputConvention>* input) {
   core::Status error;
   auto parsed = parse_object(bytes, error);
   if (!parsed) return Status::Corruption("calibration state: " + error.message());
@@ -328,7 +347,9 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
   if (auto e = check_type(j, "calibration_state"); !e.ok()) {
     return Status::Error("calibration state: " + e.message());
   }
-  auto fail = [](const std::string& what) { return Status::Error("calibration state: " + what); };
+  auto fail = [](const std::string& what) {
+    return Status::Corruption("calibration state: " + what);
+  };
   core::Calibration c;
   auto s = j.find("subject");
   if (s == j.end() || !s->is_string() || !valid_subject_name(s->get_ref<const std::string&>())) {
@@ -379,6 +400,25 @@ core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
   } else {
     c.quality.frames_used = c.frames_used;
   }
+  std::optional<core::InputConvention> conv;
+  if (auto in = j.find("input"); in != j.end()) {
+    if (!in->is_object()) return fail("bad \"input\"");
+    core::InputConvention ic;
+    const auto up = in->find("up_axis");
+    const auto units = in->find("units");
+    if (up == in->end() || units == in->end() || !up->is_string() || !units->is_string()) {
+      return fail("bad \"input\" (expected up_axis and units)");
+    }
+    const std::string& u = up->get_ref<const std::string&>();
+    const std::string& n_units = units->get_ref<const std::string&>();
+    if ((u != "Z" && u != "Y") || (n_units != "mm" && n_units != "m")) {
+      return fail("bad \"input\" (up_axis Z or Y, units mm or m)");
+    }
+    ic.up = u == "Y" ? core::UpAxis::Y : core::UpAxis::Z;
+    ic.units = n_units == "m" ? core::Units::Metres : core::Units::Millimetres;
+    conv = ic;
+  }
+  if (input) *input = conv;
   if (subject) *subject = s->get<std::string>();
   return c;
 }
@@ -478,10 +518,11 @@ core::Result<SubjectUpdate> decode_subject_update(std::string_view body) {
       }
       u.measurements[static_cast<std::size_t>(*m)] = mm;
     } else if (key == "HeadOffsetPolicy") {
-      auto p = head_policy_from_json(value);
+      auto p = loadable_head_policy(value);
       if (!p) {
         return Status::InvalidArgument(
-            "\"HeadOffsetPolicy\" must be \"off\", \"auto\" or a number of radians (got " +
+            "\"HeadOffsetPolicy\" must be \"off\", \"auto\" or a number of radians in [-pi, pi] "
+            "(got " +
             value.dump().substr(0, 40) + ")");
       }
       u.head_offset = *p;

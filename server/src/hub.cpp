@@ -110,7 +110,8 @@ void Hub::load_state() {
       continue;
     }
     std::string subject;
-    auto cal = protocol::decode_calibration_state(*record.bytes, &subject);
+    std::optional<core::InputConvention> input;
+    auto cal = protocol::decode_calibration_state(*record.bytes, &subject, &input);
     if (!cal.ok()) {
       spdlog::error("state file {} ignored: {}", record.where, cal.status().message());
       continue;
@@ -123,7 +124,7 @@ void Hub::load_state() {
     }
     // Before the threads run: the strand is not needed yet.
     Subject& subj = **s;
-    if (auto st = subj.restore(*cal); !st.ok()) {
+    if (auto st = subj.restore(*cal, input); !st.ok()) {
       spdlog::error("state file {} ignored: {}", record.where, st.message());
       continue;
     }

@@ -180,7 +180,9 @@ core::Status Subject::reset() {
   return logged(removed_file, "reset but the saved calibration not removed: ");
 }
 
-core::Status Subject::restore(const core::Calibration& calibration) {
+core::Status Subject::restore(const core::Calibration& calibration,
+                              const std::optional<core::InputConvention>& input) {
+  if (input) input_ = *input;
   pipeline_.configure(calibration.config);
   if (auto st = pipeline_.import_calibration(calibration); !st.ok()) {
     return core::Status::InvalidArgument(st.message());
@@ -230,8 +232,9 @@ void Subject::mirror_state() { state_.store(static_cast<std::uint8_t>(pipeline_.
 
 core::Status Subject::save() {
   if (!pipeline_.calibration()) return env_.store.remove(name_);
+  const core::InputConvention in = input();
   return env_.store.save(name_,
-                         protocol::encode_calibration_state(name_, *pipeline_.calibration()));
+                         protocol::encode_calibration_state(name_, *pipeline_.calibration(), &in));
 }
 
 void Subject::announce() {

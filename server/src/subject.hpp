@@ -62,8 +62,10 @@ class Subject {
   // IOError when locked but not saved.
   core::Status lock(bool force);
   core::Status reset();
-  // Start-up: adopts a saved calibration (InvalidArgument when its values are refused).
-  core::Status restore(const core::Calibration& calibration);
+  // Start-up: adopts a saved calibration and the input convention saved with it
+  // (InvalidArgument when its values are refused).
+  core::Status restore(const core::Calibration& calibration,
+                       const std::optional<core::InputConvention>& input);
   // Starts fanning out to `sub` and sends it the calibration message (if it wants them).
   void attach(const std::shared_ptr<Subscription>& sub);
   // Stops fanning out to `sub` (replaced or ended).

@@ -958,6 +958,29 @@ TEST(CalibrationState, StateFilesWithoutQualityOrLimitsStillLoad) {
   EXPECT_TRUE(back->quality.warnings.empty());
 }
 
+TEST(CalibrationState, KeepsTheInputConventionWhenGivenAndNoneOtherwise) {
+  core::Calibration c;
+  for (const auto& in : {core::InputConvention{core::UpAxis::Y, core::Units::Metres},
+                         core::InputConvention{core::UpAxis::Z, core::Units::Millimetres}}) {
+    std::optional<core::InputConvention> back_in;
+    auto back =
+        decode_calibration_state(encode_calibration_state("S01", c, &in), nullptr, &back_in);
+    ASSERT_TRUE(back.ok()) << back.status().message();
+    ASSERT_TRUE(back_in.has_value());
+    EXPECT_EQ(back_in->up, in.up);
+    EXPECT_EQ(back_in->units, in.units);
+  }
+  std::optional<core::InputConvention> none = core::InputConvention{};
+  ASSERT_TRUE(decode_calibration_state(encode_calibration_state("S01", c), nullptr, &none).ok());
+  EXPECT_FALSE(none.has_value());
+  auto bad = decode_calibration_state(
+      R"({"v":1,"type":"calibration_state","subject":"S01","measurements":{},"head_offset_policy":"off",)"
+      R"("progression_policy":"auto","head_offset_rad":0,"head_offset_applied":false,"facing":null,)"
+      R"("frames_used":1,"input":{"up_axis":"X","units":"mm"}})");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), core::StatusCode::Corruption);
+}
+
 TEST(CalibrationState, RejectsDamagedFiles) {
   core::Calibration c;
   c.facing = core::Axis::PosX;
@@ -1090,6 +1113,11 @@ TEST(SubjectUpdate, RejectsBadBodiesWithTheKeyNamed) {
            Case{R"({"LShoulderOffset":-1})", "\"LShoulderOffset\" must be finite and >= 0"},
            Case{R"({"RightElbowWidth":true})", "\"RightElbowWidth\" must be a number"},
            Case{R"({"HeadOffsetPolicy":"sometimes"})", "\"HeadOffsetPolicy\" must be"},
+           // What the calibration loader refuses at restart, the API refuses first.
+           Case{R"({"HeadOffsetPolicy":4.0})", "in [-pi, pi]"},
+           Case{R"({"HeadOffsetPolicy":-3.2})", "in [-pi, pi]"},
+           Case{R"({"HeadOffsetPolicy":1e300})", "in [-pi, pi]"},
+           Case{R"({"HeadOffsetPolicy":"4.0"})", "in [-pi, pi]"},
            Case{R"({"ProgressionPolicy":"north"})", "\"ProgressionPolicy\" must be one of"},
            Case{R"({"up_axis":"X"})", "\"up_axis\" must be"},
            Case{R"({"units":"cm"})", "\"units\" must be"},

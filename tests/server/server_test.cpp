@@ -948,6 +948,11 @@ TEST_F(ServerBadInput, ControlApiAnswersEveryBadCallWithAClearError) {
        "ProgressionPolicy"},
       {"PUT", "/api/subjects/Good/measurements", R"({"HeadOffsetPolicy":true})", 400,
        "HeadOffsetPolicy"},
+      // A given head offset the state loader would refuse at restart.
+      {"PUT", "/api/subjects/Good/measurements", R"({"HeadOffsetPolicy":4.0})", 400,
+       "HeadOffsetPolicy"},
+      {"PUT", "/api/subjects/Good/measurements", R"({"HeadOffsetPolicy":1e300})", 400,
+       "HeadOffsetPolicy"},
       {"POST", "/api/subjects/Good/calibration/lock", "{}", 409, "not calibrating"},
       {"POST", "/api/subjects/Good/calibration/lock", R"({"force":"yes"})", 400, "force"},
       {"GET", "/api/subjects/Good/calibration", "", 404, "no locked calibration"},
@@ -1149,6 +1154,86 @@ TEST(ServerControl, PolicyChangedAfterALockReachesSubscribersAndTheStateDirAndSu
   EXPECT_EQ(j["calibration"]["head_offset_policy"], 0.5);
   second.reset();
   std::filesystem::remove_all(dir);
+}
+
+TEST(ServerControl, TheInputConventionIsSavedWithTheCalibrationAndRestoredAtRestart) {
+  std::string dir_template =
+      (std::filesystem::temp_directory_path() / "pigstream-input-XXXXXX").string();
+  ASSERT_TRUE(::mkdtemp(dir_template.data()));
+  const std::filesystem::path dir = dir_template;
+  const std::string state = (dir / "state").string();
+  // The same frame for "YUp" (metres, Y up) as for "ZUp" (mm, Z up).
+  core::MarkerFrame f = synthetic_frame(1), g = f;
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+    const core::Vec3 p = f.p_lab[i];
+    g.p_lab[i] = core::Vec3(p.x(), p.z(), -p.y()) / 1000.0;
+  }
+  {
+    auto server = start_server({"--state-dir", state}, dir / "first");
+    ASSERT_TRUE(server);
+    const auto http = server->ports().http;
+    ASSERT_EQ(http_request(http, "PUT", "/api/subjects/YUp/input", R"({"up_axis":"Y","units":"m"})")
+                  .status,
+              200);
+    ASSERT_EQ(http_request(http, "POST", "/api/subjects/YUp/calibration/start").status, 200);
+    UdpSender udp(server->ports().ingest_udp);
+    std::string msg;
+    protocol::encode_markers("YUp", g, msg);
+    ASSERT_TRUE(udp.send(msg));
+    ASSERT_TRUE(eventually([&] {
+      return json::parse(
+                 http_get(http, "/api/subjects/YUp").body)["counters"]["frames_processed"] == 1;
+    }));
+    ASSERT_EQ(http_request(http, "POST", "/api/subjects/YUp/calibration/lock", R"({"force":true})")
+                  .status,
+              200);
+    EXPECT_EQ(server->stop(SIGTERM), 0);
+  }
+  auto second = start_server({"--state-dir", state}, dir / "second");
+  ASSERT_TRUE(second);
+  const auto j = json::parse(http_get(second->ports().http, "/api/subjects/YUp").body);
+  EXPECT_EQ(j["state"], "tracking");
+  EXPECT_EQ(j["input"]["up_axis"], "Y");
+  EXPECT_EQ(j["input"]["units"], "m");
+  // Frames after the restart are still read as metres, Y up: the same kinematics as the
+  // millimetre Z-up frame.
+  auto c = tcp_collector(second->ports().subscribe_tcp);
+  ASSERT_TRUE(c);
+  wait_subscribers(*second, 1, 0);
+  std::string y, z;
+  g.frame = f.frame = 2;
+  protocol::encode_markers("YUp", g, y);
+  protocol::encode_markers("ZUp", f, z);
+  UdpSender udp(second->ports().ingest_udp);
+  ASSERT_TRUE(udp.send(y));
+  ASSERT_TRUE(udp.send(z));
+  ASSERT_TRUE(eventually([&] {
+    return c->count("kinematics", frame_key("YUp", 2)) == 1 &&
+           c->count("kinematics", frame_key("ZUp", 2)) == 1;
+  }));
+  const auto ky = json::parse(c->of_type("kinematics", frame_key("YUp", 2)).front());
+  const auto kz = json::parse(c->of_type("kinematics", frame_key("ZUp", 2)).front());
+  ASSERT_TRUE(kz["segments"]["Thorax"].is_object()) << kz.dump();
+  EXPECT_EQ(ky["segments"]["Thorax"], kz["segments"]["Thorax"]);
+  EXPECT_EQ(ky["segments"]["Head"], kz["segments"]["Head"]);
+  second.reset();
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ServerControl, AHeadOffsetTheLoaderWouldRefuseIsRefusedByTheApi) {
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  const auto http = server->ports().http;
+  for (const char* v : {"4.0", "-3.2", "1e300", "\"4.0\""}) {
+    const auto r = http_request(http, "PUT", "/api/subjects/S01/measurements",
+                                std::string(R"({"HeadOffsetPolicy":)") + v + "}");
+    EXPECT_EQ(r.status, 400) << v << ": " << r.body;
+    EXPECT_NE(r.body.find("[-pi, pi]"), std::string::npos) << r.body;
+  }
+  EXPECT_EQ(
+      http_request(http, "PUT", "/api/subjects/S01/measurements", R"({"HeadOffsetPolicy":3.14})")
+          .status,
+      200);
 }
 
 TEST(ServerControl, OneCalibrationMessagePerChangeNeverTwoIdenticalInARow) {

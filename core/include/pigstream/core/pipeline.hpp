@@ -11,6 +11,7 @@
 #include "pigstream/core/types.hpp"
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -89,6 +90,11 @@ class Pipeline {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// A head offset import_calibration() accepts (and so the control API): finite, in [-pi, pi].
+inline bool head_offset_in_range(double rad) {
+  return std::isfinite(rad) && rad >= -3.14159265358979323846 && rad <= 3.14159265358979323846;
+}
 
 // C7 travel (horizontal, mm) beyond which the subject is progressing along the axis of
 // travel (offline over the whole trial; live from the first valid C7 of a sequence).

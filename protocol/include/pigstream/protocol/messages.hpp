@@ -96,10 +96,14 @@ void encode_calibration(std::string_view subject, const core::Calibration& c,
 void encode_no_calibration(std::string_view subject, const core::SubjectConfig& cfg,
                            std::optional<core::Axis> progression, std::string& out);
 
-// Persisted calibration (the server's --state-dir files): full round trip of the value.
-std::string encode_calibration_state(std::string_view subject, const core::Calibration& c);
-core::Result<core::Calibration> decode_calibration_state(std::string_view bytes,
-                                                         std::string* subject = nullptr);
+// Persisted calibration (the server's --state-dir files): full round trip of the value,
+// and of the subject's input convention when given (a file without one leaves `*input`
+// unset: the server's default applies).
+std::string encode_calibration_state(std::string_view subject, const core::Calibration& c,
+                                     const core::InputConvention* input = nullptr);
+core::Result<core::Calibration> decode_calibration_state(
+    std::string_view bytes, std::string* subject = nullptr,
+    std::optional<core::InputConvention>* input = nullptr);
 
 // ---------------------------------------------------------------- subscribers
 
