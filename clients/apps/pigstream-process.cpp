@@ -186,9 +186,9 @@ int main(int argc, char** argv) {
   for (const auto& f : static_frames) pipeline.process(f, k);
   auto calibration = pipeline.lock(opt.force_lock);
   if (!calibration) {
-    return fail(
-        opt.static_path + ": " + calibration.status().message() + " (--force-lock to lock anyway)",
-        kBadInput);
+    return fail(opt.static_path + ": lock refused: " + calibration.status().message() +
+                    " (--force-lock to lock anyway)",
+                kBadInput);
   }
   clients::log_calibration_warnings(opt.static_path, calibration->quality);
   if (opt.progression == core::ProgressionPolicy::Auto) {

@@ -207,7 +207,7 @@ void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
 // The first limit `q` breaks, as a lock refusal; ok when none.
 Status check_limits(const CalibrationLimits& limits, const CalibrationQuality& q) {
   if (limits.min_frames && q.frames_used < *limits.min_frames) {
-    return Status::Error("lock: only " + std::to_string(q.frames_used) +
+    return Status::Error("only " + std::to_string(q.frames_used) +
                          " static frames (the subject's limits need at least " +
                          std::to_string(*limits.min_frames) + ")");
   }
@@ -219,10 +219,9 @@ Status check_limits(const CalibrationLimits& limits, const CalibrationQuality& q
     if (!limit) continue;
     const Marker* m = most_moved(*group, q);
     if (m && rms_of(q, *m) > *limit) {
-      return Status::Error("lock: the subject moved during calibration (" +
-                           std::string(group->name) + " marker " + std::string(name(*m)) +
-                           " RMS motion " + fmt_mm(rms_of(q, *m)) + " mm > limit " +
-                           fmt_mm(*limit) + " mm)");
+      return Status::Error("the subject moved during calibration (" + std::string(group->name) +
+                           " marker " + std::string(name(*m)) + " RMS motion " +
+                           fmt_mm(rms_of(q, *m)) + " mm > limit " + fmt_mm(*limit) + " mm)");
     }
   }
   return Status::Ok();
@@ -439,9 +438,9 @@ struct Pipeline::Impl {
 
   Result<Calibration> lock(bool force) {
     if (state != State::Calibrating) {
-      return Status::Error("lock: no calibration in progress (start one first)");
+      return Status::Error("no calibration in progress (start one first)");
     }
-    if (cal_frames == 0) return Status::Error("lock: no static frames were collected");
+    if (cal_frames == 0) return Status::Error("no static frames were collected");
     if (cal_thorax_frames == 0) {
       return Status::Error(
           "lock: no static frame has C7 T10 CLAV STRN (the facing direction needs them)");

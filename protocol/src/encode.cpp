@@ -244,7 +244,6 @@ void append_measurements(const core::Measurements& m, std::string& out) {
   out.push_back('}');
 }
 
-namespace {
 void append_optional_double(const std::optional<double>& v, std::string& out) {
   if (v) {
     append_double(*v, out);
@@ -252,7 +251,6 @@ void append_optional_double(const std::optional<double>& v, std::string& out) {
     out.append("null");
   }
 }
-}  // namespace
 
 void append_limits(const core::CalibrationLimits& l, std::string& out) {
   out.append("{\"min_frames\":");

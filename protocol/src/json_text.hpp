@@ -13,8 +13,9 @@ namespace pigstream::protocol::detail {
 
 void append_int(std::int64_t v, std::string& out);
 void append_uint(std::uint64_t v, std::string& out);
-void append_string(std::string_view s, std::string& out);  // quoted, escaped
-void append_vec3(const core::Vec3& v, std::string& out);   // [x,y,z]
+void append_string(std::string_view s, std::string& out);                       // quoted, escaped
+void append_vec3(const core::Vec3& v, std::string& out);                        // [x,y,z]
+void append_optional_double(const std::optional<double>& v, std::string& out);  // or null
 
 // The fixed-decimal numbers of a kinematics frame (docs/messages.md, "Numbers"): millimetres
 // and degrees with 6 decimals, unit axis components with 9.

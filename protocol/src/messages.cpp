@@ -310,11 +310,7 @@ std::string encode_calibration_state(std::string_view subject, const core::Calib
   out.append(",\"progression_policy\":\"");
   out.append(core::name(c.config.progression));
   out.append("\",\"head_offset_rad\":");
-  if (c.head_offset_rad) {
-    append_double(*c.head_offset_rad, out);
-  } else {
-    out.append("null");
-  }
+  append_optional_double(c.head_offset_rad, out);
   out.append(",\"head_offset_applied\":");
   out.append(c.head_offset_applied ? "true" : "false");
   out.append(",\"facing\":");

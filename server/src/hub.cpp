@@ -6,17 +6,6 @@
 
 namespace pigstream::server {
 
-namespace {
-const protocol::PartsFilter kAllParts{};
-}  // namespace
-
-bool same_parts(const protocol::PartsFilter& a, const protocol::PartsFilter& b) {
-  return a.joints == b.joints && a.segments == b.segments && a.angles == b.angles &&
-         a.nexus_bones == b.nexus_bones && a.named_only == b.named_only &&
-         a.joint_only == b.joint_only && a.segment_only == b.segment_only &&
-         a.angle_only == b.angle_only;
-}
-
 bool Subscription::wants(std::string_view subject) const {
   if (req.subjects.empty()) return true;
   return std::find(req.subjects.begin(), req.subjects.end(), subject) != req.subjects.end();
@@ -141,7 +130,7 @@ std::shared_ptr<Subscription> Hub::subscribe(std::shared_ptr<SubscriberSession> 
   auto sub = std::make_shared<Subscription>();
   sub->session = std::move(session);
   sub->req = req;
-  sub->default_parts = same_parts(req.parts, kAllParts);
+  sub->default_parts = req.parts == kAllParts;
   if (req.max_rate_hz > 0) {
     sub->min_interval = std::chrono::duration_cast<Clock::duration>(
         std::chrono::duration<double>(1.0 / req.max_rate_hz));

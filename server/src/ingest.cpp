@@ -8,12 +8,7 @@ namespace pigstream::server {
 
 void Ingest::message(std::string_view bytes, Transport transport, Clock::time_point received) {
   thread_local protocol::MarkerMessage msg;
-  if (bytes.size() > protocol::kMaxMessageBytes) {
-    reject(protocol::ErrorKind::TooLarge, name(transport),
-           "message of " + std::to_string(bytes.size()) + " bytes over the limit of " +
-               std::to_string(protocol::kMaxMessageBytes));
-    return;
-  }
+  // decode_markers enforces the size limit (TooLarge) with the other decode errors.
   msg.subject.clear();
   if (auto err = protocol::decode_markers(bytes, msg); !err.ok()) {
     metrics_.count(protocol::error_kind(err));

@@ -120,12 +120,13 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
        "Frames not processed, by subject and reason (late, lost, invalid, limit).");
   for (auto& s : subs) {
     const std::string subj = "subject=\"" + label_value(s->name()) + "\",reason=";
+    const auto c = s->counters();  // sums its atomics: once per subject
     append_sample(out, "pigstream_frames_dropped_total", subj + "\"late\"",
-                  static_cast<double>(s->counters().late));
+                  static_cast<double>(c.late));
     append_sample(out, "pigstream_frames_dropped_total", subj + "\"lost\"",
-                  static_cast<double>(s->counters().lost));
+                  static_cast<double>(c.lost));
     append_sample(out, "pigstream_frames_dropped_total", subj + "\"invalid\"",
-                  static_cast<double>(s->counters().invalid));
+                  static_cast<double>(c.invalid));
   }
   append_sample(out, "pigstream_frames_dropped_total", "subject=\"\",reason=\"limit\"",
                 static_cast<double>(metrics.dropped_limit.load()));

@@ -5,18 +5,6 @@
 #include <string_view>
 
 namespace pigstream::server {
-namespace {
-
-const protocol::PartsFilter kAllParts{};
-
-// The pipeline's refusals start with "lock: "; the answer says "lock refused: " once.
-std::string lock_reason(const std::string& message) {
-  constexpr std::string_view kPrefix = "lock: ";
-  return message.starts_with(kPrefix) ? message.substr(kPrefix.size()) : message;
-}
-
-}  // namespace
-
 Subject::Subject(std::string name, Strand strand, const SubjectEnv& env)
     : name_(std::move(name)), strand_(std::move(strand)), env_(env) {
   if (env_.calibration_limits.any()) {
@@ -86,13 +74,8 @@ void Subject::fan_out(Clock::time_point received) {
   const auto t_encode = Clock::now();
   const auto latency_us =
       std::chrono::duration_cast<std::chrono::microseconds>(t_encode - received).count();
-  auto encoded = std::make_shared<std::string>();
-  encoded->reserve(last_encoded_size_ + 256);
-  protocol::encode_kinematics(name_, k_, latency_us, kAllParts, *encoded);
-  last_encoded_size_ = encoded->size();
-  const Message main_msg = std::move(encoded);
-
-  variants_.clear();
+  // Each encoding is made once, the first time a subscriber needs it (none without one).
+  Message main_msg;
   for (auto& e : entries_) {
     const Subscription& sub = *e.sub;
     if (!sub.req.kinematics) continue;
@@ -102,12 +85,22 @@ void Subject::fan_out(Clock::time_point received) {
                                                               : received + sub.min_interval;
     }
     if (sub.default_parts) {
+      if (!main_msg) {
+        auto encoded = std::make_shared<std::string>();
+        encoded->reserve(last_encoded_size_ + 256);
+        protocol::encode_kinematics(name_, k_, latency_us, kAllParts, *encoded);
+        last_encoded_size_ = encoded->size();
+        main_msg = std::move(encoded);
+      }
       sub.session->enqueue(main_msg, received);
       continue;
     }
     Message* variant = nullptr;
     for (auto& [filter, m] : variants_) {
-      if (same_parts(*filter, sub.req.parts)) variant = &m;
+      if (*filter == sub.req.parts) {
+        variant = &m;
+        break;
+      }
     }
     if (!variant) {
       auto v = std::make_shared<std::string>();
@@ -158,7 +151,7 @@ core::Status Subject::lock(bool force) {
   }
   auto locked = pipeline_.lock(force);
   if (!locked.ok()) {
-    const std::string why = lock_reason(locked.status().message());
+    const std::string& why = locked.status().message();
     spdlog::warn("subject {}: lock refused: {}", name_, why);
     return core::Status::FailedPrecondition("lock refused: " + why);
   }

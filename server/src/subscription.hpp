@@ -24,6 +24,7 @@ struct Subscription {
   bool wants(std::string_view subject) const;
 };
 
-bool same_parts(const protocol::PartsFilter& a, const protocol::PartsFilter& b);
+// The default parts (all kinematics, no bones): the one encoding most subscribers share.
+inline const protocol::PartsFilter kAllParts{};
 
 }  // namespace pigstream::server

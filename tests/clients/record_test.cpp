@@ -43,14 +43,20 @@ bool subscribed(const Program& p) { return p.err().find("subscribed to") != std:
 
 // Streams the synthetic session (1700 frames) over TCP and waits until the server has handed
 // every frame to its subscribers; then SIGINTs `rec` and expects exit 0.
-void replay_synthetic_then_stop(const Session& s, Program& rec) {
+// Replays the synthetic session (1700 frames) over TCP to the server of `ports_file`.
+void replay_synthetic(const Session& s, const std::string& ports_file) {
   std::string err;
-  ASSERT_EQ(run_program(kReplay,
-                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
-                         "--speed", "8"},
-                        s.dir, "replay", 60s, &err),
-            0)
+  ASSERT_EQ(
+      run_program(kReplay,
+                  {"--synthetic", "--transport", "tcp", "--ports-file", ports_file, "--speed", "8"},
+                  s.dir, "replay", 60s, &err),
+      0)
       << err;
+}
+
+void replay_synthetic_then_stop(const Session& s, Program& rec) {
+  replay_synthetic(s, s.ports_file());
+  if (::testing::Test::HasFatalFailure()) return;
   // Every frame has been handed to the subscriber sockets; then stop the recorder at once
   // (its periodic flush has not necessarily run).
   ASSERT_TRUE(eventually([&] {
@@ -190,13 +196,8 @@ TEST(Record, ReconnectsWhenTheServerRestartsAndKeepsRecording) {
       },
       20s))
       << rec.err();
-  std::string err;
-  ASSERT_EQ(run_program(kReplay,
-                        {"--synthetic", "--transport", "tcp", "--ports-file", ports2.string(),
-                         "--speed", "8"},
-                        s.dir, "replay", 60s, &err),
-            0)
-      << err;
+  replay_synthetic(s, ports2.string());
+  if (HasFatalFailure()) return;
   ASSERT_EQ(rec.wait(30s), 0) << rec.err();
   EXPECT_EQ(lines_of_type(read_lines(s.dir / "rec.jsonl"), "kinematics").size(), 1700u);
   // The summary reports the reconnect. More than one may happen under load: a connect can
@@ -283,13 +284,8 @@ TEST(Record, OutC3dIsAValidFileWhileTheServerIsGone) {
   Program rec(kRecord, {"--ports-file", s.ports_file(), "--out-c3d", (s.dir / "rec.c3d").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
-  std::string err;
-  ASSERT_EQ(run_program(kReplay,
-                        {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(),
-                         "--speed", "8"},
-                        s.dir, "replay", 60s, &err),
-            0)
-      << err;
+  replay_synthetic(s, s.ports_file());
+  if (HasFatalFailure()) return;
   pigstream::testing::sleep_for_ms(300);
   ASSERT_TRUE(s.server->stop(SIGTERM).has_value());
   ASSERT_TRUE(

@@ -77,6 +77,8 @@ struct PartsFilter {
   std::bitset<core::kSegmentCount> segment_only;
   std::bitset<core::kAngleCount> angle_only;
   bool named_only = false;
+
+  friend bool operator==(const PartsFilter&, const PartsFilter&) = default;
 };
 
 // Appends one JSON object, no newline. Its vectors are written with fixed decimals (docs/
