@@ -15,8 +15,6 @@
 #include <boost/program_options.hpp>
 
 #include <algorithm>
-#include <bitset>
-#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>

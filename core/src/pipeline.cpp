@@ -129,22 +129,19 @@ std::string fmt(const char* format, double v) {
 }
 std::string fmt_mm(double v) { return fmt("%.1f", v); }
 
-// The group's marker with the largest RMS motion (nullptr when none was seen).
-const Marker* most_moved(const MarkerGroup& g, const CalibrationQuality& q) {
-  const Marker* worst = nullptr;
-  double worst_rms = -1.0;
+// The group's marker with the largest RMS motion and that motion (mm); none when no marker
+// of the group was seen.
+struct Moved {
+  Marker marker;
+  double rms_mm;
+};
+std::optional<Moved> most_moved(const MarkerGroup& g, const CalibrationQuality& q) {
+  std::optional<Moved> worst;
   for (const Marker& m : g.markers) {
     const auto& rms = q.markers[static_cast<std::size_t>(m)].rms_motion_mm;
-    if (rms && *rms > worst_rms) {
-      worst_rms = *rms;
-      worst = &m;
-    }
+    if (rms && (!worst || *rms > worst->rms_mm)) worst = Moved{m, *rms};
   }
   return worst;
-}
-
-double rms_of(const CalibrationQuality& q, Marker m) {
-  return q.markers[static_cast<std::size_t>(m)].rms_motion_mm.value_or(0.0);
 }
 
 // Quality warnings of a static (thresholds: Pipeline::k...Warning, docs/model.md).
@@ -174,10 +171,10 @@ void add_warnings(CalibrationQuality& q, bool head_offset_needed) {
        "no locked value depends on the arms, but the subject did not hold still"},
   };
   for (const auto& g : group_warnings) {
-    const Marker* m = most_moved(g.group, q);
-    if (!m || !(rms_of(q, *m) > g.threshold)) continue;
-    warn(g.code, std::string(g.group.name) + " marker " + std::string(name(*m)) + " moved " +
-                     fmt_mm(rms_of(q, *m)) + " mm RMS about its mean (over " + fmt_mm(g.threshold) +
+    const auto m = most_moved(g.group, q);
+    if (!m || !(m->rms_mm > g.threshold)) continue;
+    warn(g.code, std::string(g.group.name) + " marker " + std::string(name(m->marker)) + " moved " +
+                     fmt_mm(m->rms_mm) + " mm RMS about its mean (over " + fmt_mm(g.threshold) +
                      " mm): " + g.consequence);
   }
   for (const MarkerGroup& g : kGroups) {
@@ -217,11 +214,11 @@ Status check_limits(const CalibrationLimits& limits, const CalibrationQuality& q
       {&kArms, limits.max_arm_motion_mm}};
   for (const auto& [group, limit] : motion) {
     if (!limit) continue;
-    const Marker* m = most_moved(*group, q);
-    if (m && rms_of(q, *m) > *limit) {
+    const auto m = most_moved(*group, q);
+    if (m && m->rms_mm > *limit) {
       return Status::Error("the subject moved during calibration (" + std::string(group->name) +
-                           " marker " + std::string(name(*m)) + " RMS motion " +
-                           fmt_mm(rms_of(q, *m)) + " mm > limit " + fmt_mm(*limit) + " mm)");
+                           " marker " + std::string(name(m->marker)) + " RMS motion " +
+                           fmt_mm(m->rms_mm) + " mm > limit " + fmt_mm(*limit) + " mm)");
     }
   }
   return Status::Ok();

@@ -9,7 +9,6 @@
 #include "pigstream/core/types.hpp"
 #include "pigstream/protocol/c3d.hpp"
 
-#include <bitset>
 #include <filesystem>
 #include <optional>
 #include <span>
