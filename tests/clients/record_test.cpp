@@ -41,8 +41,6 @@ Session start_session(const std::string& name) {
 
 bool subscribed(const Program& p) { return p.err().find("subscribed to") != std::string::npos; }
 
-// Streams the synthetic session (1700 frames) over TCP and waits until the server has handed
-// every frame to its subscribers; then SIGINTs `rec` and expects exit 0.
 // Replays the synthetic session (1700 frames) over TCP to the server of `ports_file`.
 void replay_synthetic(const Session& s, const std::string& ports_file) {
   std::string err;
@@ -54,17 +52,22 @@ void replay_synthetic(const Session& s, const std::string& ports_file) {
       << err;
 }
 
+// True once `rec` (started with --summary-every 0.1) has logged that it received `n` kinematics
+// frames: its own count, not the server's, so a loaded machine cannot make it early.
+bool recorder_received(const Program& rec, std::size_t n) {
+  std::string needle = " ";
+  needle += std::to_string(n);
+  needle += " kinematics frames (";
+  return rec.err().find(needle) != std::string::npos;
+}
+
+// Streams the synthetic session (1700 frames) over TCP, waits until `rec` (started with
+// --summary-every 0.1) has received every frame, then SIGINTs it at once (its periodic flush has
+// not necessarily run) and expects exit 0.
 void replay_synthetic_then_stop(const Session& s, Program& rec) {
   replay_synthetic(s, s.ports_file());
   if (::testing::Test::HasFatalFailure()) return;
-  // Every frame has been handed to the subscriber sockets; then stop the recorder at once
-  // (its periodic flush has not necessarily run).
-  ASSERT_TRUE(eventually([&] {
-    const auto v =
-        metric(s.server->ports().http, "pigstream_frames_out_total{subject=\"synthetic\"}");
-    return v && *v >= 1700;
-  }));
-  pigstream::testing::sleep_for_ms(200);
+  ASSERT_TRUE(eventually([&] { return recorder_received(rec, 1700); }, 30s)) << rec.err();
   rec.signal(SIGINT);
   ASSERT_EQ(rec.wait(10s), 0) << rec.err();
 }
@@ -124,8 +127,8 @@ TEST(Record, SigintWritesEveryLineReceivedAndExitsZero) {
   auto s = start_session("sigint");
   ASSERT_TRUE(s.server);
   Program rec(kRecord,
-              {"--ports-file", s.ports_file(), "--parts", "angles", "--out",
-               (s.dir / "rec.jsonl").string()},
+              {"--ports-file", s.ports_file(), "--parts", "angles", "--summary-every", "0.1",
+               "--out", (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
   replay_synthetic_then_stop(s, rec);
@@ -215,8 +218,8 @@ TEST(Record, OutC3dHoldsEveryFrameOfTheSessionWithItsMarkersAndResults) {
   auto s = start_session("c3d");
   ASSERT_TRUE(s.server);
   Program rec(kRecord,
-              {"--ports-file", s.ports_file(), "--out-c3d", (s.dir / "rec.c3d").string(), "--out",
-               (s.dir / "rec.jsonl").string()},
+              {"--ports-file", s.ports_file(), "--summary-every", "0.1", "--out-c3d",
+               (s.dir / "rec.c3d").string(), "--out", (s.dir / "rec.jsonl").string()},
               s.dir, "record");
   ASSERT_TRUE(eventually([&] { return subscribed(rec); }, 10s)) << rec.err();
   replay_synthetic_then_stop(s, rec);
@@ -266,7 +269,7 @@ TEST(Record, OutC3dStoppedAtRandomMomentsAlwaysReadsBack) {
     // SIGINT finishes the file; SIGKILL leaves it as of the last checkpoint (about 1 s ago).
     const bool kill = round % 2 == 1;
     rec.signal(kill ? SIGKILL : SIGINT);
-    const auto rc = rec.wait(10s);
+    const auto rc = rec.wait(30s);
     ASSERT_TRUE(rc.has_value());
     EXPECT_EQ(*rc, kill ? 128 + SIGKILL : 0) << rec.err();
     const auto c3d = read_c3d(file);
