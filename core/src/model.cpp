@@ -8,6 +8,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace pigstream::core {
 namespace {
@@ -19,13 +23,39 @@ constexpr int X = 0, Y = 1, Z = 2;
 // Below this length (mm) a direction is degenerate.
 constexpr double kMinLength = 1e-9;
 
-inline bool finite(const Vec3& v) { return std::isfinite(v.x() + v.y() + v.z()); }
+[[gnu::always_inline]] inline bool finite(const Vec3& v) {
+  return std::isfinite(v.x() + v.y() + v.z());
+}
 
-inline bool normalized(const Vec3& v, Vec3& unit) {
+[[gnu::always_inline]] inline bool normalized(const Vec3& v, Vec3& unit) {
   const double n2 = v.squaredNorm();
   if (!(n2 > kMinLength * kMinLength) || !std::isfinite(n2)) return false;
   unit = v * (1.0 / std::sqrt(n2));
   return true;
+}
+
+// Two square roots, and two quotients, each in one packed instruction where the CPU has
+// SSE2: IEEE 754 rounds every lane as the scalar instruction does, so the results are
+// bit-for-bit those of two std::sqrt / two divisions, at half the divider time (the
+// divider is the model's busiest unit).
+struct Two {
+  double a, b;
+};
+inline Two sqrt2(double a, double b) {
+#if defined(__SSE2__)
+  const __m128d r = _mm_sqrt_pd(_mm_set_pd(b, a));
+  return {_mm_cvtsd_f64(r), _mm_cvtsd_f64(_mm_unpackhi_pd(r, r))};
+#else
+  return {std::sqrt(a), std::sqrt(b)};
+#endif
+}
+inline Two div2(double na, double da, double nb, double db) {
+#if defined(__SSE2__)
+  const __m128d r = _mm_div_pd(_mm_set_pd(nb, na), _mm_set_pd(db, da));
+  return {_mm_cvtsd_f64(r), _mm_cvtsd_f64(_mm_unpackhi_pd(r, r))};
+#else
+  return {na / da, nb / db};
+#endif
 }
 
 // A right-handed frame whose axis `ia` is along `primary`, axis `ib` along the part of
@@ -33,7 +63,8 @@ inline bool normalized(const Vec3& v, Vec3& unit) {
 // are the axes. False when degenerate (zero or parallel directions). The third axis is
 // normalised from primary x secondary, so both square roots are independent.
 template <int ia, int ib>
-inline bool frame_from(const Vec3& primary, const Vec3& secondary, Mat3& R_lab) {
+[[gnu::always_inline]] inline bool frame_from(const Vec3& primary, const Vec3& secondary,
+                                              Mat3& R_lab) {
   constexpr bool cyclic = ib == (ia + 1) % 3;
   const Vec3 c = cyclic ? Vec3(primary.cross(secondary)) : Vec3(secondary.cross(primary));
   const double p2 = primary.squaredNorm(), c2 = c.squaredNorm();
@@ -42,8 +73,10 @@ inline bool frame_from(const Vec3& primary, const Vec3& secondary, Mat3& R_lab) 
       !(c2 > kMinLength * kMinLength * p2 * std::max(1.0, secondary.squaredNorm()))) {
     return false;
   }
-  const Vec3 ea = primary * (1.0 / std::sqrt(p2));
-  const Vec3 ec = c * (1.0 / std::sqrt(c2));
+  const Two len = sqrt2(p2, c2);
+  const Two inv = div2(1.0, len.a, 1.0, len.b);
+  const Vec3 ea = primary * inv.a;
+  const Vec3 ec = c * inv.b;
   constexpr int ic = 3 - ia - ib;
   R_lab.col(ia) = ea;
   R_lab.col(ic) = ec;
@@ -83,7 +116,7 @@ inline Usable usable_markers(const MarkerFrame& in) {
 inline Vec3 mid(const Vec3& a, const Vec3& b) { return (a + b) * 0.5; }
 
 // Head frame without offset: origin Front, X = Front - Back, Y ~ Left - Right.
-inline bool head_frame(const MarkerFrame& in, SegmentPose& head) {
+[[gnu::always_inline]] inline bool head_frame(const MarkerFrame& in, SegmentPose& head) {
   const Vec3& lf = in.at(Marker::LFHD);
   const Vec3& rf = in.at(Marker::RFHD);
   const Vec3& lb = in.at(Marker::LBHD);
@@ -124,7 +157,7 @@ inline void set_joint(Kinematics& out, Joint j, const Vec3& p) {
 // finite), so only the origin can still be non-finite (an overflowing midpoint).
 inline bool finite_pose(const SegmentPose& s) { return finite(s.origin); }
 
-inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
+[[gnu::always_inline]] inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
   const Vec3 deg(wrap_deg(rad.x() * kDegPerRad), wrap_deg(rad.y() * kDegPerRad),
                  wrap_deg(rad.z() * kDegPerRad));
   if (!finite(deg)) return;
@@ -135,15 +168,16 @@ inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
 // Left/right pair of Nexus angle outputs from one Cardan decomposition (radians), by the
 // side's convention in nexus.hpp.
 template <class Convention>
-inline void set_pair(Kinematics& out, Angle left, Angle right, const Vec3& c,
-                     Convention convention) {
+[[gnu::always_inline]] inline void set_pair(Kinematics& out, Angle left, Angle right, const Vec3& c,
+                                            Convention convention) {
   set_angle(out, left, convention(nexus::Side::Left, c));
   set_angle(out, right, convention(nexus::Side::Right, c));
 }
 
-}  // namespace
-
-std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
+// chord() inlined into the model: its arguments are fresh temporaries there, and passing
+// them through memory to a call stalled on store forwarding.
+[[gnu::always_inline]] inline std::optional<Vec3> chord_inline(const Vec3& M, const Vec3& P,
+                                                               const Vec3& R, double d) {
   // J = M + d (cos t u + sin t w), u = v/|v|, w = n x u, n = unit((R - M) x v),
   // cos t = d/|v|, sin t = sqrt(|v|^2 - d^2)/|v|, i.e.
   // J = M + (d/|v|^2) (d v + sqrt(|v|^2 - d^2)/|c| (c x v)) with c = (R - M) x v:
@@ -161,12 +195,19 @@ std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d)
   const double c2 = cx * cx + cy * cy + cz * cz;
   if (!(c2 > kMinLength * kMinLength) || !std::isfinite(c2)) return std::nullopt;  // R on PM
   const double ex = cy * vz - cz * vy, ey = cz * vx - cx * vz, ez = cx * vy - cy * vx;
-  const double k = d / L2;
-  const double h_over_c = std::sqrt(h2) / std::sqrt(c2);
+  const Two roots = sqrt2(h2, c2);
+  const Two q = div2(d, L2, roots.a, roots.b);
+  const double k = q.a, h_over_c = q.b;
   const Vec3 J(M.x() + k * (d * vx + h_over_c * ex), M.y() + k * (d * vy + h_over_c * ey),
                M.z() + k * (d * vz + h_over_c * ez));
   if (!finite(J)) return std::nullopt;
   return J;
+}
+
+}  // namespace
+
+std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
+  return chord_inline(M, P, R, d);
 }
 
 FixedValues fixed_values(const Measurements& m) {
@@ -281,7 +322,15 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   if (head_offset_known && u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD) &&
       head_frame(in, head)) {
     if (params.head_offset_rad) {
-      head.R_lab_segment = nexus::head_with_offset(head.R_lab_segment, *params.head_offset_rad);
+      // A subject's offset is fixed once locked: its cosine and sine are kept per thread.
+      thread_local double last_offset = std::numeric_limits<double>::quiet_NaN(), cos_offset = 1.0,
+                          sin_offset = 0.0;
+      if (*params.head_offset_rad != last_offset) {
+        last_offset = *params.head_offset_rad;
+        cos_offset = std::cos(last_offset);
+        sin_offset = std::sin(last_offset);
+      }
+      head.R_lab_segment = nexus::head_with_offset(head.R_lab_segment, cos_offset, sin_offset);
     }
     head_ok = finite_pose(head);
     out.segment_valid[idx(Segment::Head)] = head_ok;
@@ -318,12 +367,17 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   }
 
   // ---- arms
+  // Stage by stage for both sides together: each side is a long chain of square roots and
+  // divisions, and two independent chains side by side overlap in the CPU (the same
+  // arithmetic as one side after the other, so the same results).
   SegmentPose* humerus[2] = {&out.segments[idx(Segment::LHumerus)],
                              &out.segments[idx(Segment::RHumerus)]};
   SegmentPose* radius[2] = {&out.segments[idx(Segment::LRadius)],
                             &out.segments[idx(Segment::RRadius)]};
   SegmentPose* hand[2] = {&out.segments[idx(Segment::LHand)], &out.segments[idx(Segment::RHand)]};
   bool humerus_ok[2] = {false, false}, radius_ok[2] = {false, false}, hand_ok[2] = {false, false};
+  bool sjc_ok[2] = {false, false}, wjc_ok[2] = {false, false};
+  Vec3 sjc[2], ejc[2], wjc[2], wri[2];
   for (int s = kL; s <= kR; ++s) {
     const Arm& arm = kArms[s];
     if (!thorax_ok || !fixed.shoulder_ok[s] || !u(arm.sho)) continue;
@@ -333,35 +387,45 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     Vec3 wand_dir;
     const Vec3 wand_raw = s == kL ? Vec3(X_thorax.cross(sho - O)) : Vec3((sho - O).cross(X_thorax));
     if (!normalized(wand_raw, wand_dir)) continue;
-    const auto sjc = chord(sho, O, O + wand_dir, fixed.shoulder_offset[s]);
-    if (!sjc) continue;
-    set_joint(out, arm.sjc, *sjc);
+    const auto j = chord_inline(sho, O, O + wand_dir, fixed.shoulder_offset[s]);
+    if (!j) continue;
+    sjc[s] = *j;
+    sjc_ok[s] = true;
+    set_joint(out, arm.sjc, sjc[s]);
 
     SegmentPose& clavicle = out.segments[idx(arm.clavicle)];
-    clavicle.origin = *sjc;
-    if (frame_from<Z, Y>(O - *sjc, arm.sign.clavicle_wand * wand_dir, clavicle.R_lab_segment)) {
+    clavicle.origin = sjc[s];
+    if (frame_from<Z, Y>(O - sjc[s], arm.sign.clavicle_wand * wand_dir, clavicle.R_lab_segment)) {
       out.segment_valid[idx(arm.clavicle)] = finite_pose(clavicle);
     }
-
-    // Elbow and wrist joint centres.
-    if (!fixed.elbow_ok[s] || !fixed.wrist_ok[s] || !u.all(arm.elb, arm.wra, arm.wrb)) continue;
+  }
+  // Elbow and wrist joint centres.
+  for (int s = kL; s <= kR; ++s) {
+    const Arm& arm = kArms[s];
+    if (!sjc_ok[s] || !fixed.elbow_ok[s] || !fixed.wrist_ok[s] || !u.all(arm.elb, arm.wra, arm.wrb))
+      continue;
     const Vec3& elb = in.at(arm.elb);
     const Vec3& wra = in.at(arm.wra);
     const Vec3& wrb = in.at(arm.wrb);
-    const Vec3 wri = mid(wra, wrb);
+    wri[s] = mid(wra, wrb);
     Vec3 construction_dir;
-    if (!normalized((*sjc - elb).cross(wri - elb), construction_dir)) continue;
-    const auto ejc =
-        chord(elb, *sjc, elb + construction_dir, arm.sign.elbow_chord * fixed.elbow_offset[s]);
-    if (!ejc) continue;
+    if (!normalized((sjc[s] - elb).cross(wri[s] - elb), construction_dir)) continue;
+    const auto e = chord_inline(elb, sjc[s], elb + construction_dir,
+                                arm.sign.elbow_chord * fixed.elbow_offset[s]);
+    if (!e) continue;
     Vec3 wrist_dir;
-    if (!normalized((wra - wrb).cross(*ejc - wri), wrist_dir)) continue;
-    const Vec3 wjc = wri + arm.sign.wrist_offset * fixed.wrist_offset[s] * wrist_dir;
-    set_joint(out, arm.ejc, *ejc);
-    set_joint(out, arm.wjc, wjc);
-
-    humerus[s]->origin = *ejc;
-    if (!frame_from<Z, X>(*sjc - *ejc, nexus::humerus_secondary_x(*ejc, wjc),
+    if (!normalized((wra - wrb).cross(*e - wri[s]), wrist_dir)) continue;
+    ejc[s] = *e;
+    wjc[s] = wri[s] + arm.sign.wrist_offset * fixed.wrist_offset[s] * wrist_dir;
+    wjc_ok[s] = true;
+    set_joint(out, arm.ejc, ejc[s]);
+    set_joint(out, arm.wjc, wjc[s]);
+  }
+  for (int s = kL; s <= kR; ++s) {
+    const Arm& arm = kArms[s];
+    if (!wjc_ok[s]) continue;
+    humerus[s]->origin = ejc[s];
+    if (!frame_from<Z, X>(sjc[s] - ejc[s], nexus::humerus_secondary_x(ejc[s], wjc[s]),
                           humerus[s]->R_lab_segment)) {
       continue;
     }
@@ -369,25 +433,28 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (!humerus_ok[s]) continue;
     out.segment_valid[idx(arm.humerus)] = true;
 
-    radius[s]->origin = wjc;
-    if (!frame_from<Z, Y>(*ejc - wjc, humerus[s]->R_lab_segment.col(Y), radius[s]->R_lab_segment)) {
+    radius[s]->origin = wjc[s];
+    if (!frame_from<Z, Y>(ejc[s] - wjc[s], humerus[s]->R_lab_segment.col(Y),
+                          radius[s]->R_lab_segment)) {
       continue;
     }
     radius_ok[s] = finite_pose(*radius[s]);
     if (!radius_ok[s]) continue;
     out.segment_valid[idx(arm.radius)] = true;
-
-    // Hand.
-    if (!fixed.hand_ok[s] || !u(arm.fin)) continue;
-    const auto ho = chord(in.at(arm.fin), wjc, wri, fixed.hand_offset[s]);
+  }
+  // Hands.
+  for (int s = kL; s <= kR; ++s) {
+    const Arm& arm = kArms[s];
+    if (!radius_ok[s] || !fixed.hand_ok[s] || !u(arm.fin)) continue;
+    const auto ho = chord_inline(in.at(arm.fin), wjc[s], wri[s], fixed.hand_offset[s]);
     if (!ho) continue;
     hand[s]->origin = *ho;
-    if (!frame_from<Z, Y>(wjc - *ho, arm.sign.hand_y * (wri - wra), hand[s]->R_lab_segment))
+    if (!frame_from<Z, Y>(wjc[s] - *ho, arm.sign.hand_y * (wri[s] - in.at(arm.wra)),
+                          hand[s]->R_lab_segment))
       continue;
     hand_ok[s] = finite_pose(*hand[s]);
     out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
-
   // ---- angles (Nexus conventions, nexus.hpp)
   if (params.progression) {
     const Mat3 R_lab_prog = R_lab_progression(*params.progression);

@@ -105,8 +105,16 @@ inline Vec3 humerus_secondary_x(const Vec3& p_lab_EJC, const Vec3& p_lab_WJC) {
 }
 
 // The head offset is a turn of the head frame about its own Y axis by +offset.
+// Same, from the offset's cosine and sine: only columns X and Z change (the model keeps
+// them per offset instead of a sincos per frame).
+inline Mat3 head_with_offset(const Mat3& R_lab_head, double cos_offset, double sin_offset) {
+  Mat3 R = R_lab_head;
+  R.col(0) = R_lab_head.col(0) * cos_offset - R_lab_head.col(2) * sin_offset;
+  R.col(2) = R_lab_head.col(0) * sin_offset + R_lab_head.col(2) * cos_offset;
+  return R;
+}
 inline Mat3 head_with_offset(const Mat3& R_lab_head, double head_offset_rad) {
-  return R_lab_head * rotation_y(head_offset_rad);
+  return head_with_offset(R_lab_head, std::cos(head_offset_rad), std::sin(head_offset_rad));
 }
 // The offset measured from a head frame (at calibration): minus its pitch about its own
 // Y axis, so that head_with_offset(R, head_offset_of(R)) has a level X axis.

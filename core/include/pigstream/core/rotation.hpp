@@ -77,19 +77,19 @@ inline constexpr double kDegPerRad = 180.0 / kPi;
 
 // Angles (alpha, beta, gamma) with R = Rx(alpha) * Ry(beta) * Rz(gamma).
 template <class M>
-inline Vec3 cardan_xyz(const M& R) {
+[[gnu::always_inline]] inline Vec3 cardan_xyz(const M& R) {
   return {fast_atan2(-R(1, 2), R(2, 2)), std::asin(std::clamp(R(0, 2), -1.0, 1.0)),
           fast_atan2(-R(0, 1), R(0, 0))};
 }
 // Angles (alpha, beta, gamma) with R = Ry(alpha) * Rx(beta) * Rz(gamma).
 template <class M>
-inline Vec3 cardan_yxz(const M& R) {
+[[gnu::always_inline]] inline Vec3 cardan_yxz(const M& R) {
   return {fast_atan2(R(0, 2), R(2, 2)), std::asin(std::clamp(-R(1, 2), -1.0, 1.0)),
           fast_atan2(R(1, 0), R(1, 1))};
 }
 // Angles (alpha, beta, gamma) with R = Rz(alpha) * Rx(beta) * Ry(gamma).
 template <class M>
-inline Vec3 cardan_zxy(const M& R) {
+[[gnu::always_inline]] inline Vec3 cardan_zxy(const M& R) {
   return {fast_atan2(-R(0, 1), R(1, 1)), std::asin(std::clamp(R(2, 1), -1.0, 1.0)),
           fast_atan2(-R(2, 0), R(2, 2))};
 }
