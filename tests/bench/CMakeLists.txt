@@ -12,8 +12,16 @@ pigstream_warnings(pigstream-bench)
 set_target_properties(pigstream-bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
 # A smoke run so that the program keeps working (not a timing gate).
 add_test(NAME pigstream-bench.smoke
-  COMMAND pigstream-bench --json --benchmark_min_time=0.001 --benchmark_filter=LockedPipeline)
+  COMMAND pigstream-bench --json --no-e2e --benchmark_min_time=0.001 --benchmark_filter=LockedPipeline)
 set_tests_properties(pigstream-bench.smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"LockedPipelineFrame\"")
+# A functional run of the e2e tool: 50 frames to 2 TCP subscribers of the relay and of the
+# real server; passes when every subscriber got every frame (no timing is checked).
+if(TARGET pigstream-server)
+  add_dependencies(pigstream-bench pigstream-server)
+  add_test(NAME pigstream-bench.e2e_smoke
+    COMMAND pigstream-bench e2e --server $<TARGET_FILE:pigstream-server> --rates 200 --subs 2
+            --ingest udp,tcp --transport tcp,ws --frames 50 --warmup 0 --require-all)
+endif()
 if(TARGET cli_test)
   add_dependencies(cli_test pigstream-bench)  # tests/clients/cli_test.cpp runs it too
 endif()

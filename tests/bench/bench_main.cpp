@@ -1,7 +1,12 @@
 // pigstream-bench: the hot paths of the model, one figure each (docs/benchmarks.md).
-//   pigstream-bench [--json] [Google Benchmark flags, e.g. --benchmark_filter=Locked]
-// --json prints one JSON object {"unit":"ns","benchmarks":{NAME:{"real_ns":..,"cpu_ns":..,
-// "iterations":..,"per_second":..}}} on stdout instead of the console table.
+//   pigstream-bench [--json [--no-e2e]] [Google Benchmark flags, e.g. --benchmark_filter=Locked]
+//   pigstream-bench e2e [options]     end to end against the do-nothing relay (e2e.hpp)
+//   pigstream-bench relay --ports-file F   the relay itself
+// --json prints one JSON object on stdout instead of the console table: the named figures
+// (core_ns_per_frame, encode_ns_per_frame, decode_ns_per_frame, core_instructions_per_frame,
+// e2e_..._us ...) and {"benchmarks":{NAME:{"real_ns":..,"cpu_ns":..,"iterations":..,
+// "per_second":..}}}.
+#include "e2e.hpp"
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/core/rotation.hpp"
@@ -11,8 +16,11 @@
 
 #include <benchmark/benchmark.h>
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstring>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
@@ -123,6 +131,62 @@ void EncodeKinematics(benchmark::State& state) {
 }
 BENCHMARK(EncodeKinematics);
 
+// Decoding one marker datagram of the 24 markers (the server's per-frame cost before the
+// model), as a bridge sends it.
+void DecodeMarkers(benchmark::State& state) {
+  std::string datagram;
+  protocol::encode_markers("S01", walking_frames()[5], datagram);
+  protocol::MarkerMessage msg;
+  for (auto _ : state) {
+    auto err = protocol::decode_markers(datagram, msg);
+    benchmark::DoNotOptimize(err);
+    benchmark::DoNotOptimize(msg);
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * datagram.size()));
+}
+BENCHMARK(DecodeMarkers);
+
+// Exactly `n` locked frames through LockedPipelineFrame's pipeline, for an instruction
+// count under callgrind (`pigstream-bench core-frames N`).
+int core_frames(long n) {
+  const auto frames = walking_frames();
+  core::Pipeline p(bench_config());
+  core::Kinematics k;
+  p.start_calibration();
+  for (int i = 0; i < 100; ++i) p.process(testpose::frame(i + 1), k);
+  if (!p.lock().ok()) return 1;
+  double sum = 0;
+  for (long i = 0; i < n; ++i) {
+    core::MarkerFrame f = frames[static_cast<std::size_t>(i) & 1023];
+    f.frame = i + 1;
+    p.process(f, k);
+    sum += k.angles_deg[0].x();
+  }
+  return sum == 12345.678 ? 3 : 0;  // keeps the loop
+}
+
+// Instructions of Pipeline::process per locked frame, counted by callgrind (difference
+// of two runs, so the calibration and start-up cancel); negative when valgrind is absent.
+double core_instructions_per_frame(const std::string& self) {
+  auto collected = [&](long n) -> double {
+    const std::string cmd =
+        "valgrind --tool=callgrind --callgrind-out-file=/dev/null "
+        "'--toggle-collect=pigstream::core::Pipeline::process*' '" +
+        self + "' core-frames " + std::to_string(n) + " 2>&1";
+    FILE* pipe = popen(cmd.c_str(), "r");
+    if (!pipe) return -1;
+    char line[512];
+    double value = -1;
+    while (std::fgets(line, sizeof line, pipe)) {
+      const char* c = std::strstr(line, "Collected : ");
+      if (c) value = std::atof(c + 12);
+    }
+    return pclose(pipe) == 0 ? value : -1;
+  };
+  const double a = collected(1000), b = collected(3000);
+  return a > 0 && b > a ? (b - a) / 2000.0 : -1;
+}
+
 // Collects every run and prints them as one JSON object at the end.
 class JsonReporter : public benchmark::BenchmarkReporter {
  public:
@@ -142,10 +206,21 @@ class JsonReporter : public benchmark::BenchmarkReporter {
           r.GetAdjustedCPUTime() * to_ns, static_cast<long long>(r.iterations),
           1e9 / (r.GetAdjustedCPUTime() * to_ns));
       entries_.push_back(buf);
+      cpu_ns_[r.benchmark_name()] = r.GetAdjustedCPUTime() * to_ns;
     }
   }
-  void Finalize() override {
-    std::string out = "{\"unit\":\"ns\",\"benchmarks\":{";
+  // Named figures printed before "benchmarks" (key -> value, units in the key).
+  std::vector<bench::Figure> figures;
+  const std::map<std::string, double>& cpu_ns() const { return cpu_ns_; }
+  void Finalize() override {}
+  void print() const {
+    std::string out = "{";
+    for (const auto& f : figures) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "\"%s\":%.6g,", f.key.c_str(), f.value);
+      out += buf;
+    }
+    out += "\"unit\":\"ns\",\"benchmarks\":{";
     for (std::size_t i = 0; i < entries_.size(); ++i) out += (i ? "," : "") + entries_[i];
     out += "},\"errors\":[";
     for (std::size_t i = 0; i < errors_.size(); ++i) out += (i ? ",\"" : "\"") + errors_[i] + "\"";
@@ -156,26 +231,50 @@ class JsonReporter : public benchmark::BenchmarkReporter {
  private:
   std::vector<std::string> entries_;
   std::vector<std::string> errors_;
+  std::map<std::string, double> cpu_ns_;
 };
 
 }  // namespace
 
 constexpr const char* kUsage =
-    "Usage: pigstream-bench [--json] [Google Benchmark flags]\n"
-    "The model's hot paths, one figure each (docs/benchmarks.md).\n\n"
+    "Usage: pigstream-bench [--json [--no-e2e]] [Google Benchmark flags]\n"
+    "       pigstream-bench e2e [options]   (pigstream-bench e2e --help)\n"
+    "       pigstream-bench relay --ports-file FILE\n"
+    "The model's hot paths, one figure each (docs/benchmarks.md); e2e: the server end to\n"
+    "end against a do-nothing relay.\n\n"
     "Options:\n"
-    "  --json       print every figure as one JSON object on stdout instead of the table\n"
+    "  --json       print every figure as one JSON object on stdout instead of the table:\n"
+    "               the benchmarks, callgrind instructions per frame (with valgrind) and\n"
+    "               the e2e matrix (about 2 minutes)\n"
+    "  --no-e2e     with --json: leave out the e2e matrix and the instruction count\n"
+    "  --server P   with --json: the pigstream-server for e2e (default: beside this program)\n"
     "  --version    print the version and exit\n"
     "  -h, --help   this help, then Google Benchmark's own flags\n\n"
     "Google Benchmark's flags (e.g. --benchmark_filter=Locked --benchmark_min_time=0.1):\n";
 
+std::string self_path(const char* argv0) {
+  char buf[4096];
+  const ssize_t n = readlink("/proc/self/exe", buf, sizeof buf - 1);
+  return n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string(argv0);
+}
+
 int main(int argc, char** argv) {
-  bool json = false;
+  const std::string self = self_path(argv[0]);
+  if (argc >= 2 && std::strcmp(argv[1], "e2e") == 0)
+    return bench::e2e_main(argc - 2, argv + 2, self);
+  if (argc >= 2 && std::strcmp(argv[1], "relay") == 0) return bench::relay_main(argc - 2, argv + 2);
+  if (argc >= 3 && std::strcmp(argv[1], "core-frames") == 0) return core_frames(std::atol(argv[2]));
+  bool json = false, e2e = true;
+  std::string server;
   static char program[] = "pigstream-bench", help_flag[] = "--help";
   std::vector<char*> args;
   for (int i = 0; i < argc; ++i) {
     if (std::strcmp(argv[i], "--json") == 0) {
       json = true;
+    } else if (std::strcmp(argv[i], "--no-e2e") == 0) {
+      e2e = false;
+    } else if (std::strcmp(argv[i], "--server") == 0 && i + 1 < argc) {
+      server = argv[++i];
     } else if (std::strcmp(argv[i], "--version") == 0) {
       std::printf("pigstream-bench %.*s\n", static_cast<int>(core::kVersion.size()),
                   core::kVersion.data());
@@ -197,6 +296,21 @@ int main(int argc, char** argv) {
   if (json) {
     JsonReporter reporter;
     benchmark::RunSpecifiedBenchmarks(&reporter);
+    const auto& cpu = reporter.cpu_ns();
+    for (const auto& [key, bench_name] : {std::pair{"core_ns_per_frame", "LockedPipelineFrame"},
+                                          std::pair{"model_ns_per_frame", "ComputeKinematics"},
+                                          std::pair{"encode_ns_per_frame", "EncodeKinematics"},
+                                          std::pair{"decode_ns_per_frame", "DecodeMarkers"}}) {
+      if (auto it = cpu.find(bench_name); it != cpu.end())
+        reporter.figures.push_back({key, it->second});
+    }
+    if (e2e) {
+      const double instructions = core_instructions_per_frame(self);
+      if (instructions > 0)
+        reporter.figures.push_back({"core_instructions_per_frame", instructions});
+      for (auto& f : bench::e2e_figures(self, server)) reporter.figures.push_back(f);
+    }
+    reporter.print();
   } else {
     benchmark::RunSpecifiedBenchmarks();
   }
