@@ -1,5 +1,8 @@
 #include "listeners.hpp"
 
+#include <sys/socket.h>
+#include <sys/uio.h>
+
 #include "acceptor.hpp"
 #include "lines.hpp"
 
@@ -198,13 +201,25 @@ class TcpSubscriber final : public SubscriberSession {
     // One writev for everything queued (a backlog costs one syscall, not one per frame).
     buffers_.clear();
     for (const auto& m : batch) {
-      buffers_.push_back(asio::buffer(*m));
+      const std::size_t skip = buffers_.empty() ? first_offset() : 0;  // sent directly
+      if (skip < m->size()) buffers_.push_back(asio::buffer(*m) + skip);
       buffers_.push_back(asio::buffer("\n", 1));
     }
     asio::async_write(
         socket_, buffers_,
         [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
             const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
+  }
+  std::ptrdiff_t try_write_now(const std::string& msg) override {
+    // One sendmsg of the line and its newline, never blocking (MSG_DONTWAIT); an error is
+    // left for the strand's write to meet and report.
+    iovec iov[2] = {{const_cast<char*>(msg.data()), msg.size()},
+                    {const_cast<char*>("\n"), 1}};
+    msghdr mh{};
+    mh.msg_iov = iov;
+    mh.msg_iovlen = 2;
+    const ssize_t n = ::sendmsg(socket_.native_handle(), &mh, MSG_DONTWAIT | MSG_NOSIGNAL);
+    return n > 0 ? static_cast<std::ptrdiff_t>(n) : -1;
   }
   void do_close(bool graceful) override {
     boost::system::error_code ec;

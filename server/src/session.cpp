@@ -41,17 +41,35 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
   {
     std::lock_guard lock(mu_);
     if (closing_) return;
-    if (size_ == ring_.size()) {
-      // Full: drop the oldest, never the newest.
-      ring_[head_].msg.reset();
-      head_ = (head_ + 1) % ring_.size();
-      --size_;
-      ++pending_dropped_;
-      ++dropped_total_;
-      metrics_.subscriber_dropped.fetch_add(1, std::memory_order_relaxed);
+    bool part_written = false;  // partial_ holds it
+    if (size_ == 0 && !writing_ && pending_dropped_ == 0 && !closed()) {
+      const std::ptrdiff_t sent = try_write_now(*msg);
+      if (sent >= 0 && static_cast<std::size_t>(sent) > msg->size()) {
+        // All of it: written by this thread, no hand-over to the strand.
+        const auto now = Clock::now();
+        if (received != Clock::time_point{}) metrics_.delivery_latency.observe(now - received);
+        last_progress_ = now;
+        return;
+      }
+      if (sent > 0) {  // the socket buffer filled: the strand writes the rest first
+        partial_ = Slot{std::move(msg), received};
+        partial_offset_ = static_cast<std::size_t>(sent);
+        part_written = true;
+      }
     }
-    ring_[(head_ + size_) % ring_.size()] = Slot{std::move(msg), received};
-    ++size_;
+    if (!part_written) {
+      if (size_ == ring_.size()) {
+        // Full: drop the oldest, never the newest.
+        ring_[head_].msg.reset();
+        head_ = (head_ + 1) % ring_.size();
+        --size_;
+        ++pending_dropped_;
+        ++dropped_total_;
+        metrics_.subscriber_dropped.fetch_add(1, std::memory_order_relaxed);
+      }
+      ring_[(head_ + size_) % ring_.size()] = Slot{std::move(msg), received};
+      ++size_;
+    }
     if (!writing_) {
       writing_ = true;
       last_progress_ = Clock::now();
@@ -73,8 +91,17 @@ void SubscriberSession::write_next() {
       total = dropped_total_;
       pending_dropped_ = 0;
     }
-    const std::size_t room = max_batch() - (dropped > 0 ? 1 : 0);
     const auto now = Clock::now();
+    batch_offset_ = 0;
+    if (partial_.msg) {  // the rest of a direct write goes before everything else
+      if (partial_.received != Clock::time_point{})
+        metrics_.delivery_latency.observe(now - partial_.received);
+      batch_.push_back(std::move(partial_.msg));
+      batch_offset_ = partial_offset_;
+      partial_ = Slot{};
+    }
+    const std::size_t room =
+        std::max<std::size_t>(max_batch(), batch_.size() + 1) - (dropped > 0 ? 1 : 0);
     while (size_ > 0 && batch_.size() < room) {
       Slot& slot = ring_[head_];
       if (slot.received != Clock::time_point{})
@@ -98,7 +125,7 @@ void SubscriberSession::write_next() {
     // Rare (only after drops): tell the subscriber before its next message.
     auto notice = std::make_shared<std::string>();
     protocol::encode_dropped(dropped, total, *notice);
-    batch_.insert(batch_.begin(), std::move(notice));
+    batch_.insert(batch_.begin() + (batch_offset_ > 0 ? 1 : 0), std::move(notice));
   }
   do_write(batch_);
 }
@@ -178,6 +205,7 @@ void SubscriberSession::mark_closed() {
   subscription_.reset();
   std::lock_guard lock(mu_);
   for (auto& slot : ring_) slot.msg.reset();
+  partial_ = Slot{};
   size_ = 0;
 }
 

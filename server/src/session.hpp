@@ -3,7 +3,11 @@
 // push into a bounded ring; when the ring is full the OLDEST queued message is dropped and
 // counted, and the subscriber is told {"type":"dropped",...} before its next message.
 // Writes run on the session's strand, one in flight; a session whose write has made no
-// progress for the stall timeout is disconnected. Owned by shared_ptr (the strand's
+// progress for the stall timeout is disconnected. A message for an idle session (nothing
+// queued, no write in flight) is first offered to the socket by the enqueuing thread
+// itself (non-blocking, under the ring mutex, so it cannot overlap a strand write or a
+// close: closing marks the session closed, then takes that mutex); only what the socket
+// does not take goes to the strand, ahead of anything queued after it. Owned by shared_ptr (the strand's
 // handlers keep it alive); the transport subclasses implement the socket side.
 #pragma once
 
@@ -98,6 +102,14 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   virtual void do_write(const std::vector<Message>& batch) = 0;
   // How many queued messages one do_write may take (TCP: many, one writev).
   virtual std::size_t max_batch() const { return 1; }
+  // Any thread, called with the ring mutex held and only while nothing is queued and no
+  // write is in flight: one non-blocking attempt to write `msg` and its framing at once.
+  // Returns the bytes the socket took (more than msg.size(): all of it), or -1 when it
+  // took none or the transport has no direct write (the strand then writes it as usual).
+  virtual std::ptrdiff_t try_write_now(const std::string& /*msg*/) { return -1; }
+  // Strand only, for do_write: bytes of batch[0] (with its framing) a direct write already
+  // sent; 0 unless a direct write was cut short by a full socket buffer.
+  std::size_t first_offset() const { return batch_offset_; }
   // Strand only. Closes the transport; graceful: orderly close (flushed), else abort.
   virtual void do_close(bool graceful) = 0;
   // Strand only.
@@ -135,13 +147,16 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
     Clock::time_point received{};
   };
   std::vector<Slot> ring_;
+  Slot partial_;                    // a direct write cut short: written first, never dropped
+  std::size_t partial_offset_ = 0;  // bytes of partial_ already sent
   std::size_t head_ = 0, size_ = 0;
   bool writing_ = false;
   bool closing_ = false;
   std::uint64_t pending_dropped_ = 0, dropped_total_ = 0;
   Clock::time_point last_progress_{};
 
-  std::vector<Message> batch_;  // strand only: the messages being written
+  std::vector<Message> batch_;    // strand only: the messages being written
+  std::size_t batch_offset_ = 0;  // strand only: see first_offset()
   StrandTimer watchdog_;
   std::atomic<bool> closed_{false};
   std::atomic<bool> counted_{false};
