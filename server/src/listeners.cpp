@@ -213,8 +213,7 @@ class TcpSubscriber final : public SubscriberSession {
   std::ptrdiff_t try_write_now(const std::string& msg) override {
     // One sendmsg of the line and its newline, never blocking (MSG_DONTWAIT); an error is
     // left for the strand's write to meet and report.
-    iovec iov[2] = {{const_cast<char*>(msg.data()), msg.size()},
-                    {const_cast<char*>("\n"), 1}};
+    iovec iov[2] = {{const_cast<char*>(msg.data()), msg.size()}, {const_cast<char*>("\n"), 1}};
     msghdr mh{};
     mh.msg_iov = iov;
     mh.msg_iovlen = 2;

@@ -7,8 +7,8 @@
 // queued, no write in flight) is first offered to the socket by the enqueuing thread
 // itself (non-blocking, under the ring mutex, so it cannot overlap a strand write or a
 // close: closing marks the session closed, then takes that mutex); only what the socket
-// does not take goes to the strand, ahead of anything queued after it. Owned by shared_ptr (the strand's
-// handlers keep it alive); the transport subclasses implement the socket side.
+// does not take goes to the strand, ahead of anything queued after it. Owned by shared_ptr (the
+// strand's handlers keep it alive); the transport subclasses implement the socket side.
 #pragma once
 
 #include "asio.hpp"

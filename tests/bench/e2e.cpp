@@ -171,8 +171,8 @@ int relay_main(int argc, char** argv) {
   watch(subl);
   char ports[160];
   std::snprintf(ports, sizeof ports,
-                "{\"ingest_udp\":%u,\"ingest_tcp\":%u,\"subscribe_tcp\":%u,\"http\":0}\n",
-                udp_port, ingest_port, sub_port);
+                "{\"ingest_udp\":%u,\"ingest_tcp\":%u,\"subscribe_tcp\":%u,\"http\":0}\n", udp_port,
+                ingest_port, sub_port);
   if (!ports_file.empty() && !write_file_atomically(ports_file, ports)) return 1;
 
   std::vector<int> subscribers;
@@ -424,9 +424,8 @@ void drain_messages(Subscriber& s, F&& on_message) {
 
 double percentile_us(const std::vector<std::int64_t>& sorted, double q) {
   if (sorted.empty()) return 0;
-  const auto i = static_cast<std::size_t>(
-      std::min<double>(static_cast<double>(sorted.size() - 1),
-                       std::floor(q * static_cast<double>(sorted.size()))));
+  const auto i = static_cast<std::size_t>(std::min<double>(
+      static_cast<double>(sorted.size() - 1), std::floor(q * static_cast<double>(sorted.size()))));
   return static_cast<double>(sorted[i]) / 1000.0;
 }
 
@@ -472,10 +471,10 @@ Outcome run_one(const Target& target, const Config& cfg, double seconds, std::in
     for (std::size_t i = 0; i < subs.size(); ++i) {
       Subscriber& s = subs[i];
       s.transport = cfg.transport;
-      s.fd = connect_loopback(SOCK_STREAM, cfg.transport == Transport::Tcp ? ports->subscribe_tcp
-                                                                           : ports->http);
-      if (s.fd < 0 || (cfg.transport == Transport::Ws &&
-                       !websocket_handshake(s.fd, ports->http, s.buffer))) {
+      s.fd = connect_loopback(SOCK_STREAM,
+                              cfg.transport == Transport::Tcp ? ports->subscribe_tcp : ports->http);
+      if (s.fd < 0 ||
+          (cfg.transport == Transport::Ws && !websocket_handshake(s.fd, ports->http, s.buffer))) {
         out.error = "cannot connect subscriber " + std::to_string(i);
         break;
       }
@@ -487,11 +486,11 @@ Outcome run_one(const Target& target, const Config& cfg, double seconds, std::in
       ev.data.u64 = i;
       epoll_ctl(ep, EPOLL_CTL_ADD, s.fd, &ev);
     }
-    const int in_fd = out.error.empty()
-                          ? connect_loopback(cfg.ingest == Ingest::Udp ? SOCK_DGRAM : SOCK_STREAM,
-                                             cfg.ingest == Ingest::Udp ? ports->ingest_udp
-                                                                       : ports->ingest_tcp)
-                          : -1;
+    const int in_fd =
+        out.error.empty()
+            ? connect_loopback(cfg.ingest == Ingest::Udp ? SOCK_DGRAM : SOCK_STREAM,
+                               cfg.ingest == Ingest::Udp ? ports->ingest_udp : ports->ingest_tcp)
+            : -1;
     if (out.error.empty() && in_fd < 0) out.error = "cannot connect the ingest socket";
     if (!out.error.empty()) {
       for (auto& s : subs)
@@ -511,8 +510,7 @@ Outcome run_one(const Target& target, const Config& cfg, double seconds, std::in
     std::vector<std::atomic<std::int64_t>> sent_at(static_cast<std::size_t>(n));
     for (auto& a : sent_at) a.store(0, std::memory_order_relaxed);
     std::vector<std::int64_t> latencies;
-    latencies.reserve(static_cast<std::size_t>(std::max<std::int64_t>(0, n - warm)) *
-                      subs.size());
+    latencies.reserve(static_cast<std::size_t>(std::max<std::int64_t>(0, n - warm)) * subs.size());
     std::atomic<bool> stop{false};
 
     std::thread receiver([&] {
