@@ -29,6 +29,23 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
 
+# NATS (docs/scaling.md): AUTO (default) builds the --nats support when libnats-dev is found;
+# ON requires it; OFF leaves it out. Without it every other feature works as before.
+set(PIGSTREAM_NATS AUTO CACHE STRING "NATS/JetStream support (--nats): AUTO, ON or OFF")
+set_property(CACHE PIGSTREAM_NATS PROPERTY STRINGS AUTO ON OFF)
+string(TOUPPER "${PIGSTREAM_NATS}" _nats_mode)
+set(PIGSTREAM_WITH_NATS FALSE)
+if(NOT _nats_mode MATCHES "^(OFF|FALSE|NO|0)$")
+  find_package(cnats CONFIG QUIET)
+  if(TARGET cnats::nats)
+    set(PIGSTREAM_WITH_NATS TRUE)
+  elseif(_nats_mode MATCHES "^(ON|TRUE|YES|1)$")
+    message(FATAL_ERROR "pigstream: PIGSTREAM_NATS=ON but libnats (libnats-dev) was not found")
+  else()
+    message(NOTICE "pigstream: libnats (libnats-dev) not found: built without --nats")
+  endif()
+endif()
+
 # Tests and benchmarks (tests/CMakeLists.txt, docs/testing.md):
 #   AUTO (default) configures the tests whose tools are present and says, one line each,
 #        which are left out (so the programs build on a machine with no test tools);

@@ -1,8 +1,15 @@
 # The server library (listeners, sessions, per-subject pipelines, fan-out, HTTP control)
 # and the pigstream-server program.
 file(GLOB PIGSTREAM_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+if(NOT PIGSTREAM_WITH_NATS)
+  list(FILTER PIGSTREAM_SERVER_SOURCES EXCLUDE REGEX "/nats_[^/]*\\.cpp$")
+endif()
 if(PIGSTREAM_SERVER_SOURCES)
   add_library(pigstream_server STATIC ${PIGSTREAM_SERVER_SOURCES})
+  if(PIGSTREAM_WITH_NATS)
+    target_link_libraries(pigstream_server PRIVATE cnats::nats)
+    target_compile_definitions(pigstream_server PUBLIC PIGSTREAM_HAVE_NATS=1)
+  endif()
   add_library(pigstream::server ALIAS pigstream_server)
   target_include_directories(pigstream_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_link_libraries(pigstream_server PUBLIC pigstream::protocol pigstream::web spdlog::spdlog

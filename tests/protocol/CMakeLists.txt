@@ -7,6 +7,7 @@ pigstream_test(protocol_messages_test SOURCES messages_test.cpp LIBS pigstream::
 pigstream_test(protocol_jsonl_test SOURCES jsonl_test.cpp LIBS pigstream::protocol)
 pigstream_test(protocol_labels_test SOURCES labels_test.cpp c3d_writer.cpp LIBS pigstream::protocol)
 pigstream_test(protocol_hot_path_test SOURCES hot_path_test.cpp LIBS pigstream::protocol)
+pigstream_test(protocol_nats_subjects_test SOURCES nats_subjects_test.cpp LIBS pigstream::protocol)
 
 # Benchmark of the per-frame codecs (a program, not a ctest test).
 if(benchmark_FOUND)
