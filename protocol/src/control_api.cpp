@@ -76,8 +76,11 @@ void encode_subject(const SubjectReport& r, std::string& out) {
 
 void encode_subject_list(std::span<const SubjectSummary> subjects, std::string& out) {
   json list = json::array();
-  for (const auto& s : subjects)
-    list.push_back(json{{"name", s.name}, {"state", core::name(s.state)}});
+  for (const auto& s : subjects) {
+    json j{{"name", s.name}, {"state", core::name(s.state)}};
+    if (!s.server.empty()) j["server"] = s.server;
+    list.push_back(std::move(j));
+  }
   out += text(json{{"subjects", list}});
 }
 

@@ -10,6 +10,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <utility>
 #include <vector>
 
@@ -225,6 +226,22 @@ void handle_subject(Hub& hub, const HttpRequest& req, const std::string& subject
   respond(error_response(404, "no such path: " + req.target));
 }
 
+// The site's view (NATS leases) over this server's: who serves each subject, and the
+// subjects only other servers have.
+void merge_site(std::vector<protocol::SubjectSummary> site,
+                std::vector<protocol::SubjectSummary>& list) {
+  for (auto& remote : site) {
+    auto it = std::find_if(list.begin(), list.end(),
+                           [&](const auto& s) { return s.name == remote.name; });
+    if (it != list.end()) {
+      it->server = std::move(remote.server);
+    } else {
+      list.push_back(std::move(remote));
+    }
+  }
+  std::sort(list.begin(), list.end(), [](const auto& a, const auto& b) { return a.name < b.name; });
+}
+
 }  // namespace
 
 void handle_http(Hub& hub, const HttpRequest& req, Respond respond) {
@@ -242,7 +259,8 @@ void handle_http(Hub& hub, const HttpRequest& req, Respond respond) {
       if (parts.size() == 2) {
         if (req.method != "GET") return counted(method_not_allowed("GET"));
         std::vector<protocol::SubjectSummary> list;
-        for (const auto& s : hub.subjects()) list.push_back({s->name(), s->state()});
+        for (const auto& s : hub.subjects()) list.push_back({s->name(), s->state(), {}});
+        if (const auto& site = hub.site_directory()) merge_site(site(), list);
         return counted(
             encoded([&](std::string& out) { protocol::encode_subject_list(list, out); }));
       }

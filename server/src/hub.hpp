@@ -16,6 +16,7 @@
 
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/status.hpp"
+#include "pigstream/protocol/control_api.hpp"
 #include "pigstream/protocol/messages.hpp"
 
 #include <functional>
@@ -70,6 +71,13 @@ class Hub {
   // Flushes and closes every subscriber session.
   void shutdown_sessions();
 
+  // The site's subjects served by other servers and who serves ours (NATS leases,
+  // nats_node.cpp) for GET /api/subjects. Set once at start-up, before the threads run;
+  // the function is thread-safe. Unset: this server's subjects only.
+  using SiteDirectory = std::function<std::vector<protocol::SubjectSummary>()>;
+  void set_site_directory(SiteDirectory d) { site_ = std::move(d); }
+  const SiteDirectory& site_directory() const { return site_; }
+
  private:
   void track(const std::shared_ptr<SubscriberSession>& session);
 
@@ -78,6 +86,7 @@ class Hub {
   StateStore& store_;
   Metrics& metrics_;
   const SubjectEnv env_;
+  SiteDirectory site_;
 
   mutable std::mutex mu_;  // guards the three containers below
   std::map<std::string, std::shared_ptr<Subject>, std::less<>> subjects_;

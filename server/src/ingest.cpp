@@ -6,7 +6,8 @@
 
 namespace pigstream::server {
 
-void Ingest::message(std::string_view bytes, Transport transport, Clock::time_point received) {
+void Ingest::message(std::string_view bytes, Transport transport, Clock::time_point received,
+                     std::string_view expected_subject) {
   thread_local protocol::MarkerMessage msg;
   // decode_markers enforces the size limit (TooLarge) with the other decode errors.
   msg.subject.clear();
@@ -16,6 +17,12 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
       if (auto s = hub_.find(msg.subject)) s->count_invalid();
     }
     log_rejected(name(transport), err.message());
+    return;
+  }
+  if (!expected_subject.empty() && msg.subject != expected_subject) {
+    metrics_.count(protocol::ErrorKind::BadSubject);
+    log_rejected(name(transport), "subject '" + msg.subject + "' sent on the NATS subject of '" +
+                                      std::string(expected_subject) + "'");
     return;
   }
   std::shared_ptr<Subject> s = hub_.find(msg.subject);

@@ -21,8 +21,10 @@ class Ingest {
   explicit Ingest(Hub& hub) : hub_(hub), metrics_(hub.metrics()) {}
   Metrics& metrics() { return metrics_; }
 
-  // One marker message (a datagram or a line) received at `received`.
-  void message(std::string_view bytes, Transport transport, Clock::time_point received);
+  // One marker message (a datagram or a line) received at `received`. `expected_subject`
+  // (NATS: the subject named by the NATS subject) when given must be the message's.
+  void message(std::string_view bytes, Transport transport, Clock::time_point received,
+               std::string_view expected_subject = {});
   // Counts a message rejected before decoding (e.g. too large) and logs it.
   void reject(protocol::ErrorKind kind, std::string_view source, std::string_view message);
 

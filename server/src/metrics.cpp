@@ -18,6 +18,8 @@ std::string_view name(Transport t) {
       return "tcp";
     case Transport::Ws:
       return "ws";
+    case Transport::Nats:
+      return "nats";
   }
   return "unknown";
 }
@@ -98,7 +100,7 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   help("pigstream_frames_in_total", "counter", "Marker frames accepted, by subject and transport.");
   for (auto& s : subs) {
     const std::string subj = "subject=\"" + label_value(s->name()) + "\"";
-    for (Transport t : {Transport::Udp, Transport::Tcp}) {
+    for (Transport t : {Transport::Udp, Transport::Tcp, Transport::Nats}) {
       append_sample(out, "pigstream_frames_in_total",
                     subj + ",transport=\"" + std::string(name(t)) + "\"",
                     static_cast<double>(s->frames_in(t)));
@@ -190,6 +192,26 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   help("pigstream_control_errors_total", "counter", "HTTP requests answered with 4xx/5xx.");
   append_sample(out, "pigstream_control_errors_total", "",
                 static_cast<double>(metrics.control_errors.load()));
+  help("pigstream_nats_published_total", "counter", "Messages published to NATS (--nats).");
+  append_sample(out, "pigstream_nats_published_total", "",
+                static_cast<double>(metrics.nats_published.load()));
+  help("pigstream_nats_dropped_total", "counter",
+       "Messages for NATS not published, by reason (queue_full, disconnected, error).");
+  append_sample(out, "pigstream_nats_dropped_total", "reason=\"queue_full\"",
+                static_cast<double>(metrics.nats_dropped_queue_full.load()));
+  append_sample(out, "pigstream_nats_dropped_total", "reason=\"disconnected\"",
+                static_cast<double>(metrics.nats_dropped_disconnected.load()));
+  append_sample(out, "pigstream_nats_dropped_total", "reason=\"error\"",
+                static_cast<double>(metrics.nats_dropped_error.load()));
+  help("pigstream_nats_frames_not_owned_total", "counter",
+       "Marker frames from NATS ignored because another server (or nobody yet) holds the lease.");
+  append_sample(out, "pigstream_nats_frames_not_owned_total", "",
+                static_cast<double>(metrics.nats_frames_not_owned.load()));
+  help("pigstream_nats_connected", "gauge", "1 while connected to NATS.");
+  append_sample(out, "pigstream_nats_connected", "",
+                static_cast<double>(metrics.nats_connected.load()));
+  help("pigstream_nats_leases", "gauge", "Subjects this server holds the NATS lease of.");
+  append_sample(out, "pigstream_nats_leases", "", static_cast<double>(metrics.nats_leases.load()));
   help("pigstream_latency_seconds", "histogram",
        "Marker datagram or line received -> its kinematics frame handed to the subscriber queues.");
   metrics.latency.render("pigstream_latency_seconds", out);

@@ -13,9 +13,9 @@
 
 namespace pigstream::server {
 
-enum class Transport : std::uint8_t { Udp, Tcp, Ws };
-inline constexpr std::size_t kTransportCount = 3;
-std::string_view name(Transport t);  // "udp" "tcp" "ws"
+enum class Transport : std::uint8_t { Udp, Tcp, Ws, Nats };
+inline constexpr std::size_t kTransportCount = 4;
+std::string_view name(Transport t);  // "udp" "tcp" "ws" "nats"
 
 inline constexpr std::size_t kErrorKindCount = 6;  // protocol::ErrorKind values
 
@@ -43,6 +43,11 @@ struct Metrics {
   std::atomic<std::int64_t> ingest_connections{0};
   std::atomic<std::uint64_t> control_requests{0};
   std::atomic<std::uint64_t> control_errors{0};
+  // NATS (--nats, nats_node.cpp): messages published, and not published by reason.
+  std::atomic<std::uint64_t> nats_published{0}, nats_dropped_queue_full{0},
+      nats_dropped_disconnected{0}, nats_dropped_error{0};
+  std::atomic<std::uint64_t> nats_frames_not_owned{0};  // markers of a subject leased elsewhere
+  std::atomic<std::int64_t> nats_connected{0}, nats_leases{0};
   LatencyHistogram latency;           // received -> frame in every subscriber queue
   LatencyHistogram delivery_latency;  // received -> write to one subscriber socket started
 

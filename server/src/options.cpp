@@ -49,6 +49,15 @@ constexpr FlagInfo kFlags[] = {
     {"lock-max-head-motion", "default lock limit: head markers' RMS motion, mm (default off)"},
     {"lock-max-thorax-motion", "default lock limit: thorax markers' RMS motion, mm (default off)"},
     {"lock-max-arm-motion", "default lock limit: arm markers' RMS motion, mm (default off)"},
+    {"nats", "NATS URL (nats://HOST:PORT): publish, ingest, leases (docs/scaling.md; default off)"},
+    {"nats-id", "this server's name in the site's leases (default HOST:HTTP-PORT)"},
+    {"nats-queue-length", "messages waiting to be published before new ones drop (default 8192)"},
+    {"nats-lease-ttl-ms", "subject lease time-to-live; a dead server's subjects move after it "
+                          "(default 3000)"},
+    {"nats-record", "keep markers and kinematics in the JetStream stream PIGSTREAM: on or off "
+                    "(default off)"},
+    {"nats-record-max-age-s", "recording retention: seconds kept (default 0: no limit)"},
+    {"nats-record-max-bytes", "recording retention: bytes kept (default 0: no limit)"},
 };
 
 core::Status parse_mm(const std::string& flag, const std::string& text,
@@ -139,6 +148,29 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     return parse_mm(flag, v, o.calibration_limits.max_thorax_motion_mm);
   } else if (flag == "lock-max-arm-motion") {
     return parse_mm(flag, v, o.calibration_limits.max_arm_motion_mm);
+  } else if (flag == "nats") {
+#ifndef PIGSTREAM_HAVE_NATS
+    return core::Status::Error("--nats: this build has no NATS support (PIGSTREAM_NATS, "
+                               "libnats-dev)");
+#endif
+    if (v.rfind("nats://", 0) != 0 && v.rfind("tls://", 0) != 0) {
+      return core::Status::Error("--nats: expected nats://HOST:PORT, got '" + v + "'");
+    }
+    o.nats.url = v;
+  } else if (flag == "nats-id") {
+    if (v.empty() || v.size() > 128) return core::Status::Error("--nats-id: 1 to 128 characters");
+    o.nats.id = v;
+  } else if (flag == "nats-queue-length") {
+    return parse_uint<std::size_t>(flag, v, 1, 10000000, o.nats.queue_length);
+  } else if (flag == "nats-lease-ttl-ms") {
+    return parse_uint<std::uint32_t>(flag, v, 300, 3600000, o.nats.lease_ttl_ms);
+  } else if (flag == "nats-record") {
+    if (v != "on" && v != "off") return core::Status::Error("--nats-record: expected on or off");
+    o.nats.record = v == "on";
+  } else if (flag == "nats-record-max-age-s") {
+    return parse_uint<std::uint64_t>(flag, v, 0, std::uint64_t{1} << 40, o.nats.record_max_age_s);
+  } else if (flag == "nats-record-max-bytes") {
+    return parse_uint<std::uint64_t>(flag, v, 0, std::uint64_t{1} << 50, o.nats.record_max_bytes);
   } else {
     return core::Status::Error("unknown option '" + flag + "'");
   }

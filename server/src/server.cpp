@@ -5,6 +5,10 @@
 #include "ingest.hpp"
 #include "listeners.hpp"
 #include "state_store.hpp"
+#ifdef PIGSTREAM_HAVE_NATS
+#include "nats_node.hpp"
+#include "nats_store.hpp"
+#endif
 
 #include "pigstream/protocol/ports.hpp"
 
@@ -17,6 +21,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <unistd.h>
 
 namespace pigstream::server {
 
@@ -27,8 +32,7 @@ struct Server::Impl {
         out_ioc(options.subscriber_threads),
         out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
-        store(options.state_dir.empty() ? make_null_state_store()
-                                        : make_directory_state_store(options.state_dir)),
+        store(make_store(options)),
         hub(ioc, HubOptions{options.max_subjects, options.input, options.calibration_limits},
             *store, metrics),
         ingest(hub) {}
@@ -49,6 +53,18 @@ struct Server::Impl {
   std::condition_variable cv;
   bool finished = false;
   std::thread grace;  // started by begin_stop (an I/O thread), joined by finish()
+#ifdef PIGSTREAM_HAVE_NATS
+  std::unique_ptr<NatsNode> nats;  // --nats; goes before the Hub
+#endif
+
+  static std::unique_ptr<StateStore> make_store(const Options& o) {
+    auto local = o.state_dir.empty() ? make_null_state_store()
+                                     : make_directory_state_store(o.state_dir);
+#ifdef PIGSTREAM_HAVE_NATS
+    if (!o.nats.url.empty()) return std::make_unique<NatsCalibrationStore>(std::move(local));
+#endif
+    return local;
+  }
 
   void begin_stop(std::string_view why) {
     if (stopping.exchange(true)) return;
@@ -140,6 +156,17 @@ core::Status Server::start() {
       m.options.bind, m.ports.ingest_udp, m.ports.ingest_tcp, m.ports.subscribe_tcp, m.ports.http,
       m.options.bind, m.ports.http, m.options.threads, m.options.subscriber_threads,
       m.options.max_subjects, m.options.queue_length, m.options.stall_timeout_ms);
+#ifdef PIGSTREAM_HAVE_NATS
+  if (!m.options.nats.url.empty()) {
+    char host[256] = "localhost";
+    ::gethostname(host, sizeof host - 1);
+    m.nats = std::make_unique<NatsNode>(m.options.nats,
+                                        std::string(host) + ":" + std::to_string(m.ports.http),
+                                        m.hub, m.ingest, m.out_ioc,
+                                        static_cast<NatsCalibrationStore&>(*m.store));
+    if (auto st = m.nats->start(); !st.ok()) return fail(st);
+  }
+#endif
   if (!m.options.ports_file.empty()) {
     if (auto st = write_ports_file(m.options.ports_file, m.ports); !st.ok()) return fail(st);
   }
@@ -159,6 +186,9 @@ void Server::run() {
   for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&m] { m.ioc.run(); });
   m.ioc.run();
   for (auto& t : threads) t.join();
+#ifdef PIGSTREAM_HAVE_NATS
+  if (m.nats) m.nats->stop();
+#endif
   m.finish();
   spdlog::info("pigstream-server stopped");
 }

@@ -41,8 +41,9 @@ void encode_subject(const SubjectReport& r, std::string& out);
 struct SubjectSummary {
   std::string name;
   core::State state = core::State::Uncalibrated;
+  std::string server;  // NATS site: the server holding its lease (empty: not written)
 };
-// GET /api/subjects: {"subjects":[{"name":..,"state":..},...]}
+// GET /api/subjects: {"subjects":[{"name":..,"state":..[,"server":..]},...]}
 void encode_subject_list(std::span<const SubjectSummary> subjects, std::string& out);
 // POST .../reset and .../calibration/start: {"state":..,"subject":..}
 void encode_subject_state(std::string_view subject, core::State state, std::string& out);

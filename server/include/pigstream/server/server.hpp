@@ -33,6 +33,15 @@ struct Options {
   int subscriber_threads = 1;             // subscriber sessions' writes (a second io_context)
   std::string log_level = "info";
   core::CalibrationLimits calibration_limits;  // --lock-min-frames, --lock-max-*-motion
+  struct Nats {                                // --nats* (docs/scaling.md)
+    std::string url;                           // empty: no NATS
+    std::string id;                            // name in leases; empty: HOST:HTTP-PORT
+    std::size_t queue_length = 8192;           // messages waiting to be published
+    std::uint32_t lease_ttl_ms = 3000;         // a dead server's subjects free after this
+    bool record = false;                       // JetStream stream of markers+kinematics
+    std::uint64_t record_max_age_s = 0;        // 0: no age limit
+    std::uint64_t record_max_bytes = 0;        // 0: no size limit
+  } nats;
 };
 
 // Parses the command line (and --config FILE; flags given on the command line win).
