@@ -1,7 +1,14 @@
 # The clients library (synthetic subject, replay/record logic, HTTP/WebSocket client)
 # and one program per clients/apps/pigstream-*.cpp.
 file(GLOB PIGSTREAM_CLIENTS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+if(NOT PIGSTREAM_WITH_NATS)
+  list(FILTER PIGSTREAM_CLIENTS_SOURCES EXCLUDE REGEX "/nats_[^/]*\\.cpp$")
+endif()
 add_library(pigstream_clients STATIC ${PIGSTREAM_CLIENTS_SOURCES})
+if(PIGSTREAM_WITH_NATS)
+  target_link_libraries(pigstream_clients PRIVATE cnats::nats)
+  target_compile_definitions(pigstream_clients PUBLIC PIGSTREAM_HAVE_NATS=1)
+endif()
 add_library(pigstream::clients ALIAS pigstream_clients)
 target_include_directories(pigstream_clients PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(pigstream_clients PUBLIC pigstream::protocol nlohmann_json::nlohmann_json spdlog::spdlog Boost::headers

@@ -11,10 +11,10 @@ set -euo pipefail
 
 build_pkgs=(g++ cmake ninja-build ccache
   libboost-dev libboost-program-options-dev libeigen3-dev nlohmann-json3-dev
-  libspdlog-dev libfmt-dev)
+  libspdlog-dev libfmt-dev libnats-dev)
 test_pkgs=(libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy chromium
-  curl procps clang-format git ca-certificates)
-runtime_pkgs=(libspdlog1.10 libfmt9 libboost-program-options1.74.0 ca-certificates)
+  curl procps clang-format git ca-certificates nats-server)
+runtime_pkgs=(libspdlog1.10 libfmt9 libboost-program-options1.74.0 libnats3.4 ca-certificates)
 
 case "${1:-test}" in
   build) want=("${build_pkgs[@]}") ;;

@@ -5,6 +5,9 @@
 // line received written); reconnects with backoff when the connection drops.
 #include "pigstream/clients/c3d_recorder.hpp"
 #include "pigstream/clients/cli.hpp"
+#ifdef PIGSTREAM_HAVE_NATS
+#include "pigstream/clients/nats_source.hpp"
+#endif
 #include "pigstream/clients/pacing.hpp"
 #include "pigstream/clients/subscriber.hpp"
 #include "pigstream/clients/version.hpp"
@@ -33,6 +36,20 @@ namespace {
 constexpr const char* kProgram = "pigstream-record";
 constexpr std::uint64_t kMaxFrames = 1'000'000'000'000;
 constexpr double kMaxSeconds = 1e7;  // about 116 days
+
+// --nats: the subject's messages on NATS (markers only when --parts names them).
+core::Result<std::unique_ptr<clients::Subscriber>> connect_nats(
+    const std::string& url, const std::vector<std::string>& subjects,
+    const std::vector<std::string>& parts, bool from_start) {
+#ifdef PIGSTREAM_HAVE_NATS
+  const bool markers = std::find(parts.begin(), parts.end(), "markers") != parts.end();
+  return clients::connect_nats_subscriber({url, subjects.front()}, markers, from_start);
+#else
+  (void)subjects, (void)parts, (void)from_start;
+  return core::Status::FailedPrecondition("--nats " + url +
+                                          ": this build has no NATS support (PIGSTREAM_NATS)");
+#endif
+}
 
 std::vector<std::string> split_list(const std::string& s) {
   std::vector<std::string> out;
@@ -89,6 +106,8 @@ struct Stats {
 
 int main(int argc, char** argv) {
   clients::setup_logging("record");
+  std::string nats_url;
+  bool nats_from_start = false;
   std::string host = "127.0.0.1", ws_url, subject_list, parts, outputs, out_path, ports_file,
               out_c3d_path;
   double c3d_rate = 0;
@@ -103,6 +122,10 @@ int main(int argc, char** argv) {
       "port", clients::number_option("port", &port, 1, 65535),
       "TCP subscriber port (default 9872)")(
       "ws", po::value(&ws_url), "subscribe over WebSocket instead, e.g. ws://127.0.0.1:9873/ws")(
+      "nats", po::value(&nats_url),
+      "read one --subject from NATS instead (nats://HOST:PORT; a server's --nats)")(
+      "from-start", po::bool_switch(&nats_from_start),
+      "with --nats: first what the JetStream recording holds (--nats-record), then live")(
       "ports-file", po::value(&ports_file),
       "read the subscriber port from a server's --ports-file")(
       "subject", po::value(&subject_list), "subject(s) to record, comma-separated (default: all)")(
@@ -167,7 +190,20 @@ int main(int argc, char** argv) {
   if (!part_list.empty()) subscribe["parts"] = part_list;
   if (!output_list.empty()) subscribe["outputs"] = output_list;
   if (max_rate > 0) subscribe["max_rate_hz"] = max_rate;
-  const bool send_subscribe = subscribe.size() > 1;
+  const bool send_subscribe = subscribe.size() > 1 && nats_url.empty();
+  if (!nats_url.empty()) {
+    if (!ws_url.empty() || port || !ports_file.empty())
+      return clients::fail(kProgram, "--nats excludes --ws, --port and --ports-file");
+    if (subjects.size() != 1) return clients::fail(kProgram, "--nats records one --subject");
+    for (const auto& p : part_list) {
+      if (p != "markers")
+        return clients::fail(kProgram, "--nats records whole messages: --parts takes only markers");
+    }
+    if (!output_list.empty() || max_rate > 0)
+      return clients::fail(kProgram, "--nats records whole messages: drop --outputs/--max-rate");
+  } else if (nats_from_start) {
+    return clients::fail(kProgram, "--from-start needs --nats");
+  }
   // Only the --subject subjects are recorded, whatever the server sends.
   const auto wanted_subject = [&subjects](const nlohmann::json& j) {
     if (subjects.empty()) return true;
@@ -229,7 +265,8 @@ int main(int argc, char** argv) {
     // Connect (the first time within --connect-timeout; later for as long as it takes).
     auto deadline = Clock::now() + std::chrono::seconds(3);
     if (end_at) deadline = std::min(deadline, *end_at);
-    auto sub = clients::Subscriber::connect(endpoint, deadline);
+    auto sub = nats_url.empty() ? clients::Subscriber::connect(endpoint, deadline)
+                                : connect_nats(nats_url, subjects, part_list, nats_from_start);
     if (!sub) {
       const double waited = std::chrono::duration<double>(Clock::now() - start).count();
       if (!ever_connected && waited >= connect_timeout) {

@@ -4,6 +4,9 @@
 // --static (and always with --synthetic) it first streams a calibration and locks it.
 #include "pigstream/clients/cli.hpp"
 #include "pigstream/clients/http_client.hpp"
+#ifdef PIGSTREAM_HAVE_NATS
+#include "pigstream/clients/nats_source.hpp"
+#endif
 #include "pigstream/clients/pacing.hpp"
 #include "pigstream/clients/sender.hpp"
 #include "pigstream/clients/synthetic.hpp"
@@ -48,6 +51,22 @@ struct Options {
   std::optional<std::int64_t> from, to;
   std::optional<std::uint64_t> loops;
 };
+
+// A file, or nats://HOST:PORT/SUBJECT: the subject's marker frames in the JetStream
+// recording (docs/clients.md).
+core::Result<Take> load(const std::string& source, const protocol::LabelMap& map, double rate) {
+  if (source.rfind("nats://", 0) == 0) {
+#ifdef PIGSTREAM_HAVE_NATS
+    auto s = clients::parse_nats_source(source);
+    if (!s.ok()) return s.status();
+    return clients::load_nats_take(*s, map, rate);
+#else
+    return core::Status::FailedPrecondition(source +
+                                            ": this build has no NATS support (PIGSTREAM_NATS)");
+#endif
+  }
+  return clients::load_take(source, map, rate);
+}
 
 // Finds a numeric "frames_in" anywhere in a JSON answer (the subject's counters).
 std::optional<std::uint64_t> find_frames_in(const nlohmann::json& j) {
@@ -199,9 +218,10 @@ int main(int argc, char** argv) {
   int port = 0, http_port = 0;
   double marker_diameter = 0;
   po::options_description desc(
-      "Usage: pigstream-replay FILE|--synthetic [options]\n"
-      "Streams a C3D file or a JSON Lines marker recording (or the built-in synthetic subject)\n"
-      "to a pigstream server, paced at the file's frame rate.\n\nOptions");
+      "Usage: pigstream-replay FILE|nats://HOST:PORT/SUBJECT|--synthetic [options]\n"
+      "Streams a C3D file or a JSON Lines marker recording (or the built-in synthetic subject,\n"
+      "or a subject's marker frames recorded on JetStream by --nats-record) to a pigstream\n"
+      "server, paced at the file's frame rate.\n\nOptions");
   desc.add_options()("help,h", "show this help and exit")("version", "print the version and exit")(
       "synthetic", "stream the built-in synthetic subject (calibration, lock, trial)")(
       "static", po::value(&o.static_file),
@@ -332,7 +352,7 @@ int main(int argc, char** argv) {
     static_take = clients::synthetic_static_take(subject);
     trial = clients::synthetic_trial_take(subject);
   } else {
-    auto t = clients::load_take(o.file, map, o.default_rate);
+    auto t = load(o.file, map, o.default_rate);
     if (!t) return clients::fail(kProgram, t.status().message());
     trial = std::move(*t);
     if (!o.static_file.empty()) {

@@ -125,6 +125,11 @@ core::Result<Take> load_take(const std::filesystem::path& path, const protocol::
   return load_jsonl(path, *bytes, map, default_rate_hz);
 }
 
+core::Result<Take> parse_jsonl_take(const std::string& source, const std::string& bytes,
+                                    const protocol::LabelMap& map, double default_rate_hz) {
+  return load_jsonl(source, bytes, map, default_rate_hz);
+}
+
 core::Status clip_take(Take& take, std::optional<std::int64_t> from,
                        std::optional<std::int64_t> to) {
   std::erase_if(take.frames, [&](const core::MarkerFrame& f) {

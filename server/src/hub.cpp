@@ -27,7 +27,8 @@ std::shared_ptr<Subject> Hub::find(std::string_view name) const {
 }
 
 core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
-                                                          std::string_view why) {
+                                                          std::string_view why,
+                                                          std::function<void(Subject&)> init) {
   if (!protocol::valid_subject_name(name)) {
     return core::Status::InvalidArgument("bad subject name '" + std::string(name.substr(0, 80)) +
                                          "' (expected [A-Za-z0-9_.-]{1,64})");
@@ -51,7 +52,8 @@ core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
       if (sub->req.markers) s->expect_markers_subscriber();
     }
   }
-  asio::post(s->strand(), [s, subs = std::move(subs)] {
+  asio::post(s->strand(), [s, subs = std::move(subs), init = std::move(init)] {
+    if (init) init(*s);
     for (auto& sub : subs) s->attach(sub);
   });
   return s;

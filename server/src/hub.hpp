@@ -44,8 +44,11 @@ class Hub {
 
   std::shared_ptr<Subject> find(std::string_view name) const;
   // Creates the subject if needed. InvalidArgument on a bad name, ResourceExhausted past
-  // --max-subjects.
-  core::Result<std::shared_ptr<Subject>> get_or_create(std::string_view name, std::string_view why);
+  // --max-subjects. `init`, when the subject is new, runs on its strand before any
+  // subscription is attached (a restored calibration is the first one they see).
+  core::Result<std::shared_ptr<Subject>> get_or_create(
+      std::string_view name, std::string_view why,
+      std::function<void(Subject&)> init = {});
   // Unregisters the subject and runs Subject::remove on its strand, then `done` there;
   // false (and `done` not called) when unknown.
   bool remove(std::string_view name, std::function<void(const core::Status&)> done = {});

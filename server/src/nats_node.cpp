@@ -2,7 +2,7 @@
 
 #include "pigstream/protocol/nats_subjects.hpp"
 
-#include <nats.h>
+#include <nats/nats.h>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
@@ -214,10 +214,14 @@ struct NatsNode::Impl {
       kvConfig_Init(&cfg);
       cfg.Bucket = name;
       cfg.History = 1;
-      cfg.TTL = ttl_ms;
+      cfg.TTL = ttl_ms * 1'000'000;  // nanoseconds (JetStream MaxAge)
       natsStatus s = js_CreateKeyValue(out, ctx, &cfg);
-      if (s != NATS_OK) s = js_KeyValue(out, ctx, name);  // made by another server
-      if (s != NATS_OK) log_error(std::string("key-value bucket ") + name + ": " + text(s));
+      std::string why;
+      if (s != NATS_OK) {
+        why = nats_GetLastError(nullptr);
+        s = js_KeyValue(out, ctx, name);  // made by another server with other options
+      }
+      if (s != NATS_OK) log_error(std::string("key-value bucket ") + name + ": " + why);
       return s == NATS_OK;
     };
     if (!bucket(kLeaseBucket, lease_ttl.count(), &leases) ||
@@ -302,21 +306,21 @@ struct NatsNode::Impl {
       }
       kvEntry_Destroy(e);
     }
-    if (!s) {
-      auto created = hub.get_or_create(subject, "nats lease");
+    auto restore = [cal, input](Subject& subj) {
+      if (!cal) return;
+      if (auto st = subj.restore(*cal, input); !st.ok()) {
+        spdlog::error("subject {}: site calibration refused: {}", subj.name(), st.message());
+      }
+    };
+    if (s) {
+      asio::post(s->strand(), [s, restore] { restore(*s); });
+    } else {
+      auto created = hub.get_or_create(subject, "nats lease", restore);
       if (!created.ok()) {
         spdlog::warn("nats: subject {}: {}", subject, created.status().message());
         release(subject, *rev);
         return;
       }
-      s = *created;
-    }
-    if (cal) {
-      asio::post(s->strand(), [s, cal = std::move(*cal), input] {
-        if (auto st = s->restore(cal, input); !st.ok()) {
-          spdlog::error("subject {}: site calibration refused: {}", s->name(), st.message());
-        }
-      });
     }
     {
       std::lock_guard lock(owned_mu);

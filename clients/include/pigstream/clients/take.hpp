@@ -37,6 +37,11 @@ core::Result<protocol::LabelMap> load_label_map(const std::filesystem::path& pat
 core::Result<Take> load_take(const std::filesystem::path& path, const protocol::LabelMap& map,
                              double default_rate_hz = 100.0);
 
+// JSON Lines already in memory (e.g. read from NATS); `source` names it in the take and
+// in errors.
+core::Result<Take> parse_jsonl_take(const std::string& source, const std::string& bytes,
+                                    const protocol::LabelMap& map, double default_rate_hz = 100.0);
+
 // Keeps frames with from <= frame <= to (either bound optional). Error if none remain.
 core::Status clip_take(Take& take, std::optional<std::int64_t> from,
                        std::optional<std::int64_t> to);

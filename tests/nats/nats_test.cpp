@@ -1,0 +1,564 @@
+// NATS integration (docs/scaling.md): a real `nats-server -js` on a free loopback port,
+// real pigstream-server processes with --nats, and libnats in the test as the bridge that
+// publishes marker frames and as the tap that reads what the servers publish.
+#include "harness.hpp"
+#include "refdata.hpp"
+
+#include "pigstream/clients/synthetic.hpp"
+#include "pigstream/protocol/messages.hpp"
+#include "pigstream/protocol/nats_subjects.hpp"
+
+#include <gtest/gtest.h>
+#include <nats/nats.h>
+#include <nlohmann/json.hpp>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+using namespace std::chrono_literals;
+using pigstream::testing::eventually;
+using pigstream::testing::http_get;
+using pigstream::testing::http_request;
+using pigstream::testing::LineClient;
+using pigstream::testing::metric;
+using pigstream::testing::ServerProcess;
+using pigstream::testing::UdpSender;
+namespace fs = std::filesystem;
+namespace core = pigstream::core;
+namespace protocol = pigstream::protocol;
+namespace clients = pigstream::clients;
+using json = nlohmann::json;
+
+constexpr int kPaceUs = 2000;  // 500 frames/s: loopback UDP under ASan keeps up
+
+std::uint16_t free_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(fd);
+  return ntohs(a.sin_port);
+}
+
+bool port_open(std::uint16_t port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(port);
+  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  ::close(fd);
+  return ok;
+}
+
+// nats-server -js on 127.0.0.1:<free port>, its JetStream store in a temporary directory
+// that survives kill() + restart().
+class NatsServer {
+ public:
+  NatsServer() : port_(free_port()) {
+    std::string t = (fs::temp_directory_path() / "pigstream-nats-XXXXXX").string();
+    if (::mkdtemp(t.data())) dir_ = t;
+  }
+  ~NatsServer() {
+    kill();
+    if (!dir_.empty()) fs::remove_all(dir_);
+  }
+  bool start() {
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const std::string port = std::to_string(port_), store = (dir_ / "js").string(),
+                        log = (dir_ / "nats.log").string();
+      ::execl(PIGSTREAM_NATS_SERVER, PIGSTREAM_NATS_SERVER, "-js", "-a", "127.0.0.1", "-p",
+              port.c_str(), "-sd", store.c_str(), "-l", log.c_str(), static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+    return eventually([&] { return port_open(port_); }, 10s);
+  }
+  void kill() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGKILL);
+    ::waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+  }
+  std::string url() const { return "nats://127.0.0.1:" + std::to_string(port_); }
+  std::uint16_t port() const { return port_; }
+
+ private:
+  std::uint16_t port_;
+  fs::path dir_;
+  int pid_ = -1;
+};
+
+// The test's own NATS connection (reconnects forever): publishes, and keeps every message
+// received on `subject` (wildcards allowed) in arrival order.
+class Tap {
+ public:
+  Tap(const std::string& url, const std::string& subject) {
+    natsOptions* o = nullptr;
+    natsOptions_Create(&o);
+    natsOptions_SetURL(o, url.c_str());
+    natsOptions_SetMaxReconnect(o, -1);
+    natsOptions_SetReconnectWait(o, 100);
+    natsOptions_SetRetryOnFailedConnect(o, true, nullptr, nullptr);
+    ok_ = natsConnection_Connect(&nc_, o) == NATS_OK;
+    natsOptions_Destroy(o);
+    if (ok_ && !subject.empty()) {
+      ok_ = natsConnection_Subscribe(&sub_, nc_, subject.c_str(), &Tap::on_msg, this) == NATS_OK;
+      natsSubscription_SetPendingLimits(sub_, -1, -1);
+      natsConnection_Flush(nc_);
+    }
+  }
+  ~Tap() {
+    if (sub_) natsSubscription_Destroy(sub_);
+    if (nc_) {
+      natsConnection_Close(nc_);
+      natsConnection_Destroy(nc_);
+    }
+  }
+  bool ok() const { return ok_; }
+  bool publish(const std::string& subject, const std::string& data) {
+    return natsConnection_Publish(nc_, subject.c_str(), data.data(),
+                                  static_cast<int>(data.size())) == NATS_OK;
+  }
+  void flush() { natsConnection_FlushTimeout(nc_, 2000); }
+  struct Msg {
+    std::string subject, data;
+    std::chrono::steady_clock::time_point at;
+  };
+  std::vector<Msg> messages(const std::string& subject = {}) const {
+    std::lock_guard lock(mu_);
+    std::vector<Msg> out;
+    for (const auto& m : msgs_) {
+      if (subject.empty() || m.subject == subject) out.push_back(m);
+    }
+    return out;
+  }
+
+ private:
+  static void on_msg(natsConnection*, natsSubscription*, natsMsg* m, void* closure) {
+    auto* self = static_cast<Tap*>(closure);
+    {
+      std::lock_guard lock(self->mu_);
+      self->msgs_.push_back(
+          {natsMsg_GetSubject(m),
+           std::string(natsMsg_GetData(m), static_cast<std::size_t>(natsMsg_GetDataLength(m))),
+           std::chrono::steady_clock::now()});
+    }
+    natsMsg_Destroy(m);
+  }
+  natsConnection* nc_ = nullptr;
+  natsSubscription* sub_ = nullptr;
+  bool ok_ = false;
+  mutable std::mutex mu_;
+  std::vector<Msg> msgs_;
+};
+
+// The synthetic subject with a short static and trial.
+const clients::SyntheticSubject& synthetic() {
+  static const clients::SyntheticSubject s([] {
+    clients::SyntheticOptions o;
+    o.static_seconds = 0.5;
+    o.trial_seconds = 3;
+    return o;
+  }());
+  return s;
+}
+
+// Marker messages: the static frames then the trial frames, renumbered 1..N.
+std::vector<std::string> take_messages(const std::string& subject, std::size_t* statics) {
+  const auto& s = synthetic();
+  std::vector<std::string> out;
+  std::int64_t n = 0;
+  for (std::size_t i = 0; i < s.static_frame_count(); ++i) {
+    core::MarkerFrame f = s.markers(s.static_pose(i));
+    f.frame = ++n;
+    f.time = static_cast<double>(n) / 100.0;
+    protocol::encode_markers(subject, f, out.emplace_back());
+  }
+  *statics = out.size();
+  for (std::size_t i = 0; i < s.trial_frame_count(); ++i) {
+    core::MarkerFrame f = s.markers(s.trial_pose(i));
+    f.frame = ++n;
+    f.time = static_cast<double>(n) / 100.0;
+    protocol::encode_markers(subject, f, out.emplace_back());
+  }
+  return out;
+}
+
+std::unique_ptr<ServerProcess> start_server(const NatsServer& nats,
+                                            std::vector<std::string> args = {}) {
+  args.insert(args.begin(), {"--nats", nats.url(), "--nats-lease-ttl-ms", "1000"});
+  std::string error;
+  auto s = ServerProcess::start(args, &error);
+  EXPECT_TRUE(s) << error;
+  if (s) {
+    EXPECT_TRUE(eventually([&] { return s->log().find("JetStream ready") != std::string::npos; }))
+        << s->log();
+  }
+  return s;
+}
+
+std::string strip_latency(const std::string& line) {
+  auto j = json::parse(line, nullptr, false);
+  if (j.is_object()) j.erase("latency_us");
+  return j.dump();
+}
+
+std::int64_t frame_of(const std::string& kinematics) {
+  const auto j = json::parse(kinematics, nullptr, false);
+  return j.is_object() && j.contains("frame") && j["frame"].is_number_integer()
+             ? j["frame"].get<std::int64_t>()
+             : -1;
+}
+
+json subjects_of(const ServerProcess& s) {
+  return json::parse(http_get(s.ports().http, "/api/subjects").body, nullptr, false);
+}
+
+// "server" of `subject` in a GET /api/subjects answer ("" when absent).
+std::string served_by(const json& list, const std::string& subject) {
+  if (!list.is_object() || !list["subjects"].is_array()) return {};
+  for (const auto& s : list["subjects"]) {
+    if (s["name"] == subject && s.contains("server")) return s["server"].get<std::string>();
+  }
+  return {};
+}
+
+std::string state_of(const json& list, const std::string& subject) {
+  if (!list.is_object() || !list["subjects"].is_array()) return {};
+  for (const auto& s : list["subjects"]) {
+    if (s["name"] == subject) return s["state"].get<std::string>();
+  }
+  return {};
+}
+
+double nats_metric(const ServerProcess& s, const std::string& series) {
+  return metric(s.ports().http, series).value_or(-1);
+}
+
+#define REQUIRE_NATS(var)                       \
+  NatsServer var;                               \
+  ASSERT_TRUE(var.start()) << "nats-server did not start"
+
+// ------------------------------------------------------------------ publish
+
+TEST(NatsPublish, KinematicsAndCalibrationsOnNatsAreTheTcpStreamsBytes) {
+  REQUIRE_NATS(nats);
+  auto server = start_server(nats);
+  ASSERT_TRUE(server);
+  // A subject name with '.' and '_': published under its escaped token.
+  const std::string subject = "S.1_a";
+  const std::string base = "pigstream." + protocol::nats_token(subject);
+  Tap tap(nats.url(), base + ".*");
+  ASSERT_TRUE(tap.ok());
+  auto tcp = LineClient::connect(server->ports().subscribe_tcp);
+  ASSERT_TRUE(tcp);
+
+  std::size_t statics = 0;
+  const auto frames = take_messages(subject, &statics);
+  UdpSender udp(server->ports().ingest_udp);
+  const std::string api = "/api/subjects/" + subject;
+  ASSERT_EQ(http_request(server->ports().http, "POST", api + "/calibration/start").status, 200);
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if (i == statics) {
+      ASSERT_TRUE(eventually([&] {
+        return json::parse(http_get(server->ports().http, api).body, nullptr,
+                           false)["counters"]["frames_processed"] == statics;
+      }));
+      ASSERT_EQ(http_request(server->ports().http, "POST", api + "/calibration/lock",
+                             R"({"force":true})")
+                    .status,
+                200);
+    }
+    ASSERT_TRUE(udp.send(frames[i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+  std::vector<std::string> tcp_kin, tcp_cal;
+  while (auto line = tcp->read_line(3s)) {
+    const auto head = protocol::message_head(*line);
+    if (!head || head->subject != subject) continue;
+    if (head->type == "kinematics") tcp_kin.push_back(*line);
+    if (head->type == "calibration") tcp_cal.push_back(*line);
+    if (head->type == "kinematics" && frame_of(*line) == static_cast<std::int64_t>(frames.size()))
+      break;
+  }
+  ASSERT_EQ(tcp_kin.size(), frames.size());
+  ASSERT_TRUE(eventually([&] {
+    return tap.messages(base + ".kinematics").size() == frames.size();
+  })) << tap.messages(base + ".kinematics").size();
+  std::vector<std::string> nats_kin, nats_cal;
+  for (const auto& m : tap.messages(base + ".kinematics")) nats_kin.push_back(m.data);
+  for (const auto& m : tap.messages(base + ".calibration")) nats_cal.push_back(m.data);
+  EXPECT_EQ(nats_kin, tcp_kin);
+  // The TCP subscriber connected before the subject existed: it saw every calibration
+  // message (uncalibrated, calibrating, locked), as NATS did.
+  EXPECT_GE(tcp_cal.size(), 2u);
+  EXPECT_EQ(nats_cal, tcp_cal);
+  EXPECT_EQ(nats_metric(*server, "pigstream_nats_dropped_total{reason=\"queue_full\"}"), 0);
+}
+
+// ------------------------------------------------------------------ ingest
+
+TEST(NatsIngest, ABridgePublishingIntoNatsGetsTheKinematicsOfOneUsingUdp) {
+  REQUIRE_NATS(nats);
+  auto server = start_server(nats);
+  ASSERT_TRUE(server);
+  Tap tap(nats.url(), "pigstream.*.kinematics");
+  ASSERT_TRUE(tap.ok());
+  std::size_t statics = 0;
+  const auto via_udp = take_messages("U", &statics);
+  const auto via_nats = take_messages("N", &statics);
+  UdpSender udp(server->ports().ingest_udp);
+  const auto http = server->ports().http;
+  // The first NATS frame makes the server claim N's lease; frames before it are not its.
+  ASSERT_TRUE(tap.publish("pigstream.N.markers", via_nats[0]));
+  ASSERT_TRUE(eventually([&] { return served_by(subjects_of(*server), "N") != ""; }));
+  for (const std::string s : {"U", "N"}) {
+    ASSERT_EQ(http_request(http, "POST", "/api/subjects/" + s + "/calibration/start").status,
+              200);
+  }
+  for (std::size_t i = 0; i < via_udp.size(); ++i) {
+    if (i == statics) {
+      for (const std::string s : {"U", "N"}) {
+        ASSERT_TRUE(eventually([&] {
+          return json::parse(http_get(http, "/api/subjects/" + s).body, nullptr,
+                             false)["counters"]["frames_processed"] == statics - 1;
+        }));
+        ASSERT_EQ(http_request(http, "POST", "/api/subjects/" + s + "/calibration/lock",
+                               R"({"force":true})")
+                      .status,
+                  200);
+      }
+    }
+    if (i == 0) continue;  // N's frame 1 claimed the lease (not processed): U skips it too
+    ASSERT_TRUE(udp.send(via_udp[i]));
+    ASSERT_TRUE(tap.publish("pigstream.N.markers", via_nats[i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+  ASSERT_TRUE(eventually([&] {
+    return tap.messages("pigstream.N.kinematics").size() == via_nats.size() - 1 &&
+           tap.messages("pigstream.U.kinematics").size() == via_udp.size() - 1;
+  })) << tap.messages("pigstream.N.kinematics").size() << " "
+      << tap.messages("pigstream.U.kinematics").size();
+  const auto n = tap.messages("pigstream.N.kinematics");
+  const auto u = tap.messages("pigstream.U.kinematics");
+  ASSERT_EQ(n.size(), u.size());
+  for (std::size_t i = 0; i < n.size(); ++i) {
+    std::string un = strip_latency(u[i].data);
+    const auto at = un.find("\"subject\":\"U\"");
+    ASSERT_NE(at, std::string::npos);
+    un.replace(at, 13, "\"subject\":\"N\"");
+    ASSERT_EQ(strip_latency(n[i].data), un) << "frame " << i + 1;
+  }
+  EXPECT_EQ(nats_metric(*server, "pigstream_frames_in_total{subject=\"N\",transport=\"nats\"}"),
+            static_cast<double>(via_nats.size() - 1));
+}
+
+// ------------------------------------------------------------------ several servers
+
+TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrated) {
+  REQUIRE_NATS(nats);
+  auto a = start_server(nats, {"--nats-id", "A"});
+  auto b = start_server(nats, {"--nats-id", "B"});
+  ASSERT_TRUE(a && b);
+  Tap tap(nats.url(), "pigstream.*.>");
+  ASSERT_TRUE(tap.ok());
+  std::size_t statics = 0;
+  const auto frames = take_messages("S1", &statics);
+  const auto other = take_messages("S2", &statics);
+  ASSERT_TRUE(tap.publish("pigstream.S1.markers", frames[0]));
+  ASSERT_TRUE(tap.publish("pigstream.S2.markers", other[0]));
+  // Both servers agree on who serves each subject.
+  std::string owner1, owner2;
+  ASSERT_TRUE(eventually([&] {
+    const auto la = subjects_of(*a), lb = subjects_of(*b);
+    owner1 = served_by(la, "S1");
+    owner2 = served_by(la, "S2");
+    return !owner1.empty() && !owner2.empty() && owner1 == served_by(lb, "S1") &&
+           owner2 == served_by(lb, "S2");
+  })) << subjects_of(*a).dump() << subjects_of(*b).dump();
+  for (const auto& o : {owner1, owner2}) ASSERT_TRUE(o == "A" || o == "B") << o;
+  ServerProcess& owner = owner1 == "A" ? *a : *b;
+  ServerProcess& taker = owner1 == "A" ? *b : *a;
+  const std::string taker_id = owner1 == "A" ? "B" : "A";
+
+  // Calibrate S1 on its owner through NATS frames.
+  const std::string api = "/api/subjects/S1";
+  ASSERT_EQ(http_request(owner.ports().http, "POST", api + "/calibration/start").status, 200);
+  for (std::size_t i = 1; i < statics; ++i) {
+    ASSERT_TRUE(tap.publish("pigstream.S1.markers", frames[i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+  ASSERT_TRUE(eventually([&] {
+    return json::parse(http_get(owner.ports().http, api).body, nullptr,
+                       false)["counters"]["frames_processed"] == statics - 1;
+  }));
+  // Only the owner processed S1's frames (frame 1 claimed the lease); the other has none.
+  const std::string in = "pigstream_frames_in_total{subject=\"S1\",transport=\"nats\"}";
+  EXPECT_EQ(nats_metric(owner, in), static_cast<double>(statics - 1));
+  EXPECT_LE(nats_metric(taker, in), 0);
+  ASSERT_EQ(
+      http_request(owner.ports().http, "POST", api + "/calibration/lock", R"({"force":true})")
+          .status,
+      200);
+  std::string locked_calibration;
+  ASSERT_TRUE(eventually([&] {
+    for (const auto& m : tap.messages("pigstream.S1.calibration")) {
+      if (m.data.find("\"locked\":true") != std::string::npos) {
+        locked_calibration = m.data;
+      }
+    }
+    return !locked_calibration.empty();
+  }));
+  pigstream::testing::sleep_for_ms(300);  // the site's calibration bucket is written
+
+  // The trial at 100 frames/s; SIGKILL the owner a second in.
+  const std::size_t kill_at = statics + 100;
+  std::chrono::steady_clock::time_point killed;
+  for (std::size_t i = statics; i < frames.size(); ++i) {
+    if (i == kill_at) {
+      ASSERT_TRUE(owner.stop(SIGKILL).has_value());
+      killed = std::chrono::steady_clock::now();
+    }
+    ASSERT_TRUE(tap.publish("pigstream.S1.markers", frames[i]));
+    pigstream::testing::sleep_for_ms(10);
+  }
+  tap.flush();
+  ASSERT_TRUE(eventually([&] {
+    const auto k = tap.messages("pigstream.S1.kinematics");
+    return !k.empty() && frame_of(k.back().data) == static_cast<std::int64_t>(frames.size());
+  })) << taker.log();
+  const auto after = subjects_of(taker);
+  EXPECT_EQ(served_by(after, "S1"), taker_id);
+  EXPECT_EQ(state_of(after, "S1"), "tracking");  // resumed calibrated
+  // The taker announced the same locked calibration the owner had.
+  std::string announced;
+  for (const auto& m : tap.messages("pigstream.S1.calibration")) {
+    if (m.at > killed && announced.empty()) announced = m.data;
+  }
+  EXPECT_EQ(announced, locked_calibration);
+
+  // Frames lost only during the takeover: one gap in the kinematics frame numbers.
+  std::vector<std::int64_t> got;
+  std::chrono::steady_clock::time_point first_after{};
+  for (const auto& m : tap.messages("pigstream.S1.kinematics")) {
+    const auto f = frame_of(m.data);
+    if (f > static_cast<std::int64_t>(kill_at) && first_after == decltype(first_after){})
+      first_after = m.at;
+    got.push_back(f);
+  }
+  std::size_t gaps = 0;
+  std::int64_t lost = 0;
+  for (std::size_t i = 1; i < got.size(); ++i) {
+    ASSERT_GT(got[i], got[i - 1]);
+    if (got[i] != got[i - 1] + 1) {
+      ++gaps;
+      lost += got[i] - got[i - 1] - 1;
+    }
+  }
+  EXPECT_LE(gaps, 1u);
+  const double takeover_s = std::chrono::duration<double>(first_after - killed).count();
+  std::printf("takeover: %.2f s after SIGKILL, %lld frames lost (lease ttl 1000 ms)\n",
+              takeover_s, static_cast<long long>(lost));
+  EXPECT_LT(takeover_s, 5.0);
+  // The taker counted the frames it was not serving yet.
+  EXPECT_GE(nats_metric(taker, "pigstream_nats_frames_not_owned_total"),
+            static_cast<double>(lost));
+}
+
+// ------------------------------------------------------------------ NATS outage
+
+TEST(NatsOutage, KillingNatsLosesOnlyTheOutagesFramesOnNatsAndNeverStallsLocalSubscribers) {
+  REQUIRE_NATS(nats);
+  auto server = start_server(nats);
+  ASSERT_TRUE(server);
+  auto tcp = LineClient::connect(server->ports().subscribe_tcp);
+  ASSERT_TRUE(tcp);
+  std::size_t statics = 0;
+  const auto frames = take_messages("O", &statics);
+  UdpSender udp(server->ports().ingest_udp);
+  std::unique_ptr<Tap> tap = std::make_unique<Tap>(nats.url(), "pigstream.O.kinematics");
+  ASSERT_TRUE(tap->ok());
+  std::mutex mu;
+  std::vector<std::string> tcp_lines;  // guarded by mu
+  std::atomic<bool> reading{true};
+  std::thread reader([&] {
+    while (reading.load()) {
+      if (auto l = tcp->read_line(200ms)) {
+        const auto head = protocol::message_head(*l);
+        std::lock_guard lock(mu);
+        if (head && head->type == "kinematics") tcp_lines.push_back(*l);
+      }
+    }
+  });
+  const std::size_t down_at = 100, up_at = 200;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if (i == down_at) nats.kill();
+    if (i == up_at) {
+      ASSERT_TRUE(nats.start());
+    }
+    ASSERT_TRUE(udp.send(frames[i]));
+    pigstream::testing::sleep_for_ms(5);
+  }
+  // Local subscribers got every frame, in order.
+  EXPECT_TRUE(eventually(
+      [&] {
+        std::lock_guard lock(mu);
+        return tcp_lines.size() == frames.size();
+      },
+      10s));
+  reading = false;
+  reader.join();
+  ASSERT_EQ(tcp_lines.size(), frames.size());
+  for (std::size_t i = 0; i < tcp_lines.size(); ++i)
+    ASSERT_EQ(frame_of(tcp_lines[i]), static_cast<std::int64_t>(i + 1));
+
+  // The server reconnected by itself and counted what it could not publish.
+  EXPECT_TRUE(eventually([&] { return nats_metric(*server, "pigstream_nats_connected") == 1; }));
+  EXPECT_GT(nats_metric(*server, "pigstream_nats_dropped_total{reason=\"disconnected\"}") +
+                nats_metric(*server, "pigstream_nats_dropped_total{reason=\"error\"}"),
+            0);
+  // NATS got the frames before the outage and after it, with one gap (the outage).
+  const auto got = tap->messages();
+  ASSERT_FALSE(got.empty());
+  std::size_t gaps = 0;
+  std::int64_t lost = 0;
+  for (std::size_t i = 1; i < got.size(); ++i) {
+    const auto f0 = frame_of(got[i - 1].data), f1 = frame_of(got[i].data);
+    ASSERT_GT(f1, f0);
+    if (f1 != f0 + 1) {
+      ++gaps;
+      lost += f1 - f0 - 1;
+    }
+  }
+  EXPECT_EQ(frame_of(got.front().data), 1);
+  EXPECT_EQ(frame_of(got.back().data), static_cast<std::int64_t>(frames.size()));
+  EXPECT_EQ(gaps, 1u);
+  std::printf("nats outage: %zu frames down (%.1f s), %lld frames lost on NATS\n",
+              up_at - down_at, static_cast<double>(up_at - down_at) * 0.005,
+              static_cast<long long>(lost));
+  EXPECT_LE(lost, static_cast<std::int64_t>(frames.size() - 50));
+}
+
+}  // namespace
