@@ -239,13 +239,14 @@ struct NatsNode::Impl {
   }
 
   void setup_record(jsCtx* ctx) {
-    const char* subjects[] = {"pigstream.*.markers", "pigstream.*.kinematics",
-                              "pigstream.*.calibration"};
+    // One subject filter (a consumer's filter must be a subset of one of them): every
+    // pigstream.<token>.<markers|kinematics|calibration>.
+    const char* subjects[] = {"pigstream.*.*"};
     jsStreamConfig sc;
     jsStreamConfig_Init(&sc);
     sc.Name = kRecordStream;
     sc.Subjects = subjects;
-    sc.SubjectsLen = 3;
+    sc.SubjectsLen = 1;
     sc.Storage = js_FileStorage;
     if (options.record_max_age_s > 0)
       sc.MaxAge = static_cast<std::int64_t>(options.record_max_age_s) * 1'000'000'000;

@@ -6,7 +6,7 @@ if(NOT PIGSTREAM_NATS_SERVER)
   return()
 endif()
 pigstream_test(nats_test SOURCES nats_test.cpp
-  LIBS pigstream::server_harness pigstream::clients pigstream::protocol cnats::nats
+  LIBS pigstream_clients_programs pigstream::server_harness pigstream::clients pigstream::protocol cnats::nats
     nlohmann_json::nlohmann_json
   TIMEOUT 300 SERIAL)
 target_compile_definitions(nats_test PRIVATE PIGSTREAM_NATS_SERVER="${PIGSTREAM_NATS_SERVER}")

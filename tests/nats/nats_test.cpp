@@ -2,6 +2,7 @@
 // real pigstream-server processes with --nats, and libnats in the test as the bridge that
 // publishes marker frames and as the tap that reads what the servers publish.
 #include "harness.hpp"
+#include "programs.hpp"
 #include "refdata.hpp"
 
 #include "pigstream/clients/synthetic.hpp"
@@ -559,6 +560,68 @@ TEST(NatsOutage, KillingNatsLosesOnlyTheOutagesFramesOnNatsAndNeverStallsLocalSu
               up_at - down_at, static_cast<double>(up_at - down_at) * 0.005,
               static_cast<long long>(lost));
   EXPECT_LE(lost, static_cast<std::int64_t>(frames.size() - 50));
+}
+
+// ------------------------------------------------------------------ JetStream recording
+
+TEST(NatsRecording, ARecordingReplayedThroughAServerGivesTheOriginalKinematics) {
+  REQUIRE_NATS(nats);
+  auto a = start_server(nats, {"--nats-record", "on", "--nats-record-max-age-s", "600"});
+  ASSERT_TRUE(a);
+  Tap tap(nats.url(), "pigstream.R.kinematics");
+  ASSERT_TRUE(tap.ok());
+  std::size_t statics = 0;
+  auto frames = take_messages("R", &statics);
+  frames.resize(statics + 150);
+  // Frame 1 claims the lease (recorded, not processed): the replay starts at frame 2.
+  ASSERT_TRUE(tap.publish("pigstream.R.markers", frames[0]));
+  ASSERT_TRUE(eventually([&] { return !served_by(subjects_of(*a), "R").empty(); }));
+  for (std::size_t i = 1; i < frames.size(); ++i) {
+    ASSERT_TRUE(tap.publish("pigstream.R.markers", frames[i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+  ASSERT_TRUE(eventually([&] { return tap.messages().size() == frames.size() - 1; }));
+
+  // The original run's kinematics, read back from the recording.
+  const fs::path dir = pigstream::testing::fresh_dir("nats-recording");
+  const fs::path bin = pigstream::testing::bin_dir();
+  std::string err;
+  ASSERT_EQ(pigstream::testing::run_program(
+                bin / "pigstream-record",
+                {"--nats", nats.url(), "--subject", "R", "--from-start", "--frames",
+                 std::to_string(frames.size() - 1), "--out", (dir / "original.jsonl").string()},
+                dir, "record", 60s, &err),
+            0)
+      << err;
+  const auto original =
+      pigstream::testing::lines_of_type(pigstream::testing::read_lines(dir / "original.jsonl"),
+                                        "kinematics");
+  ASSERT_EQ(original.size(), frames.size() - 1);
+
+  // Replayed from JetStream into a server without NATS.
+  std::string error;
+  auto b = ServerProcess::start({}, &error);
+  ASSERT_TRUE(b) << error;
+  auto tcp = LineClient::connect(b->ports().subscribe_tcp);
+  ASSERT_TRUE(tcp);
+  ASSERT_EQ(pigstream::testing::run_program(
+                bin / "pigstream-replay",
+                {nats.url() + "/R", "--from", "2", "--speed", "4", "--no-control", "--ports-file",
+                 b->ports_file()},
+                dir, "replay", 60s, &err),
+            0)
+      << err;
+  std::vector<std::string> replayed;
+  while (replayed.size() < original.size()) {
+    auto line = tcp->read_line(5s);
+    if (!line) break;
+    const auto head = protocol::message_head(*line);
+    if (head && head->type == "kinematics") replayed.push_back(*line);
+  }
+  ASSERT_EQ(replayed.size(), original.size());
+  for (std::size_t i = 0; i < original.size(); ++i)
+    ASSERT_EQ(strip_latency(replayed[i]), strip_latency(original[i])) << "message " << i;
+  fs::remove_all(dir);
 }
 
 }  // namespace
