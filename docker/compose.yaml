@@ -1,4 +1,9 @@
 # docker compose -f docker/compose.yaml up --build
+#   one pigstream server, as before (service `pigstream`).
+# docker compose -f docker/compose.yaml --profile site up --build
+#   a NATS site (docs/scaling.md): NATS with JetStream and two pigstream servers sharing
+#   it; bridges publish marker frames to pigstream.<subject>.markers on port 4222, each
+#   subject is served by one of the two, and the other takes it over when it dies.
 services:
   pigstream:
     build:
@@ -12,5 +17,50 @@ services:
     volumes:
       - pigstream-state:/var/lib/pigstream
     restart: unless-stopped
+
+  nats:
+    profiles: [site]
+    image: nats:2.9
+    command: ["-js", "-sd", "/data", "-m", "8222"]
+    ports:
+      - "4222:4222"
+      - "8222:8222"
+    volumes:
+      - nats-data:/data
+    restart: unless-stopped
+
+  pigstream-a:
+    profiles: [site]
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    command: ["--nats", "nats://nats:4222", "--nats-id", "pigstream-a", "--nats-record", "on",
+              "--nats-record-max-age-s", "86400"]
+    depends_on: [nats]
+    ports:
+      - "9972:9872"
+      - "9973:9873"
+    volumes:
+      - pigstream-a-state:/var/lib/pigstream
+    restart: unless-stopped
+
+  pigstream-b:
+    profiles: [site]
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    command: ["--nats", "nats://nats:4222", "--nats-id", "pigstream-b", "--nats-record", "on",
+              "--nats-record-max-age-s", "86400"]
+    depends_on: [nats]
+    ports:
+      - "10072:9872"
+      - "10073:9873"
+    volumes:
+      - pigstream-b-state:/var/lib/pigstream
+    restart: unless-stopped
+
 volumes:
   pigstream-state: {}
+  nats-data: {}
+  pigstream-a-state: {}
+  pigstream-b-state: {}

@@ -37,15 +37,14 @@ constexpr const char* kProgram = "pigstream-record";
 constexpr std::uint64_t kMaxFrames = 1'000'000'000'000;
 constexpr double kMaxSeconds = 1e7;  // about 116 days
 
-// --nats: the subject's messages on NATS (markers only when --parts names them).
+// --nats: the subject's messages on NATS (its marker frames too with `markers`).
 core::Result<std::unique_ptr<clients::Subscriber>> connect_nats(
-    const std::string& url, const std::vector<std::string>& subjects,
-    const std::vector<std::string>& parts, bool from_start) {
+    const std::string& url, const std::vector<std::string>& subjects, bool markers,
+    bool from_start) {
 #ifdef PIGSTREAM_HAVE_NATS
-  const bool markers = std::find(parts.begin(), parts.end(), "markers") != parts.end();
   return clients::connect_nats_subscriber({url, subjects.front()}, markers, from_start);
 #else
-  (void)subjects, (void)parts, (void)from_start;
+  (void)subjects, (void)markers, (void)from_start;
   return core::Status::FailedPrecondition("--nats " + url +
                                           ": this build has no NATS support (PIGSTREAM_NATS)");
 #endif
@@ -266,7 +265,11 @@ int main(int argc, char** argv) {
     auto deadline = Clock::now() + std::chrono::seconds(3);
     if (end_at) deadline = std::min(deadline, *end_at);
     auto sub = nats_url.empty() ? clients::Subscriber::connect(endpoint, deadline)
-                                : connect_nats(nats_url, subjects, part_list, nats_from_start);
+                                : connect_nats(nats_url, subjects,
+                                               !out_c3d_path.empty() ||
+                                                   std::find(part_list.begin(), part_list.end(),
+                                                             "markers") != part_list.end(),
+                                               nats_from_start);
     if (!sub) {
       const double waited = std::chrono::duration<double>(Clock::now() - start).count();
       if (!ever_connected && waited >= connect_timeout) {
