@@ -46,9 +46,8 @@ class Hub {
   // Creates the subject if needed. InvalidArgument on a bad name, ResourceExhausted past
   // --max-subjects. `init`, when the subject is new, runs on its strand before any
   // subscription is attached (a restored calibration is the first one they see).
-  core::Result<std::shared_ptr<Subject>> get_or_create(
-      std::string_view name, std::string_view why,
-      std::function<void(Subject&)> init = {});
+  core::Result<std::shared_ptr<Subject>> get_or_create(std::string_view name, std::string_view why,
+                                                       std::function<void(Subject&)> init = {});
   // Unregisters the subject and runs Subject::remove on its strand, then `done` there;
   // false (and `done` not called) when unknown.
   bool remove(std::string_view name, std::function<void(const core::Status&)> done = {});

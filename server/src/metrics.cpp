@@ -192,26 +192,36 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   help("pigstream_control_errors_total", "counter", "HTTP requests answered with 4xx/5xx.");
   append_sample(out, "pigstream_control_errors_total", "",
                 static_cast<double>(metrics.control_errors.load()));
-  help("pigstream_nats_published_total", "counter", "Messages published to NATS (--nats).");
-  append_sample(out, "pigstream_nats_published_total", "",
-                static_cast<double>(metrics.nats_published.load()));
-  help("pigstream_nats_dropped_total", "counter",
-       "Messages for NATS not published, by reason (queue_full, disconnected, error).");
-  append_sample(out, "pigstream_nats_dropped_total", "reason=\"queue_full\"",
-                static_cast<double>(metrics.nats_dropped_queue_full.load()));
-  append_sample(out, "pigstream_nats_dropped_total", "reason=\"disconnected\"",
-                static_cast<double>(metrics.nats_dropped_disconnected.load()));
-  append_sample(out, "pigstream_nats_dropped_total", "reason=\"error\"",
-                static_cast<double>(metrics.nats_dropped_error.load()));
-  help("pigstream_nats_frames_not_owned_total", "counter",
-       "Marker frames from NATS ignored because another server (or nobody yet) holds the lease.");
-  append_sample(out, "pigstream_nats_frames_not_owned_total", "",
-                static_cast<double>(metrics.nats_frames_not_owned.load()));
-  help("pigstream_nats_connected", "gauge", "1 while connected to NATS.");
-  append_sample(out, "pigstream_nats_connected", "",
-                static_cast<double>(metrics.nats_connected.load()));
-  help("pigstream_nats_leases", "gauge", "Subjects this server holds the NATS lease of.");
-  append_sample(out, "pigstream_nats_leases", "", static_cast<double>(metrics.nats_leases.load()));
+  // --nats (nats_node.cpp): one sample per series but the drop reasons.
+  struct Series {
+    const char* name;
+    const char* type;
+    const char* help;
+    const char* labels;
+    double value;
+  };
+  const Series nats[] = {
+      {"pigstream_nats_published_total", "counter", "Messages published to NATS (--nats).", "",
+       static_cast<double>(metrics.nats_published.load())},
+      {"pigstream_nats_dropped_total", "counter",
+       "Messages for NATS not published, by reason (queue_full, disconnected, error).",
+       "reason=\"queue_full\"", static_cast<double>(metrics.nats_dropped_queue_full.load())},
+      {"pigstream_nats_dropped_total", nullptr, nullptr, "reason=\"disconnected\"",
+       static_cast<double>(metrics.nats_dropped_disconnected.load())},
+      {"pigstream_nats_dropped_total", nullptr, nullptr, "reason=\"error\"",
+       static_cast<double>(metrics.nats_dropped_error.load())},
+      {"pigstream_nats_frames_not_owned_total", "counter",
+       "Marker frames from NATS ignored because another server (or nobody yet) holds the lease.",
+       "", static_cast<double>(metrics.nats_frames_not_owned.load())},
+      {"pigstream_nats_connected", "gauge", "1 while connected to NATS.", "",
+       static_cast<double>(metrics.nats_connected.load())},
+      {"pigstream_nats_leases", "gauge", "Subjects this server holds the NATS lease of.", "",
+       static_cast<double>(metrics.nats_leases.load())},
+  };
+  for (const Series& x : nats) {
+    if (x.help) help(x.name, x.type, x.help);
+    append_sample(out, x.name, x.labels, x.value);
+  }
   help("pigstream_latency_seconds", "histogram",
        "Marker datagram or line received -> its kinematics frame handed to the subscriber queues.");
   metrics.latency.render("pigstream_latency_seconds", out);

@@ -3,16 +3,16 @@
 #include "pigstream/protocol/nats_subjects.hpp"
 
 #include <nats/nats.h>
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
+#include <unistd.h>
 #include <condition_variable>
 #include <deque>
 #include <map>
 #include <mutex>
 #include <set>
 #include <thread>
-#include <unistd.h>
 
 namespace pigstream::server {
 
@@ -93,8 +93,8 @@ struct NatsNode::Impl {
   // ---- site (the worker thread; the NATS callback thread asks for claims)
   std::mutex work_mu;
   std::condition_variable work_cv;
-  std::set<std::string> claims_wanted;                     // guarded by work_mu
-  std::map<std::string, Clock::time_point> last_attempt;   // worker only
+  std::set<std::string> claims_wanted;                    // guarded by work_mu
+  std::map<std::string, Clock::time_point> last_attempt;  // worker only
   mutable std::mutex owned_mu;
   std::map<std::string, std::uint64_t, std::less<>> owned;  // subject -> lease revision
   std::vector<protocol::SubjectSummary> directory;          // guarded by owned_mu
@@ -152,7 +152,9 @@ struct NatsNode::Impl {
         auto& cache = names[static_cast<int>(o.stream)];
         auto it = cache.find(head->subject);
         if (it == cache.end()) {
-          it = cache.emplace(std::string(head->subject), protocol::nats_subject(head->subject, o.stream))
+          it = cache
+                   .emplace(std::string(head->subject),
+                            protocol::nats_subject(head->subject, o.stream))
                    .first;
         }
         const natsStatus s = natsConnection_Publish(nc, it->second.c_str(), o.msg->data(),
@@ -180,9 +182,9 @@ struct NatsNode::Impl {
       self->metrics.nats_frames_not_owned.fetch_add(1, std::memory_order_relaxed);
       self->want_claim(route->subject_name);
     } else {
-      self->ingest.message(std::string_view(natsMsg_GetData(m),
-                                            static_cast<std::size_t>(natsMsg_GetDataLength(m))),
-                           Transport::Nats, received, route->subject_name);
+      self->ingest.message(
+          std::string_view(natsMsg_GetData(m), static_cast<std::size_t>(natsMsg_GetDataLength(m))),
+          Transport::Nats, received, route->subject_name);
     }
     natsMsg_Destroy(m);
   }
@@ -250,7 +252,8 @@ struct NatsNode::Impl {
     sc.Storage = js_FileStorage;
     if (options.record_max_age_s > 0)
       sc.MaxAge = static_cast<std::int64_t>(options.record_max_age_s) * 1'000'000'000;
-    if (options.record_max_bytes > 0) sc.MaxBytes = static_cast<std::int64_t>(options.record_max_bytes);
+    if (options.record_max_bytes > 0)
+      sc.MaxBytes = static_cast<std::int64_t>(options.record_max_bytes);
     jsErrCode jerr = static_cast<jsErrCode>(0);
     jsStreamInfo* si = nullptr;
     natsStatus s = js_AddStream(&si, ctx, &sc, nullptr, &jerr);

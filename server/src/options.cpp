@@ -52,10 +52,12 @@ constexpr FlagInfo kFlags[] = {
     {"nats", "NATS URL (nats://HOST:PORT): publish, ingest, leases (docs/scaling.md; default off)"},
     {"nats-id", "this server's name in the site's leases (default HOST:HTTP-PORT)"},
     {"nats-queue-length", "messages waiting to be published before new ones drop (default 8192)"},
-    {"nats-lease-ttl-ms", "subject lease time-to-live; a dead server's subjects move after it "
-                          "(default 3000)"},
-    {"nats-record", "keep markers and kinematics in the JetStream stream PIGSTREAM: on or off "
-                    "(default off)"},
+    {"nats-lease-ttl-ms",
+     "subject lease time-to-live; a dead server's subjects move after it "
+     "(default 3000)"},
+    {"nats-record",
+     "keep markers and kinematics in the JetStream stream PIGSTREAM: on or off "
+     "(default off)"},
     {"nats-record-max-age-s", "recording retention: seconds kept (default 0: no limit)"},
     {"nats-record-max-bytes", "recording retention: bytes kept (default 0: no limit)"},
 };
@@ -150,8 +152,9 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     return parse_mm(flag, v, o.calibration_limits.max_arm_motion_mm);
   } else if (flag == "nats") {
 #ifndef PIGSTREAM_HAVE_NATS
-    return core::Status::Error("--nats: this build has no NATS support (PIGSTREAM_NATS, "
-                               "libnats-dev)");
+    return core::Status::Error(
+        "--nats: this build has no NATS support (PIGSTREAM_NATS, "
+        "libnats-dev)");
 #endif
     if (v.rfind("nats://", 0) != 0 && v.rfind("tls://", 0) != 0) {
       return core::Status::Error("--nats: expected nats://HOST:PORT, got '" + v + "'");

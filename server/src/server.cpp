@@ -14,6 +14,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <unistd.h>
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
@@ -21,7 +22,6 @@
 #include <mutex>
 #include <optional>
 #include <thread>
-#include <unistd.h>
 
 namespace pigstream::server {
 
@@ -58,8 +58,8 @@ struct Server::Impl {
 #endif
 
   static std::unique_ptr<StateStore> make_store(const Options& o) {
-    auto local = o.state_dir.empty() ? make_null_state_store()
-                                     : make_directory_state_store(o.state_dir);
+    auto local =
+        o.state_dir.empty() ? make_null_state_store() : make_directory_state_store(o.state_dir);
 #ifdef PIGSTREAM_HAVE_NATS
     if (!o.nats.url.empty()) return std::make_unique<NatsCalibrationStore>(std::move(local));
 #endif
@@ -160,10 +160,9 @@ core::Status Server::start() {
   if (!m.options.nats.url.empty()) {
     char host[256] = "localhost";
     ::gethostname(host, sizeof host - 1);
-    m.nats = std::make_unique<NatsNode>(m.options.nats,
-                                        std::string(host) + ":" + std::to_string(m.ports.http),
-                                        m.hub, m.ingest, m.out_ioc,
-                                        static_cast<NatsCalibrationStore&>(*m.store));
+    m.nats = std::make_unique<NatsNode>(
+        m.options.nats, std::string(host) + ":" + std::to_string(m.ports.http), m.hub, m.ingest,
+        m.out_ioc, static_cast<NatsCalibrationStore&>(*m.store));
     if (auto st = m.nats->start(); !st.ok()) return fail(st);
   }
 #endif

@@ -258,8 +258,8 @@ double nats_metric(const ServerProcess& s, const std::string& series) {
   return metric(s.ports().http, series).value_or(-1);
 }
 
-#define REQUIRE_NATS(var)                       \
-  NatsServer var;                               \
+#define REQUIRE_NATS(var) \
+  NatsServer var;         \
   ASSERT_TRUE(var.start()) << "nats-server did not start"
 
 // ------------------------------------------------------------------ publish
@@ -287,10 +287,10 @@ TEST(NatsPublish, KinematicsAndCalibrationsOnNatsAreTheTcpStreamsBytes) {
         return json::parse(http_get(server->ports().http, api).body, nullptr,
                            false)["counters"]["frames_processed"] == statics;
       }));
-      ASSERT_EQ(http_request(server->ports().http, "POST", api + "/calibration/lock",
-                             R"({"force":true})")
-                    .status,
-                200);
+      ASSERT_EQ(
+          http_request(server->ports().http, "POST", api + "/calibration/lock", R"({"force":true})")
+              .status,
+          200);
     }
     ASSERT_TRUE(udp.send(frames[i]));
     pigstream::testing::sleep_for_us(kPaceUs);
@@ -336,8 +336,7 @@ TEST(NatsIngest, ABridgePublishingIntoNatsGetsTheKinematicsOfOneUsingUdp) {
   ASSERT_TRUE(tap.publish("pigstream.N.markers", via_nats[0]));
   ASSERT_TRUE(eventually([&] { return served_by(subjects_of(*server), "N") != ""; }));
   for (const std::string s : {"U", "N"}) {
-    ASSERT_EQ(http_request(http, "POST", "/api/subjects/" + s + "/calibration/start").status,
-              200);
+    ASSERT_EQ(http_request(http, "POST", "/api/subjects/" + s + "/calibration/start").status, 200);
   }
   for (std::size_t i = 0; i < via_udp.size(); ++i) {
     if (i == statics) {
@@ -360,8 +359,8 @@ TEST(NatsIngest, ABridgePublishingIntoNatsGetsTheKinematicsOfOneUsingUdp) {
   ASSERT_TRUE(eventually([&] {
     return tap.messages("pigstream.N.kinematics").size() == via_nats.size() - 1 &&
            tap.messages("pigstream.U.kinematics").size() == via_udp.size() - 1;
-  })) << tap.messages("pigstream.N.kinematics").size() << " "
-      << tap.messages("pigstream.U.kinematics").size();
+  })) << tap.messages("pigstream.N.kinematics").size()
+      << " " << tap.messages("pigstream.U.kinematics").size();
   const auto n = tap.messages("pigstream.N.kinematics");
   const auto u = tap.messages("pigstream.U.kinematics");
   ASSERT_EQ(n.size(), u.size());
@@ -398,7 +397,8 @@ TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrat
     owner2 = served_by(la, "S2");
     return !owner1.empty() && !owner2.empty() && owner1 == served_by(lb, "S1") &&
            owner2 == served_by(lb, "S2");
-  })) << subjects_of(*a).dump() << subjects_of(*b).dump();
+  })) << subjects_of(*a).dump()
+      << subjects_of(*b).dump();
   for (const auto& o : {owner1, owner2}) ASSERT_TRUE(o == "A" || o == "B") << o;
   ServerProcess& owner = owner1 == "A" ? *a : *b;
   ServerProcess& taker = owner1 == "A" ? *b : *a;
@@ -419,10 +419,9 @@ TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrat
   const std::string in = "pigstream_frames_in_total{subject=\"S1\",transport=\"nats\"}";
   EXPECT_EQ(nats_metric(owner, in), static_cast<double>(statics - 1));
   EXPECT_LE(nats_metric(taker, in), 0);
-  ASSERT_EQ(
-      http_request(owner.ports().http, "POST", api + "/calibration/lock", R"({"force":true})")
-          .status,
-      200);
+  ASSERT_EQ(http_request(owner.ports().http, "POST", api + "/calibration/lock", R"({"force":true})")
+                .status,
+            200);
   std::string locked_calibration;
   ASSERT_TRUE(eventually([&] {
     for (const auto& m : tap.messages("pigstream.S1.calibration")) {
@@ -480,12 +479,11 @@ TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrat
   }
   EXPECT_LE(gaps, 1u);
   const double takeover_s = std::chrono::duration<double>(first_after - killed).count();
-  std::printf("takeover: %.2f s after SIGKILL, %lld frames lost (lease ttl 1000 ms)\n",
-              takeover_s, static_cast<long long>(lost));
+  std::printf("takeover: %.2f s after SIGKILL, %lld frames lost (lease ttl 1000 ms)\n", takeover_s,
+              static_cast<long long>(lost));
   EXPECT_LT(takeover_s, 5.0);
   // The taker counted the frames it was not serving yet.
-  EXPECT_GE(nats_metric(taker, "pigstream_nats_frames_not_owned_total"),
-            static_cast<double>(lost));
+  EXPECT_GE(nats_metric(taker, "pigstream_nats_frames_not_owned_total"), static_cast<double>(lost));
 }
 
 // ------------------------------------------------------------------ NATS outage
@@ -556,9 +554,8 @@ TEST(NatsOutage, KillingNatsLosesOnlyTheOutagesFramesOnNatsAndNeverStallsLocalSu
   EXPECT_EQ(frame_of(got.front().data), 1);
   EXPECT_EQ(frame_of(got.back().data), static_cast<std::int64_t>(frames.size()));
   EXPECT_EQ(gaps, 1u);
-  std::printf("nats outage: %zu frames down (%.1f s), %lld frames lost on NATS\n",
-              up_at - down_at, static_cast<double>(up_at - down_at) * 0.005,
-              static_cast<long long>(lost));
+  std::printf("nats outage: %zu frames down (%.1f s), %lld frames lost on NATS\n", up_at - down_at,
+              static_cast<double>(up_at - down_at) * 0.005, static_cast<long long>(lost));
   EXPECT_LE(lost, static_cast<std::int64_t>(frames.size() - 50));
 }
 
@@ -593,9 +590,8 @@ TEST(NatsRecording, ARecordingReplayedThroughAServerGivesTheOriginalKinematics) 
                 dir, "record", 60s, &err),
             0)
       << err;
-  const auto original =
-      pigstream::testing::lines_of_type(pigstream::testing::read_lines(dir / "original.jsonl"),
-                                        "kinematics");
+  const auto original = pigstream::testing::lines_of_type(
+      pigstream::testing::read_lines(dir / "original.jsonl"), "kinematics");
   ASSERT_EQ(original.size(), frames.size() - 1);
 
   // Replayed from JetStream into a server without NATS.
@@ -604,11 +600,10 @@ TEST(NatsRecording, ARecordingReplayedThroughAServerGivesTheOriginalKinematics) 
   ASSERT_TRUE(b) << error;
   auto tcp = LineClient::connect(b->ports().subscribe_tcp);
   ASSERT_TRUE(tcp);
-  ASSERT_EQ(pigstream::testing::run_program(
-                bin / "pigstream-replay",
-                {nats.url() + "/R", "--from", "2", "--speed", "4", "--no-control", "--ports-file",
-                 b->ports_file()},
-                dir, "replay", 60s, &err),
+  ASSERT_EQ(pigstream::testing::run_program(bin / "pigstream-replay",
+                                            {nats.url() + "/R", "--from", "2", "--speed", "4",
+                                             "--no-control", "--ports-file", b->ports_file()},
+                                            dir, "replay", 60s, &err),
             0)
       << err;
   std::vector<std::string> replayed;

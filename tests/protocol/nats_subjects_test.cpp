@@ -1,6 +1,6 @@
+#include "pigstream/protocol/nats_subjects.hpp"
 #include "pigstream/core/model.hpp"
 #include "pigstream/protocol/messages.hpp"
-#include "pigstream/protocol/nats_subjects.hpp"
 
 #include <gtest/gtest.h>
 
@@ -40,9 +40,9 @@ TEST(NatsToken, RoundTripsEveryValidSubjectNameShape) {
 TEST(NatsToken, RefusesTokensItNeverWrites) {
   EXPECT_FALSE(subject_from_token(""));
   EXPECT_FALSE(subject_from_token("a.b"));
-  EXPECT_FALSE(subject_from_token("a_2"));    // truncated escape
-  EXPECT_FALSE(subject_from_token("a_2e"));   // lower-case hex
-  EXPECT_FALSE(subject_from_token("a_41"));   // 'A' is never escaped: not canonical
+  EXPECT_FALSE(subject_from_token("a_2"));   // truncated escape
+  EXPECT_FALSE(subject_from_token("a_2e"));  // lower-case hex
+  EXPECT_FALSE(subject_from_token("a_41"));  // 'A' is never escaped: not canonical
   EXPECT_FALSE(subject_from_token("a*"));
 }
 
