@@ -6,6 +6,7 @@
 #include <nats/nats.h>
 
 #include <algorithm>
+#include <cstdlib>
 
 namespace pigstream::clients {
 
@@ -32,6 +33,9 @@ struct NatsReader {
   }
 
   core::Status open(const std::string& url, const std::string& filter, bool from_start) {
+    // libnats's threads and memory are released at exit (after every reader is gone).
+    static const bool closed_at_exit = std::atexit([] { nats_Close(); }) == 0;
+    (void)closed_at_exit;
     natsStatus s = natsOptions_Create(&opts);
     if (s == NATS_OK) s = natsOptions_SetURL(opts, url.c_str());
     if (s == NATS_OK) s = natsOptions_SetMaxReconnect(opts, -1);

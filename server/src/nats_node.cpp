@@ -587,8 +587,11 @@ void NatsNode::stop() {
     natsConnection_Destroy(m.nc);
     m.nc = nullptr;
   }
-  if (m.opts) natsOptions_Destroy(m.opts);
-  m.opts = nullptr;
+  if (m.opts) {
+    natsOptions_Destroy(m.opts);
+    m.opts = nullptr;
+    nats_Close();  // libnats's threads and memory (one NatsNode per process)
+  }
   m.metrics.nats_connected.store(0);
 }
 

@@ -50,6 +50,14 @@ using json = nlohmann::json;
 
 constexpr int kPaceUs = 2000;  // 500 frames/s: loopback UDP under ASan keeps up
 
+// libnats's own threads and memory are released at the end (LeakSanitizer).
+class NatsLibrary : public ::testing::Environment {
+ public:
+  void TearDown() override { nats_Close(); }
+};
+[[maybe_unused]] const auto* const kNatsLibrary =
+    ::testing::AddGlobalTestEnvironment(new NatsLibrary);
+
 std::uint16_t free_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
