@@ -62,6 +62,17 @@ function(pigstream_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Werror -Wshadow -Wnon-virtual-dtor)
 endfunction()
 
+# libFuzzer targets (tests/fuzz, docs/fuzzing.md): a separate clang build of core, protocol
+# and the fuzz targets only, with -fsanitize=fuzzer,address,undefined (tests/fuzz/run.sh).
+option(PIGSTREAM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only) and nothing else" OFF)
+if(PIGSTREAM_FUZZ)
+  include(tests/fuzz/fuzz.cmake)
+  add_subdirectory(core)
+  add_subdirectory(protocol)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
 if(NOT PIGSTREAM_TESTS_MODE STREQUAL "OFF")
   enable_testing()
 endif()

@@ -154,7 +154,13 @@ core::Status apply_config(Options& o, const std::string& path) {
   }
   std::stringstream ss;
   ss << in.rdbuf();
-  const auto j = nlohmann::json::parse(ss.str(), nullptr, false);
+  return parse_config_text(o, ss.str(), path);
+}
+
+}  // namespace
+
+core::Status parse_config_text(Options& o, std::string_view json_text, const std::string& path) {
+  const auto j = nlohmann::json::parse(json_text, nullptr, false);
   if (j.is_discarded() || !j.is_object()) {
     return core::Status::Error("--config: " + path + " is not a JSON object");
   }
@@ -180,8 +186,6 @@ core::Status apply_config(Options& o, const std::string& path) {
   }
   return core::Status::Ok();
 }
-
-}  // namespace
 
 core::Result<Options> parse_options(int argc, const char* const* argv, std::string* help) {
   po::options_description desc(

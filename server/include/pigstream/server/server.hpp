@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 
 namespace pigstream::server {
 
@@ -39,6 +40,9 @@ struct Options {
 // Returns the options, or a one-line error (a positional argument is one). With --help or
 // --version, `help` receives the text and the result is an error whose message is empty.
 core::Result<Options> parse_options(int argc, const char* const* argv, std::string* help);
+// The --config JSON text (already read from `path`, which only names it in errors) applied
+// onto `o`. A pure function over the bytes (tests/fuzz/ drives it); thread-safe.
+core::Status parse_config_text(Options& o, std::string_view json_text, const std::string& path);
 
 struct Ports {
   std::uint16_t ingest_udp = 0, ingest_tcp = 0, subscribe_tcp = 0, http = 0;
