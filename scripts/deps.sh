@@ -13,7 +13,7 @@ build_pkgs=(g++ cmake ninja-build ccache
   libboost-dev libboost-program-options-dev libeigen3-dev nlohmann-json3-dev
   libspdlog-dev libfmt-dev)
 test_pkgs=(libgtest-dev libgmock-dev libbenchmark-dev python3 python3-numpy chromium
-  curl procps clang-format git ca-certificates)
+  curl procps clang-format git ca-certificates clang-14 libclang-rt-14-dev)
 runtime_pkgs=(libspdlog1.10 libfmt9 libboost-program-options1.74.0 ca-certificates)
 
 case "${1:-test}" in

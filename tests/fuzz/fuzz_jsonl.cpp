@@ -13,7 +13,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::size_t truncated = 0;
   auto tolerant = protocol::read_jsonl(text, {}, &truncated);
   auto strict = protocol::read_jsonl(text);
-  fuzz::check(!strict.ok() || tolerant.ok(), "what the strict reader takes, the tolerant one takes");
+  fuzz::check(!strict.ok() || tolerant.ok(),
+              "what the strict reader takes, the tolerant one takes");
   (void)protocol::read_jsonl(text, protocol::JsonlOptions{.markers = false, .kinematics = true});
   protocol::KinematicsMessage k;
   if (protocol::decode_kinematics(text, k).ok()) {

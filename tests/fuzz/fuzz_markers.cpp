@@ -20,7 +20,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::string line;
     protocol::encode_markers(msg.subject, msg.frame, line);
     protocol::MarkerMessage back;
-    fuzz::check(protocol::decode_markers(line, back).ok(), "an accepted frame encoded again decodes");
+    fuzz::check(protocol::decode_markers(line, back).ok(),
+                "an accepted frame encoded again decodes");
     fuzz::check(back.subject == msg.subject, "subject round trip");
     fuzz::check(back.frame.frame == msg.frame.frame, "frame number round trip");
     fuzz::check(back.frame.time == msg.frame.time, "time round trip");

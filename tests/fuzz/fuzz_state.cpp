@@ -17,7 +17,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (!cal.ok()) return 0;
   core::Pipeline pipeline(cal->config);
   fuzz::check(pipeline.import_calibration(*cal).ok(), "an accepted state file imports");
-  const std::string once = protocol::encode_calibration_state(subject, *cal, input ? &*input : nullptr);
+  const std::string once =
+      protocol::encode_calibration_state(subject, *cal, input ? &*input : nullptr);
   std::string subject2;
   std::optional<core::InputConvention> input2;
   auto again = protocol::decode_calibration_state(once, &subject2, &input2);

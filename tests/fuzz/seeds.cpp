@@ -34,23 +34,27 @@ template <class Bytes>
 void write_seed(const fs::path& dir, const std::string& name, const Bytes& bytes) {
   fs::create_directories(dir);
   std::ofstream out(dir / name, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
   ++written;
 }
 
 // The header block and parameter section of the original file, with no frames after them.
-void c3d_head_seed(const std::vector<std::uint8_t>& bytes, const fs::path& out, const std::string& stem) {
+void c3d_head_seed(const std::vector<std::uint8_t>& bytes, const fs::path& out,
+                   const std::string& stem) {
   if (bytes.size() < 1024) return;
   const std::size_t pstart = (static_cast<std::size_t>(bytes[0]) - 1) * 512;
   if (pstart + 4 > bytes.size() || bytes[pstart + 3] != 84) return;  // Intel: words little-endian
   const std::size_t dstart = bytes[16] | (static_cast<std::size_t>(bytes[17]) << 8);
   const std::size_t head = dstart >= 2 ? (dstart - 1) * 512 : 0;
   if (head == 0 || head > bytes.size()) return;
-  write_seed(out / "c3d", stem + "_head.c3d", std::vector<std::uint8_t>(bytes.begin(), bytes.begin() + head));
+  write_seed(out / "c3d", stem + "_head.c3d",
+             std::vector<std::uint8_t>(bytes.begin(), bytes.begin() + head));
 }
 
 // The first frames written again by the protocol's writer, in each processor format.
-void c3d_rewritten_seeds(const protocol::C3dFile& file, const fs::path& out, const std::string& stem) {
+void c3d_rewritten_seeds(const protocol::C3dFile& file, const fs::path& out,
+                         const std::string& stem) {
   const std::size_t frames = std::min<std::size_t>(file.frame_count, 3);
   protocol::C3dLayout layout;
   layout.rate_hz = file.rate_hz > 0 ? file.rate_hz : 100;
@@ -65,11 +69,13 @@ void c3d_rewritten_seeds(const protocol::C3dFile& file, const fs::path& out, con
   for (std::size_t f = 0; f < frames; ++f) {
     for (std::size_t p = 0; p < file.point_count(); ++p) {
       const std::size_t idx = f * file.point_count() + p;
-      points.push_back({static_cast<float>(file.xyz[idx * 3]), static_cast<float>(file.xyz[idx * 3 + 1]),
+      points.push_back({static_cast<float>(file.xyz[idx * 3]),
+                        static_cast<float>(file.xyz[idx * 3 + 1]),
                         static_cast<float>(file.xyz[idx * 3 + 2]), file.valid[idx] != 0});
     }
   }
-  for (auto proc : {protocol::C3dProcessor::Intel, protocol::C3dProcessor::Dec, protocol::C3dProcessor::Mips}) {
+  for (auto proc :
+       {protocol::C3dProcessor::Intel, protocol::C3dProcessor::Dec, protocol::C3dProcessor::Mips}) {
     layout.processor = proc;
     auto bytes = protocol::write_c3d(layout, points);
     if (!bytes.ok()) {
@@ -83,7 +89,8 @@ void c3d_rewritten_seeds(const protocol::C3dFile& file, const fs::path& out, con
 
 // Marker lines, a recording (markers, calibration, kinematics) and the state file of a lock
 // on the first frames of the take.
-void stream_seeds(const protocol::C3dFile& file, const fs::path& vsk, const fs::path& out, const std::string& stem) {
+void stream_seeds(const protocol::C3dFile& file, const fs::path& vsk, const fs::path& out,
+                  const std::string& stem) {
   const auto frames = protocol::marker_frames(file);
   if (frames.empty()) return;
   core::SubjectConfig cfg;
@@ -117,8 +124,10 @@ void stream_seeds(const protocol::C3dFile& file, const fs::path& vsk, const fs::
     return;
   }
   const core::InputConvention input;
-  write_seed(out / "state", stem + ".calibration.json", protocol::encode_calibration_state(subject, *cal, &input));
-  write_seed(out / "state", stem + "_old.calibration.json", protocol::encode_calibration_state(subject, *cal));
+  write_seed(out / "state", stem + ".calibration.json",
+             protocol::encode_calibration_state(subject, *cal, &input));
+  write_seed(out / "state", stem + "_old.calibration.json",
+             protocol::encode_calibration_state(subject, *cal));
   std::string line;
   protocol::encode_calibration(subject, *cal, pipeline.progression(), line);
   recording += line + "\n";
@@ -147,7 +156,8 @@ int main(int argc, char** argv) {
   std::sort(files.begin(), files.end());
   for (const auto& p : files) {
     std::string ext = p.extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return std::tolower(c); });
     const std::string stem = p.parent_path().filename().string() + "_" + p.stem().string();
     if (ext == ".vsk") {
       write_seed(out / "vsk", stem + ".vsk", read_bytes(p));
@@ -155,7 +165,8 @@ int main(int argc, char** argv) {
       const auto bytes = read_bytes(p);
       auto file = protocol::parse_c3d(bytes);
       if (!file.ok()) {
-        std::fprintf(stderr, "pigstream-fuzz-seeds: %s: %s\n", p.c_str(), file.status().message().c_str());
+        std::fprintf(stderr, "pigstream-fuzz-seeds: %s: %s\n", p.c_str(),
+                     file.status().message().c_str());
         return 1;
       }
       fs::path vsk;
@@ -167,6 +178,7 @@ int main(int argc, char** argv) {
       stream_seeds(*file, vsk, out, stem);
     }
   }
-  std::printf("pigstream-fuzz-seeds: %zu seeds from %zu files under %s\n", written, files.size(), refdata.c_str());
+  std::printf("pigstream-fuzz-seeds: %zu seeds from %zu files under %s\n", written, files.size(),
+              refdata.c_str());
   return 0;
 }
