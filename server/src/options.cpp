@@ -178,7 +178,8 @@ core::Status parse_config_text(Options& o, std::string_view json_text, const std
     } else if (value.is_number()) {
       text = value.dump();
     } else {
-      return core::Status::Error("--config: key '" + key + "' must be a string or a number");
+      return core::Status::Error("--config: key '" + key + "' in " + path +
+                                 " must be a string or a number");
     }
     if (auto st = set_option(o, flag, text); !st.ok()) {
       return core::Status::Error("--config " + path + ": " + st.message());

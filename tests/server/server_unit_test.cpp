@@ -97,6 +97,20 @@ TEST(Options, ConfigFileUsesUnderscoreKeysAndCommandLineWins) {
   EXPECT_EQ(o->state_dir, "/tmp/x");
 }
 
+TEST(Options, ConfigTextIsParsedWithoutAFileAndErrorsNameThePath) {
+  pigstream::server::Options o;
+  ASSERT_TRUE(
+      pigstream::server::parse_config_text(o, R"({"http":0,"log_level":"warn"})", "a.json").ok());
+  EXPECT_EQ(o.http, 0);
+  EXPECT_EQ(o.log_level, "warn");
+  EXPECT_EQ(o.ingest_udp, 9870);  // keys absent from the text keep their value
+  for (const char* bad : {"", "[1]", R"({"http":")", R"({"http":[1]})", R"({"threads":0})"}) {
+    const auto st = pigstream::server::parse_config_text(o, bad, "/etc/pigstream.json");
+    EXPECT_FALSE(st.ok()) << bad;
+    EXPECT_NE(st.message().find("/etc/pigstream.json"), std::string::npos) << st.message();
+  }
+}
+
 TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
   EXPECT_NE(parse({"--http", "70000"}).status().message().find("--http"), std::string::npos);
   EXPECT_NE(parse({"--up-axis", "X"}).status().message().find("--up-axis"), std::string::npos);

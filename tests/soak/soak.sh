@@ -3,8 +3,9 @@
 # 1000 Hz, one bridge that disconnects and reconnects, TCP and WebSocket subscribers joining
 # and leaving (some vanish with SIGKILL), and one idle subject that never streams. Samples the
 # server's RSS, open fds and CPU from /proc every second, prints them, and fails on growth.
-#   tests/soak/soak.sh [--seconds S] [--bin DIR] [--subjects N] [--series FILE]
-# Defaults: 30 s, build/bin, 3 streaming subjects + the reconnecting bridge.
+#   tests/soak/soak.sh [--seconds S] [--bin DIR] [--subjects N] [--series FILE] [--no-idle]
+# Defaults: 30 s, build/bin, 3 streaming subjects + the reconnecting bridge + the idle
+# subject (--no-idle leaves it out: subscribers then only reach subjects that stream).
 # The rules (exit 1 when one breaks):
 #   RSS:  the median of the last 10% of samples <= the median of the 10% after the warm-up
 #         (the first max(5 s, 20%) of the run) x 1.10 + 4 MiB;
@@ -20,13 +21,15 @@ seconds=30
 bin=build/bin
 subjects=3
 series=""
+idle=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds="$2"; shift ;;
     --bin) bin="$2"; shift ;;
     --subjects) subjects="$2"; shift ;;
     --series) series="$2"; shift ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    --no-idle) idle=0 ;;
+    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
     *) echo "soak: unknown option $1" >&2; exit 2 ;;
   esac
   shift
@@ -69,8 +72,10 @@ frames_in() {
 sleep 0.5
 fds_baseline=$(fds)
 # The idle subject: created, configured, never streams (subscribers of "all" still see it).
-curl -fsS -X PUT --data '{"LShoulderOffset":45}' "$api/api/subjects/soak_idle/measurements" >/dev/null ||
-  { echo "soak: could not create the idle subject" >&2; exit 1; }
+if [ "$idle" = 1 ]; then
+  curl -fsS -X PUT --data '{"LShoulderOffset":45}' "$api/api/subjects/soak_idle/measurements" >/dev/null ||
+    { echo "soak: could not create the idle subject" >&2; exit 1; }
+fi
 
 # --- clients -------------------------------------------------------------------------------
 replay=("$bin/pigstream-replay" --synthetic --speed 10 --loop --ports-file "$tmp/ports.json")
