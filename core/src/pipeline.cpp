@@ -562,7 +562,7 @@ void Pipeline::reset() {
   impl_->new_sequence();
 }
 
-Status Pipeline::import_calibration(const Calibration& c) {
+Status check_importable(const Calibration& c) {
   if (c.head_offset_rad && !head_offset_in_range(*c.head_offset_rad)) {
     return Status::Error("calibration: head offset is not a finite angle in [-pi, pi]");
   }
@@ -575,6 +575,11 @@ Status Pipeline::import_calibration(const Calibration& c) {
     }
   }
   if (c.frames_used < 0) return Status::Error("calibration: negative frame count");
+  return Status::Ok();
+}
+
+Status Pipeline::import_calibration(const Calibration& c) {
+  if (Status st = check_importable(c); !st.ok()) return st;
   impl_->config = c.config;
   impl_->calibration = c;
   impl_->computed_head_offset = c.head_offset_rad;

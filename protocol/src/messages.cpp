@@ -414,6 +414,8 @@ core::Result<core::Calibration> decode_calibration_state(
     ic.units = n_units == "m" ? core::Units::Metres : core::Units::Millimetres;
     conv = ic;
   }
+  // Whatever the pipeline would refuse at restart is refused here, with its reason.
+  if (Status st = core::check_importable(c); !st.ok()) return fail(st.message());
   if (input) *input = conv;
   if (subject) *subject = s->get<std::string>();
   return c;

@@ -1,6 +1,7 @@
 #include "pigstream/protocol/messages.hpp"
 
 #include "pigstream/core/nexus.hpp"
+#include "pigstream/core/pipeline.hpp"
 
 #include "samples.hpp"
 
@@ -1003,6 +1004,35 @@ TEST(CalibrationState, RejectsDamagedFiles) {
   EXPECT_FALSE(replace("\"progression_policy\":\"auto\"", "\"progression_policy\":\"north\"").ok());
   EXPECT_FALSE(replace("\"type\":\"calibration_state\"", "\"type\":\"calibration\"").ok());
   EXPECT_FALSE(replace("\"v\":1", "\"v\":2").ok());
+}
+
+// Found by fuzz_state (docs/fuzzing.md): a state file the decoder accepted and the pipeline
+// then refused at restart (head_offset_rad -5.394 with head_offset_applied false).
+TEST(CalibrationState, RefusesWhatThePipelineWouldNotImport) {
+  const std::string fuzzed =
+      R"({"v":1,"type":"calibration_state","subject":"S01","measurements":{"LShoulderOffset":50},)"
+      R"("head_offset_policy":"off","progression_policy":"auto","head_offset_rad":-5.39423459441631775,)"
+      R"("head_offset_applied":false,"facing":"-X","frames_used":20})";
+  auto r = decode_calibration_state(fuzzed);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), core::StatusCode::Corruption);
+  EXPECT_NE(r.status().message().find("head offset is not a finite angle in [-pi, pi]"),
+            std::string::npos)
+      << r.status().message();
+  core::Calibration c;
+  const std::string good = encode_calibration_state("S01", c);
+  auto replace = [&](const std::string& from, const std::string& to) {
+    std::string s = good;
+    s.replace(s.find(from), from.size(), to);
+    return decode_calibration_state(s);
+  };
+  ASSERT_TRUE(decode_calibration_state(good).ok());
+  EXPECT_FALSE(replace("\"frames_used\":0", "\"frames_used\":-1").ok());
+  EXPECT_FALSE(replace("\"head_offset_rad\":null", "\"head_offset_rad\":3.2").ok());
+  EXPECT_FALSE(replace("\"LShoulderOffset\":null", "\"LShoulderOffset\":-1").ok());
+  auto edge = replace("\"head_offset_rad\":null", "\"head_offset_rad\":-3.14");
+  ASSERT_TRUE(edge.ok()) << edge.status().message();
+  EXPECT_TRUE(core::Pipeline().import_calibration(*edge).ok());
 }
 
 // ---------------------------------------------------------------- subject update

@@ -96,6 +96,11 @@ inline bool head_offset_in_range(double rad) {
   return std::isfinite(rad) && rad >= -3.14159265358979323846 && rad <= 3.14159265358979323846;
 }
 
+// What import_calibration() accepts, the one rule (the state file decoder refuses the rest,
+// so that a file it reads is a calibration a restart restores): a head offset in range,
+// measurements finite and >= 0, frames_used >= 0.
+Status check_importable(const Calibration& calibration);
+
 // C7 travel (horizontal, mm) beyond which the subject is progressing along the axis of
 // travel (offline over the whole trial; live from the first valid C7 of a sequence).
 inline constexpr double kProgressionTravelMm = 800.0;
