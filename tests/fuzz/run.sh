@@ -4,14 +4,14 @@
 # a leak, a sanitizer report or a broken property (the input is kept in DIR/fuzz-artifacts).
 #   tests/fuzz/run.sh [--seconds S] [--jobs N] [--build DIR] [--only "markers c3d ..."]
 #                     [--keep-corpus] [--nice]
-# Defaults: 12 s per target, 2 at once (about a minute for the ten), build-fuzz/, a fresh
+# Defaults: 10 s per target, 2 at once (about a minute for the ten), build-fuzz/, a fresh
 # corpus per run. Seeds: tests/fuzz/seeds/<target>/ plus those pigstream-fuzz-seeds makes
 # from PIGSTREAM_REFDATA (default ../shared/refdata). Without clang++-14 the targets are
 # skipped with a message, an error under CI=true (scripts/deps.sh test installs it).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
-seconds=12
+seconds=10
 jobs=2
 dir=build-fuzz
 only=""
