@@ -3,7 +3,6 @@
 # them with the seed generator and runs each for a bounded time.
 set(PIGSTREAM_FUZZ_TARGETS markers subscribe subject_update lock_request config c3d vsk jsonl
   state ports)
-set(PIGSTREAM_FUZZ_TARGETS ${PIGSTREAM_FUZZ_TARGETS} PARENT_SCOPE)
 
 foreach(name ${PIGSTREAM_FUZZ_TARGETS})
   add_executable(fuzz_${name} fuzz_${name}.cpp)
