@@ -189,7 +189,13 @@ core::Status apply_config(Options& o, const std::string& path) {
   }
   std::stringstream ss;
   ss << in.rdbuf();
-  const auto j = nlohmann::json::parse(ss.str(), nullptr, false);
+  return parse_config_text(o, ss.str(), path);
+}
+
+}  // namespace
+
+core::Status parse_config_text(Options& o, std::string_view json_text, const std::string& path) {
+  const auto j = nlohmann::json::parse(json_text, nullptr, false);
   if (j.is_discarded() || !j.is_object()) {
     return core::Status::Error("--config: " + path + " is not a JSON object");
   }
@@ -207,7 +213,8 @@ core::Status apply_config(Options& o, const std::string& path) {
     } else if (value.is_number()) {
       text = value.dump();
     } else {
-      return core::Status::Error("--config: key '" + key + "' must be a string or a number");
+      return core::Status::Error("--config: key '" + key + "' in " + path +
+                                 " must be a string or a number");
     }
     if (auto st = set_option(o, flag, text); !st.ok()) {
       return core::Status::Error("--config " + path + ": " + st.message());
@@ -215,8 +222,6 @@ core::Status apply_config(Options& o, const std::string& path) {
   }
   return core::Status::Ok();
 }
-
-}  // namespace
 
 core::Result<Options> parse_options(int argc, const char* const* argv, std::string* help) {
   po::options_description desc(
