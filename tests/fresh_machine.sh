@@ -103,7 +103,7 @@ grep -q "calibration locked" "$log/run1.err" || fail "run.sh: no calibration loc
 summaries=$(grep -c "kinematics frames (.*/s)" "$log/run1.err" || true)
 [ "$summaries" -ge 5 ] || fail "run.sh: only $summaries summary lines in 15 s"
 grep -q "stopped cleanly" "$log/run1.err" || fail "run.sh did not stop cleanly"
-for p in chromium libgtest-dev libgmock-dev libbenchmark-dev python3 clang-format; do
+for p in chromium libgtest-dev libgmock-dev libbenchmark-dev python3 clang-format nats-server clang-14; do
   if chroot "$root" dpkg-query -W -f='${db:Status-Status}' "$p" 2>/dev/null | grep -q '^installed$'; then
     fail "run.sh installed $p, which the main job does not need"
   fi
