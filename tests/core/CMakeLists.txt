@@ -29,3 +29,7 @@ foreach(_case IN LISTS _nexus_cases)
   set_tests_properties(NexusAcceptance.${_name} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300
     LABELS "refdata")
 endforeach()
+# Issue 15: biofeedback targets, causal smoothing, short-gap filling.
+pigstream_test(targets_test SOURCES targets_test.cpp LIBS pigstream::core)
+pigstream_test(filter_test SOURCES filter_test.cpp LIBS pigstream::core)
+pigstream_test(gaps_test SOURCES gaps_test.cpp LIBS pigstream::core pigstream::protocol LABELS refdata)
