@@ -4,6 +4,7 @@
 // shortest form of ~190 doubles cost ~6.5 µs a frame.
 #include "json_text.hpp"
 #include "pigstream/protocol/messages.hpp"
+#include "pigstream/protocol/targets.hpp"
 
 #include "pigstream/core/nexus.hpp"
 
@@ -394,7 +395,7 @@ void append_nexus_bones(const core::Kinematics& k, const PartsFilter& parts, std
 
 void encode_kinematics(std::string_view subject, const core::Kinematics& k,
                        std::optional<std::int64_t> latency_us, const PartsFilter& parts,
-                       std::string& out) {
+                       std::string& out, const FrameNotes* notes) {
   append_head("kinematics", subject, out);
   out.append(",\"frame\":");
   append_int(k.frame, out);
@@ -438,6 +439,7 @@ void encode_kinematics(std::string_view subject, const core::Kinematics& k,
   if (part_wanted(parts.nexus_bones, parts.named_only, parts.segment_only)) {
     append_nexus_bones(k, parts, out);
   }
+  if (notes) append_frame_notes(*notes, out);
   out.push_back('}');
 }
 

@@ -250,6 +250,10 @@ core::Status decode_subscribe(std::string_view bytes, SubscribeRequest& out) {
     }
     req.max_rate_hz = it->get<double>();
   }
+  if (auto it = j.find("raw"); it != j.end() && !it->is_null()) {
+    if (!it->is_boolean()) return bad("\"raw\" must be true or false");
+    req.raw = it->get<bool>();
+  }
   out = std::move(req);
   return {};
 }
@@ -293,6 +297,7 @@ void encode_subscribed(const SubscribeRequest& req, std::string& out) {
   out.append(req.calibrations ? "true" : "false");
   out.append(",\"max_rate_hz\":");
   append_double(req.max_rate_hz, out);
+  if (req.raw) out.append(",\"raw\":true");
   out.push_back('}');
 }
 

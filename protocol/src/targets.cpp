@@ -2,6 +2,7 @@
 // (hand-written, on it).
 #include "pigstream/protocol/targets.hpp"
 #include "json_text.hpp"
+#include "pigstream/core/filter.hpp"
 #include "pigstream/core/gaps.hpp"
 #include "pigstream/protocol/messages.hpp"
 
@@ -80,12 +81,15 @@ std::optional<json> parse(std::string_view bytes, std::string& error) {
     error = "body over " + std::to_string(kMaxMessageBytes) + " bytes";
     return std::nullopt;
   }
-  json j = json::parse(bytes.begin(), bytes.end(), nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) {
-    error = "not valid JSON";
+  try {
+    return json::parse(bytes.begin(), bytes.end());
+  } catch (const json::exception& e) {
+    // "[json.exception.parse_error.101] parse error at ...: number overflow parsing '1e999'"
+    std::string why = e.what();
+    if (const auto at = why.find("] "); at != std::string::npos) why.erase(0, at + 2);
+    error = "not valid JSON: " + why.substr(0, 160);
     return std::nullopt;
   }
-  return j;
 }
 
 core::Result<std::vector<core::Target>> targets_from_json(const json& list) {
@@ -125,24 +129,144 @@ void encode_targets(std::string_view subject, const std::vector<core::Target>& t
   out.append("]}");
 }
 
-core::Result<std::vector<core::Target>> decode_targets_state(std::string_view bytes,
-                                                             std::string* subject) {
+std::string encode_biofeedback_state(std::string_view subject, const BiofeedbackState& st) {
+  using namespace detail;
+  std::string out;
+  encode_targets(subject, st.targets, out);
+  // The same head as the targets message, another type.
+  out.replace(out.find("\"targets\""), 9, "\"biofeedback_state\"");
+  out.pop_back();
+  out.append(",\"smoothing\":{\"enabled\":");
+  out.append(st.smoothing.enabled ? "true" : "false");
+  out.append(",\"cutoff_hz\":");
+  append_double(st.smoothing.cutoff_hz, out);
+  out.append("},\"gaps\":{\"enabled\":");
+  out.append(st.gaps.enabled ? "true" : "false");
+  out.append(",\"max_gap_ms\":");
+  append_double(st.gaps.max_gap_s * 1e3, out);
+  out.append("}}");
+  return out;
+}
+
+core::Result<BiofeedbackState> decode_biofeedback_state(std::string_view bytes,
+                                                        std::string* subject) {
   std::string error;
   auto j = parse(bytes, error);
-  if (!j) return Status::Corruption("targets state: " + error);
-  if (!j->is_object() || j->value("type", std::string()) != "targets") {
-    return Status::Corruption("targets state: not a targets message");
+  auto fail = [](const std::string& what) {
+    return Status::Corruption("biofeedback state: " + what);
+  };
+  if (!j) return fail(error);
+  if (!j->is_object() || j->value("type", std::string()) != "biofeedback_state") {
+    return fail("not a biofeedback_state message");
+  }
+  if (auto v = j->find("v"); v != j->end() && !(v->is_number() && supported_version(v->get<double>()))) {
+    return fail(unsupported_version(v->dump().substr(0, 32)).message());
   }
   auto s = j->find("subject");
   if (s == j->end() || !s->is_string() || !valid_subject_name(s->get_ref<const std::string&>())) {
-    return Status::Corruption("targets state: missing or bad \"subject\"");
+    return fail("missing or bad \"subject\"");
   }
+  BiofeedbackState st;
   auto list = j->find("targets");
-  if (list == j->end()) return Status::Corruption("targets state: missing \"targets\"");
+  if (list == j->end()) return fail("missing \"targets\"");
   auto targets = targets_from_json(*list);
-  if (!targets.ok()) return Status::Corruption("targets state: " + targets.status().message());
+  if (!targets.ok()) return fail(targets.status().message());
+  st.targets = std::move(targets.value());
+  if (auto sm = j->find("smoothing"); sm != j->end()) {
+    auto c = decode_smoothing_body(sm->dump(), st.smoothing);
+    if (!c.ok()) return fail("smoothing: " + c.status().message());
+    st.smoothing = *c;
+  }
+  if (auto g = j->find("gaps"); g != j->end()) {
+    auto c = decode_gaps_body(g->dump(), st.gaps);
+    if (!c.ok()) return fail("gaps: " + c.status().message());
+    st.gaps = *c;
+  }
   if (subject) *subject = s->get<std::string>();
-  return targets;
+  return st;
+}
+
+namespace {
+// {"enabled":bool,"<number_key>":number in (0, 1000]} over `enabled` and `number`.
+core::Status decode_switch_body(std::string_view body, std::string_view number_key,
+                                bool& enabled, double& number) {
+  std::string error;
+  auto j = parse(body, error);
+  if (!j) return Status::InvalidArgument(error);
+  if (!j->is_object()) return Status::InvalidArgument("expected a JSON object");
+  for (const auto& [key, value] : j->items()) {
+    if (key == "v") {
+      if (!(value.is_number() && supported_version(value.get<double>()))) {
+        return unsupported_version(value.dump().substr(0, 32));
+      }
+    } else if (key == "enabled") {
+      if (!value.is_boolean()) return Status::InvalidArgument("\"enabled\" must be true or false");
+      enabled = value.get<bool>();
+    } else if (key == number_key) {
+      const double v = value.is_number() ? value.get<double>() : std::nan("");
+      if (!(std::isfinite(v) && v > 0 && v <= 1000)) {
+        return Status::InvalidArgument("\"" + key + "\" must be a number in (0, 1000]");
+      }
+      number = v;
+    } else {
+      return Status::InvalidArgument("unknown key \"" + key.substr(0, 40) +
+                                     "\" (expected enabled, " + std::string(number_key) + ")");
+    }
+  }
+  return Status::Ok();
+}
+}  // namespace
+
+core::Result<core::SmoothingConfig> decode_smoothing_body(std::string_view body,
+                                                          const core::SmoothingConfig& current) {
+  core::SmoothingConfig c = current;
+  if (auto st = decode_switch_body(body, "cutoff_hz", c.enabled, c.cutoff_hz); !st.ok()) return st;
+  return c;
+}
+
+core::Result<core::GapConfig> decode_gaps_body(std::string_view body, const core::GapConfig& current) {
+  core::GapConfig c = current;
+  double ms = c.max_gap_s * 1e3;
+  if (auto st = decode_switch_body(body, "max_gap_ms", c.enabled, ms); !st.ok()) return st;
+  c.max_gap_s = ms / 1e3;
+  return c;
+}
+
+void encode_smoothing(std::string_view subject, const core::SmoothingConfig& c, std::string& out) {
+  using namespace detail;
+  out.append("{\"subject\":");
+  append_string(subject, out);
+  out.append(",\"enabled\":");
+  out.append(c.enabled ? "true" : "false");
+  out.append(",\"cutoff_hz\":");
+  append_double(c.cutoff_hz, out);
+  out.append(",\"filter\":\"critically_damped_2\",\"group_delay_ms\":");
+  // The continuous delay; at a frame rate r the frames lag it less 1/r (docs/biofeedback.md).
+  append_double(std::round(core::critically_damped_delay_s(c.cutoff_hz, 1e300) * 1e5) / 1e2, out);
+  out.push_back('}');
+}
+
+void encode_gaps(std::string_view subject, const core::GapConfig& c, std::string& out) {
+  using namespace detail;
+  out.append("{\"subject\":");
+  append_string(subject, out);
+  out.append(",\"enabled\":");
+  out.append(c.enabled ? "true" : "false");
+  out.append(",\"max_gap_ms\":");
+  append_double(c.max_gap_s * 1e3, out);
+  out.append(",\"clusters\":{");
+  const char* kNames[] = {"head", "thorax"};
+  for (std::size_t i = 0; i < core::GapFiller::kClusters; ++i) {
+    if (i) out.push_back(',');
+    append_string(kNames[i], out);
+    out.append(":[");
+    for (std::size_t m = 0; m < core::GapFiller::kClusterSize; ++m) {
+      if (m) out.push_back(',');
+      append_string(core::name(core::kGapClusters[i][m]), out);
+    }
+    out.push_back(']');
+  }
+  out.append("}}");
 }
 
 core::Result<std::vector<core::Target>> decode_targets_body(std::string_view body) {

@@ -6,6 +6,7 @@
 #include "metrics.hpp"
 
 #include "pigstream/protocol/control_api.hpp"
+#include "pigstream/protocol/targets.hpp"
 #include "pigstream/web/assets.hpp"
 
 #include <spdlog/spdlog.h>
@@ -124,6 +125,97 @@ HttpResponse report(const Subject& s) {
   return encoded([&](std::string& out) { protocol::encode_subject(r, out); });
 }
 
+HttpResponse targets_response(const Subject& s) { return body_response(*s.targets_message()); }
+
+// The biofeedback routes (docs/protocol.md): .../targets (GET, PUT all, POST one),
+// .../targets/{target} (PUT one, DELETE), .../smoothing and .../gaps (GET, PUT).
+template <class Lookup, class Create>
+void handle_biofeedback(const HttpRequest& req, const std::vector<std::string_view>& rest,
+                        Respond& respond, Lookup lookup, Create create) {
+  const std::string& m = req.method;
+  const std::string_view what = rest[0];
+  if (what == "targets" && rest.size() == 1) {
+    if (m == "GET") {
+      if (auto s = lookup()) on_strand(s, std::move(respond), targets_response);
+      return;
+    }
+    if (m != "PUT" && m != "POST") return respond(method_not_allowed("GET, PUT, POST"));
+    if (m == "PUT") {
+      auto targets = protocol::decode_targets_body(req.body);
+      if (!targets.ok()) return respond(error_response(targets.status()));
+      auto s = create();
+      if (!s) return;
+      return on_strand(s, std::move(respond), [t = std::move(targets.value())](Subject& subj) {
+        const Status st = subj.set_targets(t);
+        return st.ok() ? targets_response(subj) : error_response(st);
+      });
+    }
+    auto target = protocol::decode_target_body(req.body);
+    if (!target.ok()) return respond(error_response(target.status()));
+    auto s = create();
+    if (!s) return;
+    return on_strand(s, std::move(respond), [t = std::move(target.value())](Subject& subj) {
+      const Status st = subj.add_target(t);
+      return st.ok() ? targets_response(subj) : error_response(st);
+    });
+  }
+  if (what == "targets" && rest.size() == 2) {
+    const std::string name = percent_decoded(rest[1]);
+    if (m == "DELETE") {
+      auto s = lookup();
+      if (!s) return;
+      return on_strand(s, std::move(respond), [name](Subject& subj) {
+        const Status st = subj.remove_target(name);
+        return st.ok() ? targets_response(subj) : error_response(st);
+      });
+    }
+    if (m != "PUT") return respond(method_not_allowed("PUT, DELETE"));
+    auto target = protocol::decode_target_body(req.body, name);
+    if (!target.ok()) return respond(error_response(target.status()));
+    auto s = create();
+    if (!s) return;
+    return on_strand(s, std::move(respond), [t = std::move(target.value())](Subject& subj) {
+      const Status st = subj.put_target(t);
+      return st.ok() ? targets_response(subj) : error_response(st);
+    });
+  }
+  if ((what == "smoothing" || what == "gaps") && rest.size() == 1) {
+    const bool smoothing = what == "smoothing";
+    auto answer = [smoothing](const Subject& subj) {
+      return encoded([&](std::string& out) {
+        if (smoothing) {
+          protocol::encode_smoothing(subj.name(), subj.smoothing(), out);
+        } else {
+          protocol::encode_gaps(subj.name(), subj.gaps(), out);
+        }
+      });
+    };
+    if (m == "GET") {
+      if (auto s = lookup()) on_strand(s, std::move(respond), answer);
+      return;
+    }
+    if (m != "PUT") return respond(method_not_allowed("GET, PUT"));
+    // Checked here, decoded again on the strand: a partial update of the current settings.
+    const Status checked = smoothing ? protocol::decode_smoothing_body(req.body, {}).status()
+                                     : protocol::decode_gaps_body(req.body, {}).status();
+    if (!checked.ok()) return respond(error_response(checked));
+    auto s = create();
+    if (!s) return;
+    return on_strand(s, std::move(respond), [smoothing, answer, body = req.body](Subject& subj) {
+      Status st;
+      if (smoothing) {
+        auto c = protocol::decode_smoothing_body(body, subj.smoothing());
+        st = c.ok() ? subj.set_smoothing(*c) : c.status();
+      } else {
+        auto c = protocol::decode_gaps_body(body, subj.gaps());
+        st = c.ok() ? subj.set_gaps(*c) : c.status();
+      }
+      return st.ok() ? answer(subj) : error_response(st);
+    });
+  }
+  respond(error_response(404, "no such path: " + req.target));
+}
+
 void handle_subject(Hub& hub, const HttpRequest& req, const std::string& subject,
                     const std::vector<std::string_view>& rest, Respond respond) {
   const std::string& m = req.method;
@@ -222,6 +314,9 @@ void handle_subject(Hub& hub, const HttpRequest& req, const std::string& subject
       });
       return;
     }
+  }
+  if (what == "targets" || what == "smoothing" || what == "gaps") {
+    return handle_biofeedback(req, rest, respond, lookup, create);
   }
   respond(error_response(404, "no such path: " + req.target));
 }

@@ -16,7 +16,8 @@ Hub::Hub(asio::io_context& ioc, HubOptions options, StateStore& store, Metrics& 
       options_(std::move(options)),
       store_(store),
       metrics_(metrics),
-      env_{options_.input, options_.calibration_limits, store_, metrics_} {}
+      env_{options_.input, options_.calibration_limits, store_, metrics_,
+           options_.biofeedback_store} {}
 
 // ------------------------------------------------------------------ subjects
 
@@ -122,6 +123,7 @@ void Hub::load_state() {
     spdlog::info("subject {}: calibration loaded from {} ({})", subj.name(), record.where,
                  core::name(subj.state()));
   }
+  load_biofeedback_state();
 }
 
 // ------------------------------------------------------------------ subscribers

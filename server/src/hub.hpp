@@ -32,6 +32,7 @@ struct HubOptions {
   std::size_t max_subjects = 64;
   core::InputConvention input;                 // default input convention (--up-axis, --units)
   core::CalibrationLimits calibration_limits;  // new subjects' lock limits (--lock-*)
+  StateStore* biofeedback_store = nullptr;     // --state-dir's NAME.biofeedback.json (outlives)
 };
 
 class Hub {
@@ -70,6 +71,8 @@ class Hub {
 
   // Start-up, before the threads run: restores every calibration in the StateStore.
   void load_state();
+  // Part of load_state: the biofeedback settings (hub_biofeedback.cpp).
+  void load_biofeedback_state();
   // Flushes and closes every subscriber session.
   void shutdown_sessions();
 

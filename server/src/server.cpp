@@ -33,7 +33,13 @@ struct Server::Impl {
         out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
         store(make_store(options)),
-        hub(ioc, HubOptions{options.max_subjects, options.input, options.calibration_limits},
+        biofeedback_store(options.state_dir.empty()
+                              ? make_null_state_store()
+                              : make_directory_state_store(options.state_dir, ".biofeedback.json",
+                                                           "biofeedback settings")),
+        hub(ioc,
+            HubOptions{options.max_subjects, options.input, options.calibration_limits,
+                       biofeedback_store.get()},
             *store, metrics),
         ingest(hub) {}
 
@@ -44,6 +50,7 @@ struct Server::Impl {
   asio::signal_set signals;
   Metrics metrics;
   std::unique_ptr<StateStore> store;
+  std::unique_ptr<StateStore> biofeedback_store;
   Hub hub;
   Ingest ingest;
   std::vector<std::shared_ptr<Listener>> listeners;

@@ -36,6 +36,10 @@ class StateStore {
 std::unique_ptr<StateStore> make_null_state_store();
 // --state-dir: one file NAME.calibration.json per subject, written to a temporary file,
 // fsynced and renamed over the old one (state_store_posix.cpp).
-std::unique_ptr<StateStore> make_directory_state_store(std::filesystem::path dir);
+// `suffix` and `what` name another kind of record in the same directory (the biofeedback
+// settings: ".biofeedback.json", "biofeedback settings").
+std::unique_ptr<StateStore> make_directory_state_store(std::filesystem::path dir,
+                                                      std::string suffix = ".calibration.json",
+                                                      std::string what = "calibration");
 
 }  // namespace pigstream::server

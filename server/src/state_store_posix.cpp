@@ -15,8 +15,6 @@
 namespace pigstream::server {
 namespace {
 
-constexpr std::string_view kStateSuffix = ".calibration.json";
-
 class NullStateStore final : public StateStore {
  public:
   core::Status save(std::string_view, std::string_view) override { return core::Status::Ok(); }
@@ -26,7 +24,8 @@ class NullStateStore final : public StateStore {
 
 class DirectoryStateStore final : public StateStore {
  public:
-  explicit DirectoryStateStore(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  DirectoryStateStore(std::filesystem::path dir, std::string suffix, std::string what)
+      : dir_(std::move(dir)), suffix_(std::move(suffix)), what_(std::move(what)) {}
 
   core::Status save(std::string_view subject, std::string_view bytes) override {
     const std::filesystem::path final_path = file(subject);
@@ -60,14 +59,14 @@ class DirectoryStateStore final : public StateStore {
       ::fsync(dfd);
       ::close(dfd);
     }
-    spdlog::info("subject {}: calibration saved to {}", subject, final_path.string());
+    spdlog::info("subject {}: {} saved to {}", subject, what_, final_path.string());
     return core::Status::Ok();
   }
 
   core::Status remove(std::string_view subject) override {
     std::error_code ec;
     if (std::filesystem::remove(file(subject), ec)) {
-      spdlog::info("subject {}: saved calibration removed", subject);
+      spdlog::info("subject {}: saved {} removed", subject, what_);
     }
     if (ec)
       return core::Status::IOError("cannot remove " + file(subject).string() + ": " + ec.message());
@@ -85,7 +84,7 @@ class DirectoryStateStore final : public StateStore {
     std::vector<std::filesystem::path> files;
     for (const auto& entry : std::filesystem::directory_iterator(dir_, ec)) {
       const std::string fname = entry.path().filename().string();
-      if (fname.size() > kStateSuffix.size() && fname.ends_with(kStateSuffix)) {
+      if (fname.size() > suffix_.size() && fname.ends_with(suffix_)) {
         files.push_back(entry.path());
       }
     }
@@ -93,7 +92,7 @@ class DirectoryStateStore final : public StateStore {
     for (const auto& path : files) {
       const std::string fname = path.filename().string();
       Record r;
-      r.name = fname.substr(0, fname.size() - kStateSuffix.size());
+      r.name = fname.substr(0, fname.size() - suffix_.size());
       r.where = path.string();
       std::ifstream in(path, std::ios::binary);
       if (!in) {
@@ -110,17 +109,20 @@ class DirectoryStateStore final : public StateStore {
 
  private:
   std::filesystem::path file(std::string_view subject) const {
-    return dir_ / (std::string(subject) + std::string(kStateSuffix));
+    return dir_ / (std::string(subject) + std::string(suffix_));
   }
   const std::filesystem::path dir_;
+  const std::string suffix_;  // ".calibration.json"
+  const std::string what_;         // "calibration", for the log lines
 };
 
 }  // namespace
 
 std::unique_ptr<StateStore> make_null_state_store() { return std::make_unique<NullStateStore>(); }
 
-std::unique_ptr<StateStore> make_directory_state_store(std::filesystem::path dir) {
-  return std::make_unique<DirectoryStateStore>(std::move(dir));
+std::unique_ptr<StateStore> make_directory_state_store(std::filesystem::path dir,
+                                                      std::string suffix, std::string what) {
+  return std::make_unique<DirectoryStateStore>(std::move(dir), std::move(suffix), std::move(what));
 }
 
 }  // namespace pigstream::server

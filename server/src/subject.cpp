@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <cmath>
 #include <string_view>
 
 namespace pigstream::server {
@@ -41,7 +42,12 @@ void Subject::ingest(core::MarkerFrame& frame, Clock::time_point received, const
   if (in.up != core::UpAxis::Z || in.units != core::Units::Millimetres) {
     core::to_lab_mm(in, frame);
   }
+  const double t_s = frame.time && std::isfinite(*frame.time)
+                         ? *frame.time
+                         : std::chrono::duration<double>(received.time_since_epoch()).count();
+  prepare_frame(frame, t_s);
   const core::FrameOutcome outcome = pipeline_.process(frame, k_);
+  finish_frame(outcome, t_s);
   const core::PipelineCounters& pc = pipeline_.counters();
   frames_processed_.store(pc.frames_processed, std::memory_order_relaxed);
   late_.store(pc.late, std::memory_order_relaxed);
@@ -74,8 +80,10 @@ void Subject::fan_out(Clock::time_point received) {
   const auto t_encode = Clock::now();
   const auto latency_us =
       std::chrono::duration_cast<std::chrono::microseconds>(t_encode - received).count();
-  // Each encoding is made once, the first time a subscriber needs it (none without one).
-  Message main_msg;
+  // Each encoding is made once, the first time a subscriber needs it (none without one);
+  // [1]: the raw frames (smoothing on, subscribers with "raw").
+  Message main_msg[2];
+  const protocol::FrameNotes notes[2] = {frame_notes(false), frame_notes(true)};
   for (auto& e : entries_) {
     const Subscription& sub = *e.sub;
     if (!sub.req.kinematics) continue;
@@ -84,29 +92,32 @@ void Subject::fan_out(Clock::time_point received) {
       e.next_due = (e.next_due + sub.min_interval > received) ? e.next_due + sub.min_interval
                                                               : received + sub.min_interval;
     }
+    const bool raw = sub.req.raw && raw_pipeline_;
+    const core::Kinematics& k = raw ? raw_k_ : k_;
+    const protocol::FrameNotes* n = notes[raw].any() ? &notes[raw] : nullptr;
     if (sub.default_parts) {
-      if (!main_msg) {
+      if (!main_msg[raw]) {
         auto encoded = std::make_shared<std::string>();
         encoded->reserve(last_encoded_size_ + 256);
-        protocol::encode_kinematics(name_, k_, latency_us, kAllParts, *encoded);
+        protocol::encode_kinematics(name_, k, latency_us, kAllParts, *encoded, n);
         last_encoded_size_ = encoded->size();
-        main_msg = std::move(encoded);
+        main_msg[raw] = std::move(encoded);
       }
-      sub.session->enqueue(main_msg, received);
+      sub.session->enqueue(main_msg[raw], received);
       continue;
     }
     Message* variant = nullptr;
-    for (auto& [filter, m] : variants_) {
-      if (*filter == sub.req.parts) {
-        variant = &m;
+    for (auto& v : variants_) {
+      if (v.raw == raw && *v.filter == sub.req.parts) {
+        variant = &v.message;
         break;
       }
     }
     if (!variant) {
       auto v = std::make_shared<std::string>();
-      protocol::encode_kinematics(name_, k_, latency_us, sub.req.parts, *v);
-      variants_.emplace_back(&sub.req.parts, std::move(v));
-      variant = &variants_.back().second;
+      protocol::encode_kinematics(name_, k, latency_us, sub.req.parts, *v, n);
+      variants_.push_back({&sub.req.parts, raw, std::move(v)});
+      variant = &variants_.back().message;
     }
     sub.session->enqueue(*variant, received);
   }
@@ -121,6 +132,7 @@ core::Status Subject::configure(const protocol::SubjectUpdate& u) {
   core::SubjectConfig cfg = pipeline_.config();
   u.apply(cfg);
   pipeline_.configure(cfg);
+  sync_raw_pipeline();
   if (u.up_axis || u.units) {
     core::InputConvention in = input();
     u.apply(in);
@@ -138,6 +150,8 @@ core::Status Subject::configure(const protocol::SubjectUpdate& u) {
 
 core::Status Subject::start_calibration() {
   pipeline_.start_calibration();
+  gaps_.start_static();
+  sync_raw_pipeline();
   mirror_state();
   announce();
   spdlog::info("subject {}: calibration started", name_);
@@ -155,6 +169,8 @@ core::Status Subject::lock(bool force) {
     spdlog::warn("subject {}: lock refused: {}", name_, why);
     return core::Status::FailedPrecondition("lock refused: " + why);
   }
+  gaps_.lock_reference();
+  sync_raw_pipeline();
   mirror_state();
   spdlog::info("subject {}: calibration locked ({} frames{}), progression {}", name_,
                locked->frames_used, force ? ", forced" : "",
@@ -166,6 +182,8 @@ core::Status Subject::lock(bool force) {
 
 core::Status Subject::reset() {
   pipeline_.reset();
+  gaps_.clear_reference();
+  sync_raw_pipeline();
   mirror_state();
   const core::Status removed_file = save();
   announce();
@@ -180,6 +198,7 @@ core::Status Subject::restore(const core::Calibration& calibration,
   if (auto st = pipeline_.import_calibration(calibration); !st.ok()) {
     return core::Status::InvalidArgument(st.message());
   }
+  sync_raw_pipeline();
   mirror_state();
   announce();
   return core::Status::Ok();
@@ -193,6 +212,7 @@ void Subject::attach(const std::shared_ptr<Subscription>& sub) {
   }
   entries_.push_back({sub, {}});
   if (sub->req.calibrations) sub->session->enqueue(calibration_message());
+  if (sub->req.calibrations && !evaluator_.empty()) sub->session->enqueue(targets_message());
 }
 
 void Subject::detach(const Subscription* sub) {
@@ -204,6 +224,9 @@ void Subject::detach(const Subscription* sub) {
 core::Status Subject::remove() {
   removed_.store(true);
   while (!entries_.empty()) drop_entry(entries_.size() - 1);
+  if (env_.biofeedback_store) {
+    if (auto st = env_.biofeedback_store->remove(name_); !st.ok()) return st;
+  }
   return env_.store.remove(name_);
 }
 

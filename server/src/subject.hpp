@@ -17,13 +17,18 @@
 #include "state_store.hpp"
 #include "subscription.hpp"
 
+#include "pigstream/core/filter.hpp"
+#include "pigstream/core/gaps.hpp"
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/pipeline.hpp"
 #include "pigstream/core/status.hpp"
+#include "pigstream/core/targets.hpp"
 #include "pigstream/protocol/control_api.hpp"
 #include "pigstream/protocol/messages.hpp"
+#include "pigstream/protocol/targets.hpp"
 
 #include <array>
+#include <bitset>
 #include <atomic>
 #include <cstdint>
 #include <memory>
@@ -39,6 +44,7 @@ struct SubjectEnv {
   core::CalibrationLimits calibration_limits;  // a new subject's lock limits (--lock-*)
   StateStore& store;
   Metrics& metrics;
+  StateStore* biofeedback_store = nullptr;  // targets, smoothing, gaps (nullptr: not kept)
 };
 
 class Subject {
@@ -73,6 +79,23 @@ class Subject {
   // The subject was deleted (Hub::remove): every subscription detached, the saved
   // calibration removed; later frames are ignored.
   core::Status remove();
+
+  // ---- biofeedback commands (strand only; subject_feedback.cpp). Each keeps the subject's
+  // biofeedback settings saved (biofeedback_store) and, when the targets change, sends the
+  // targets message to every attached subscriber that takes calibrations.
+  // InvalidArgument: refused by core::targets_error; IOError: set but not saved.
+  core::Status set_targets(std::vector<core::Target> targets);
+  core::Status add_target(core::Target target);  // FailedPrecondition when the name is used
+  core::Status put_target(core::Target target);  // adds, or replaces the one of that name
+  core::Status remove_target(std::string_view target);  // NotFound when there is none
+  core::Status set_smoothing(const core::SmoothingConfig& config);
+  core::Status set_gaps(const core::GapConfig& config);
+  // Start-up: adopts saved settings (InvalidArgument when refused).
+  core::Status restore_biofeedback(const protocol::BiofeedbackState& state);
+  const std::vector<core::Target>& targets() const { return evaluator_.targets(); }
+  const core::SmoothingConfig& smoothing() const { return smoother_.config(); }
+  const core::GapConfig& gaps() const { return gaps_.config(); }
+  Message targets_message() const;
 
   // ---- queries (strand only)
   Message calibration_message() const;
@@ -112,6 +135,16 @@ class Subject {
   // Saves the lock (or removes the saved one when there is none).
   core::Status save();
   void fan_out(Clock::time_point received);
+  // Biofeedback per frame (subject_feedback.cpp): gap filling, the static for the gap
+  // reference, smoothing (keeping the raw frame for the raw pipeline), and after the
+  // pipeline the raw pipeline and the targets' verdicts.
+  void prepare_frame(core::MarkerFrame& frame, double t_s);
+  void finish_frame(const core::FrameOutcome& outcome, double t_s);
+  protocol::FrameNotes frame_notes(bool raw) const;
+  // The raw pipeline exists iff smoothing is on, with the main one's config and lock.
+  void sync_raw_pipeline();
+  core::Status save_biofeedback();
+  void announce_targets();
   // Logs a failed save and answers it with `prefix` (what did happen).
   core::Status logged(const core::Status& st, std::string_view prefix) const;
 
@@ -124,9 +157,23 @@ class Subject {
   std::optional<core::InputConvention> input_;  // per-subject override of the default
   std::vector<Entry> entries_;
   core::Kinematics k_;
-  std::vector<std::pair<const protocol::PartsFilter*, Message>> variants_;  // per frame
+  struct Variant {
+    const protocol::PartsFilter* filter;
+    bool raw;
+    Message message;
+  };
+  std::vector<Variant> variants_;  // per frame
   std::size_t last_encoded_size_ = 2048;
   std::string announced_;  // the calibration message last sent to subscribers
+  // biofeedback (subject_feedback.cpp)
+  core::TargetEvaluator evaluator_;
+  std::vector<core::TargetVerdict> verdicts_;
+  core::MarkerSmoother smoother_;
+  core::GapFiller gaps_;
+  std::bitset<core::kMarkerCount> filled_;
+  std::optional<core::Pipeline> raw_pipeline_;  // smoothing on: the unsmoothed frames
+  core::MarkerFrame raw_frame_;
+  core::Kinematics raw_k_;
 
   // any thread
   std::array<std::atomic<std::uint64_t>, kTransportCount> frames_in_{};

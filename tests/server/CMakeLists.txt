@@ -18,3 +18,9 @@ add_dependencies(server_test pigstream-server)
 if(TARGET pigstream-process)
   add_dependencies(server_test pigstream-process)  # compared against in one test
 endif()
+
+# Issue 15: targets, feedback, smoothing, gaps against the real binary.
+pigstream_test(biofeedback_test SOURCES biofeedback_test.cpp
+  LIBS pigstream::server_harness pigstream::clients pigstream::protocol nlohmann_json::nlohmann_json
+  TIMEOUT 300)
+add_dependencies(biofeedback_test pigstream-server)

@@ -85,9 +85,11 @@ struct PartsFilter {
 // messages.md, "Numbers"): a value read back is within kKinematicsTolerance (mm, degrees)
 // or kKinematicsAxisTolerance (unit axis components) of the double encoded, plus the
 // double's own rounding (2^-52 of the value).
+// `notes` (targets.hpp): the feedback, smoothing and gap-filling members, when any.
+struct FrameNotes;
 void encode_kinematics(std::string_view subject, const core::Kinematics& k,
                        std::optional<std::int64_t> latency_us, const PartsFilter& parts,
-                       std::string& out);
+                       std::string& out, const FrameNotes* notes = nullptr);
 inline constexpr double kKinematicsTolerance = 0.5e-6;      // 6 decimals
 inline constexpr double kKinematicsAxisTolerance = 0.5e-9;  // 9 decimals
 
@@ -116,6 +118,9 @@ struct SubscribeRequest {
   bool calibrations = true;
   PartsFilter parts;
   double max_rate_hz = 0;  // 0: no limit
+  // Kinematics from the markers before smoothing (subjects with smoothing on; the same
+  // frames as the others otherwise). Echoed in "subscribed" only when true.
+  bool raw = false;
 };
 core::Status decode_subscribe(std::string_view bytes, SubscribeRequest& out);
 

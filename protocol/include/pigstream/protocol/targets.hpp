@@ -3,6 +3,8 @@
 // `smoothed`, `filled`). Pure functions over bytes; thread-safe (no shared state).
 #pragma once
 
+#include "pigstream/core/filter.hpp"
+#include "pigstream/core/gaps.hpp"
 #include "pigstream/core/status.hpp"
 #include "pigstream/core/targets.hpp"
 #include "pigstream/core/types.hpp"
@@ -20,9 +22,33 @@ namespace pigstream::protocol {
 // and the --state-dir file NAME.targets.json.
 void encode_targets(std::string_view subject, const std::vector<core::Target>& targets,
                     std::string& out);
-// Reads what encode_targets writes (a state file). Corruption on anything else.
-core::Result<std::vector<core::Target>> decode_targets_state(std::string_view bytes,
-                                                             std::string* subject = nullptr);
+
+// A subject's biofeedback settings as the --state-dir keeps them (NAME.biofeedback.json):
+// {"v":1,"type":"biofeedback_state","subject":..,"targets":[..],"smoothing":{"enabled":..,
+// "cutoff_hz":..},"gaps":{"enabled":..,"max_gap_ms":..}}. Decoding answers Corruption on
+// anything else; "smoothing" and "gaps" may be absent (defaults).
+struct BiofeedbackState {
+  std::vector<core::Target> targets;
+  core::SmoothingConfig smoothing;
+  core::GapConfig gaps;
+  bool is_default() const {
+    return targets.empty() && smoothing == core::SmoothingConfig{} && gaps == core::GapConfig{};
+  }
+};
+std::string encode_biofeedback_state(std::string_view subject, const BiofeedbackState& s);
+core::Result<BiofeedbackState> decode_biofeedback_state(std::string_view bytes,
+                                                        std::string* subject = nullptr);
+
+// PUT /api/subjects/{name}/smoothing: {"enabled":bool,"cutoff_hz":number in (0, 1000]},
+// partial (absent keys keep `current`). PUT .../gaps: {"enabled":bool,"max_gap_ms":number
+// in (0, 1000]}. Unknown keys, wrong types, values out of range: InvalidArgument.
+core::Result<core::SmoothingConfig> decode_smoothing_body(std::string_view body,
+                                                          const core::SmoothingConfig& current);
+core::Result<core::GapConfig> decode_gaps_body(std::string_view body, const core::GapConfig& current);
+// {"subject":..,"enabled":..,"cutoff_hz":..,"filter":"critically_damped_2","group_delay_ms":..}
+void encode_smoothing(std::string_view subject, const core::SmoothingConfig& c, std::string& out);
+// {"subject":..,"enabled":..,"max_gap_ms":..,"clusters":{"head":[..],"thorax":[..]}}
+void encode_gaps(std::string_view subject, const core::GapConfig& c, std::string& out);
 
 // PUT /api/subjects/{name}/targets: {"targets":[target,...]} (or a bare array). Each target:
 // {"name","output","low","high"} and optional "hold_s" (null or absent: none). Unknown keys,
