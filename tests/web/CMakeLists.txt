@@ -15,6 +15,12 @@ add_test(NAME browser.display
           --bin-dir ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --out ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(browser.display PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180
   LABELS "browser;e2e" RESOURCE_LOCK chromium)
+# Issue 15: targets through the page, cues, cues-only mode; figures at 100 and 1000 Hz.
+add_test(NAME browser.biofeedback
+  COMMAND ${PIGSTREAM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/biofeedback_test.py
+          --bin-dir ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --out ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(browser.biofeedback PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180
+  LABELS "browser;e2e" RESOURCE_LOCK chromium)
 endif()
 
 add_test(NAME python.elbows_example

@@ -3,7 +3,9 @@
 // newest frame of the selected subject and the plots, independent of the incoming rate.
 // URL options: ?subject=NAME (start on it), ?ws=URL (another server),
 // ?plots=Elbow.0,Shoulder.1 (panels), ?window=10 (seconds), ?markers=1 (also draw the raw
-// markers: subscribes to the "markers" part).
+// markers: subscribes to the "markers" part), ?rate=60 (display rate: the server sends at
+// most that many frames a second, max_rate_hz; the cues still show the server's verdicts,
+// computed on every frame), ?cues=1 (cues only), ?sound=1 (the cue's tone).
 
 import { Store } from './store.js';
 import { Connection, defaultUrl } from './connection.js';
@@ -12,6 +14,7 @@ import {
 } from './figure.js';
 import { PlotPanel, DEFAULT_PLOTS, COMPONENTS } from './plots.js';
 import { ApiPoller, httpBase } from './api.js';
+import { Beeper, CueBoard, TargetPanel, bandsFor } from './feedback.js';
 
 const params = new URLSearchParams(window.location.search);
 const $ = (id) => document.getElementById(id);
@@ -34,6 +37,10 @@ const view = {
 
 // -- connection ------------------------------------------------------------------------
 const wantMarkers = params.get('markers') === '1';
+const displayRateHz = Number(params.get('rate')) > 0 ? Number(params.get('rate')) : 0;
+const subscribe = wantMarkers || displayRateHz ? { type: 'subscribe' } : null;
+if (wantMarkers) subscribe.parts = ['joints', 'segments', 'angles', 'markers'];
+if (displayRateHz) subscribe.max_rate_hz = displayRateHz;
 const connection = new Connection(params.get('ws') || defaultUrl(), {
   onMessage: (msg, now) => store.handle(msg, now),
   onBadMessage: (text) => {
@@ -44,12 +51,37 @@ const connection = new Connection(params.get('ws') || defaultUrl(), {
   onState: (state) => {
     view.connState = state;
   },
-  subscribe: wantMarkers
-    ? { type: 'subscribe', parts: ['joints', 'segments', 'angles', 'markers'] }
-    : null,
+  subscribe,
 });
 
 const api = new ApiPoller(httpBase(connection.url));
+
+// -- biofeedback: cues, sound, the therapist panel, cues-only mode ----------------------
+const beeper = new Beeper();
+const cues = new CueBoard($('cues'), beeper);
+const targetPanel = new TargetPanel(
+  { form: $('target-form'), list: $('target-list'), status: $('target-status') },
+  httpBase(connection.url), () => view.selected,
+);
+$('sound').addEventListener('change', (e) => beeper.enable(e.target.checked));
+if (params.get('sound') === '1') {
+  $('sound').checked = true;
+  beeper.enable(true);
+}
+function setCuesOnly(on) {
+  document.body.classList.toggle('cues-only', on);
+  if (on && document.documentElement.requestFullscreen && !document.fullscreenElement) {
+    document.documentElement.requestFullscreen().catch(() => {});
+  }
+}
+$('cuesonly').addEventListener('click', () => setCuesOnly(true));
+document.addEventListener('keydown', (e) => {
+  if (e.key === 'Escape') setCuesOnly(false);
+});
+document.addEventListener('fullscreenchange', () => {
+  if (!document.fullscreenElement) document.body.classList.remove('cues-only');
+});
+if (params.get('cues') === '1') document.body.classList.add('cues-only');
 
 // -- controls --------------------------------------------------------------------------
 const subjectSelect = $('subject');
@@ -298,9 +330,22 @@ function publishStatus(subject, plotPoints) {
     } : null,
     plot: {
       samples: subject ? subject.ring.length : 0,
+      capacity: subject ? subject.ring.capacity : 0,
       points: plotPoints,
+      vertices: panels.map((p) => p.vertices ?? 0),
+      spanS: subject && subject.ring.length
+        ? subject.ring.lastTime() - subject.ring.t[subject.ring.slot(0)] : 0,
       panels: panels.map((p) => p.select.value),
     },
+    targets: subject ? subject.targets.map((t) => t.name) : [],
+    cues: cues.states(),
+    cueLeaves: cues.leaves,
+    beeps: beeper.beeps,
+    cuesOnly: document.body.classList.contains('cues-only'),
+    smoothed: subject?.smoothed ?? null,
+    filled: subject ? [...subject.filled] : [],
+    targetRequests: targetPanel.requests,
+    displayRateHz,
   };
   window.pigstreamStatus = Object.freeze(status);
 }
@@ -320,7 +365,15 @@ function frame(nowMs) {
   drawScene(subject, nowMs, dtS);
   const dpr = window.devicePixelRatio || 1;
   const windowS = Number(windowSelect.value) || 10;
-  const plotPoints = panels.map((p) => p.draw(subject ? subject.ring : null, windowS, dpr));
+  const targets = subject ? subject.targets : [];
+  const plotPoints = panels.map((p) => {
+    const { joint, component } = p.choice();
+    const bands = ['L', 'R'].flatMap((side) => bandsFor(targets, side, joint, component)
+      .map((b) => ({ low: b.low, high: b.high, side })));
+    return p.draw(subject ? subject.ring : null, windowS, dpr, bands);
+  });
+  cues.update(targets, subject ? subject.feedback : new Map());
+  targetPanel.show(targets);
   if (nowMs - view.lastStatusText > 200) {
     view.lastStatusText = nowMs;
     updateStatusText(subject, nowMs);

@@ -4,6 +4,9 @@
 // stream (more than MAX_JOIN_S between samples). A step of more than 180° between two
 // samples (a rotation crossing ±180°) is unwrapped by 360° in the plot only: the curve
 // stays continuous, the readout shows the value as received (Nexus's convention).
+// Target bands (feedback.js bandsFor) are shaded in the side's colour. However many
+// samples the window holds (60 s at 1 kHz: 60,000), at most one column of pixels' worth
+// is drawn: each pixel column draws the min and max of its samples (peaks are kept).
 
 import { ANGLE_NAMES } from './store.js';
 import { COLORS, fitCanvas } from './figure.js';
@@ -125,7 +128,8 @@ export class PlotPanel {
 
   // Draws the panel from ring (or an empty panel when ring is null); returns the number
   // of finite samples drawn.
-  draw(ring, windowS, dpr) {
+  // bands: [{low, high, side: 'L' | 'R'}] to shade.
+  draw(ring, windowS, dpr, bands = []) {
     const { ctx, W, H } = fitCanvas(this.canvas, dpr);
     ctx.clearRect(0, 0, W, H);
     const left = 44;
@@ -174,6 +178,10 @@ export class PlotPanel {
       lo = -10;
       hi = 10;
     }
+    for (const b of bands) {
+      lo = Math.min(lo, b.low);
+      hi = Math.max(hi, b.high);
+    }
     if (hi - lo < 10) {
       const mid = (hi + lo) / 2;
       lo = mid - 5;
@@ -212,7 +220,14 @@ export class PlotPanel {
     }
     ctx.textAlign = 'left';
 
+    for (const b of bands) {
+      ctx.fillStyle = b.side === 'L' ? 'rgba(255,90,90,0.16)' : 'rgba(76,217,123,0.16)';
+      const y0 = yOf(b.high);
+      ctx.fillRect(left, y0, right - left, Math.max(1, yOf(b.low) - y0));
+    }
+
     const latest = [];
+    let vertices = 0;
     if (ring && ring.length) {
       channels.forEach(({ ch, color }, c) => {
         ctx.strokeStyle = color;
@@ -221,24 +236,53 @@ export class PlotPanel {
         let pen = false;
         let prevT = NaN;
         let last = NaN;
+        // The pixel column being gathered: its samples' first, min and max plotted values.
+        let col = NaN;
+        let cMin = 0;
+        let cMax = 0;
+        const flush = () => {
+          if (Number.isNaN(col)) return;
+          ctx.lineTo(col, yOf(cMin));
+          if (cMax !== cMin) ctx.lineTo(col, yOf(cMax));
+          vertices += cMax !== cMin ? 2 : 1;
+          col = NaN;
+        };
         for (let i = first; i < ring.length; ++i) {
           const s = ring.slot(i);
           const v = ring.value(s, ch);
           if (!Number.isFinite(v)) {
+            flush();
             pen = false;
             last = NaN;
             continue;
           }
           const t = ring.t[s];
-          const x = xOf(t);
-          const y = yOf(plotted[c][i - first]);
-          if (pen && t - prevT <= MAX_JOIN_S) ctx.lineTo(x, y);
-          else ctx.moveTo(x, y);
+          const x = Math.round(xOf(t));
+          const p = plotted[c][i - first];
+          if (pen && t - prevT <= MAX_JOIN_S) {
+            if (x === col) {
+              cMin = Math.min(cMin, p);
+              cMax = Math.max(cMax, p);
+            } else {
+              flush();
+              col = x;
+              cMin = p;
+              cMax = p;
+            }
+          } else {
+            flush();
+            ctx.moveTo(x, yOf(p));
+            ++vertices;
+            col = x;
+            cMin = p;
+            cMax = p;
+          }
           pen = true;
           prevT = t;
           last = v;
           ++count;
         }
+        flush();
         ctx.stroke();
         latest.push(last);
       });
@@ -250,6 +294,7 @@ export class PlotPanel {
       if (this.values[i].textContent !== text) this.values[i].textContent = text;
     });
     this.points = count;
+    this.vertices = vertices;
     return count;
   }
 }

@@ -3,10 +3,15 @@
 // latencies and drop counters. Plain data; the page's only thread touches it.
 
 import { ANGLE_NAMES, JOINT_NAMES, SEGMENT_NAMES } from './names.js';
+import { parseFeedback, parseTargets } from './feedback.js';
 
 export { ANGLE_NAMES, JOINT_NAMES, SEGMENT_NAMES };
 export const CHANNELS = ANGLE_NAMES.length * 3;
 export const RING_CAPACITY = 8192;
+// The longest plot window (s): a full ring whose oldest sample is newer than this doubles,
+// so the buffer ends up sized by the stream's rate x the window (up to MAX_RING_CAPACITY).
+export const MAX_WINDOW_S = 60;
+export const MAX_RING_CAPACITY = 1 << 17;
 
 // [x, y, z] when v is an array of three finite numbers, else null (occluded, not computed).
 export function vec3(v) {
@@ -61,6 +66,23 @@ export class Ring {
   clear() {
     this.head = 0;
     this.length = 0;
+  }
+
+  // A larger ring with the same samples, oldest first.
+  resize(capacity) {
+    const t = new Float64Array(capacity);
+    const v = new Float32Array(capacity * this.channels).fill(NaN);
+    const n = Math.min(this.length, capacity);
+    for (let i = 0; i < n; ++i) {
+      const s = this.slot(this.length - n + i);
+      t[i] = this.t[s];
+      v.set(this.v.subarray(s * this.channels, (s + 1) * this.channels), i * this.channels);
+    }
+    this.capacity = capacity;
+    this.t = t;
+    this.v = v;
+    this.length = n;
+    this.head = n % capacity;
   }
 
   // Slot of the i-th oldest sample (0 <= i < length).
@@ -156,6 +178,10 @@ export class Subject {
     this.meter = new RateMeter();
     this.sequences = 0; // times the plot buffer restarted (time went backwards)
     this.lastArrivalMs = NaN; // performance.now() when the newest frame arrived
+    this.targets = []; // the newest targets message's (feedback.js parseTargets)
+    this.feedback = new Map(); // the newest frame's verdicts (feedback.js parseFeedback)
+    this.smoothed = null; // the newest frame's "smoothed" flag (null: smoothing off)
+    this.filled = []; // markers the server filled in the newest frame
   }
 
   addKinematics(msg, nowMs) {
@@ -171,7 +197,14 @@ export class Subject {
       this.ring.clear();
       ++this.sequences;
     }
+    if (this.ring.length === this.ring.capacity && this.ring.capacity < MAX_RING_CAPACITY
+        && t - this.ring.t[this.ring.slot(0)] < MAX_WINDOW_S) {
+      this.ring.resize(this.ring.capacity * 2);
+    }
     this.ring.push(t, k.angles);
+    this.feedback = parseFeedback(msg.feedback);
+    this.smoothed = typeof msg.smoothed === 'boolean' ? msg.smoothed : null;
+    this.filled = Array.isArray(msg.filled?.markers) ? msg.filled.markers : [];
   }
 }
 
@@ -216,6 +249,9 @@ export class Store {
         break;
       case 'calibration':
         if (name) this.subject(name).calibration = msg;
+        break;
+      case 'targets':
+        if (name) this.subject(name).targets = parseTargets(msg);
         break;
       case 'markers':
         if (name) {

@@ -1,0 +1,266 @@
+#!/usr/bin/env python3
+"""Real-browser test of the display's biofeedback (issue 15): the real pigstream-server,
+marker frames streamed by this script over TCP ingest (a pose whose left elbow flexes and
+extends), headless Chromium over the DevTools protocol (cdp.py). Asserts that a target
+entered through the page's therapist panel reaches the control API, that frames in and
+out of the band flip the cue (the server's verdicts), that the band is shaded and the
+cues-only mode shows; saves screenshots. Then measures, without asserting any timing,
+the page at 100 Hz and at 1000 Hz (and at 1000 Hz with a 60 Hz display rate): frames
+drawn per second, Chromium's CPU, plot vertices per panel, the plot buffer.
+
+    biofeedback_test.py --bin-dir build/bin --out build/tests/web [--chromium PATH]
+
+Exits 77 (ctest: skipped) when Chromium or the programs are missing, except under CI=true.
+"""
+import argparse
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import urllib.request
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import cdp  # noqa: E402
+import live_stack  # noqa: E402
+from display_test import POSE, Failure, check, status  # noqa: E402
+
+STATUS = "window.pigstreamStatus"
+MEASURE = {"LShoulderOffset": 50, "RShoulderOffset": 50, "LElbowWidth": 66, "RElbowWidth": 66,
+           "LWristWidth": 46, "RWristWidth": 46, "LHandThickness": 26, "RHandThickness": 26}
+FOREARM = ("LWRA", "LWRB", "LFIN")
+
+
+def api(port, method, path, body=None):
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(f"http://127.0.0.1:{port}{path}", data=data, method=method,
+                                 headers={"Content-Type": "application/json"})
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, json.loads(r.read() or b"{}")
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read() or b"{}")
+
+
+def pose_at(t, amplitude_deg=35.0, hz=0.5):
+    """POSE with the left forearm turned about the lateral axis through LELB."""
+    a = math.radians(amplitude_deg * math.sin(2 * math.pi * hz * t))
+    ex, _, ez = POSE["LELB"]
+    markers = dict(POSE)
+    for m in FOREARM:
+        x, y, z = POSE[m]
+        dx, dz = x - ex, z - ez
+        markers[m] = [ex + dx * math.cos(a) + dz * math.sin(a), y,
+                      ez - dx * math.sin(a) + dz * math.cos(a)]
+    return markers
+
+
+class Streamer:
+    """Sends frames of S01 over TCP ingest at rate_hz (in 10 ms batches) on a thread."""
+
+    def __init__(self, port, rate_hz, first_frame):
+        self.sock = socket.create_connection(("127.0.0.1", port))
+        self.rate_hz = rate_hz
+        self.frame = first_frame
+        self.stop_flag = False
+        self.sent = 0
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.thread.start()
+
+    def run(self):
+        start = time.monotonic()
+        t0 = self.frame / self.rate_hz
+        while not self.stop_flag:
+            due = int((time.monotonic() - start) * self.rate_hz)
+            lines = []
+            while self.sent < due:
+                t = t0 + self.sent / self.rate_hz
+                lines.append(json.dumps({"type": "markers", "subject": "S01",
+                                         "frame": self.frame, "time": t,
+                                         "markers": pose_at(t)}, separators=(",", ":")))
+                self.frame += 1
+                self.sent += 1
+            if lines:
+                self.sock.sendall(("\n".join(lines) + "\n").encode())
+            time.sleep(0.01)
+
+    def stop(self):
+        self.stop_flag = True
+        self.thread.join()
+        self.sock.close()
+        return self.frame
+
+
+def chromium_cpu_s(root_pid):
+    """User+system CPU seconds of Chromium and all its descendants so far."""
+    tick = os.sysconf("SC_CLK_TCK")
+    children = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            children.setdefault(int(fields[1]), []).append((int(d), fields))
+        except OSError:
+            continue
+    total = 0.0
+    todo = [root_pid]
+    with open(f"/proc/{root_pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    total += (int(fields[11]) + int(fields[12])) / tick
+    while todo:
+        pid = todo.pop()
+        for child, fields in children.get(pid, []):
+            total += (int(fields[11]) + int(fields[12])) / tick
+            todo.append(child)
+    return total
+
+
+def measure(browser, seconds):
+    a = status(browser)
+    c0, t0 = chromium_cpu_s(browser.proc.pid), time.monotonic()
+    time.sleep(seconds)
+    b = status(browser)
+    c1, t1 = chromium_cpu_s(browser.proc.pid), time.monotonic()
+    return {"fps": (b["displayFrames"] - a["displayFrames"]) / (t1 - t0),
+            "cpu_cores": (c1 - c0) / (t1 - t0),
+            "frames_per_s": (b["frames"] - a["frames"]) / (t1 - t0),
+            "vertices": b["plot"]["vertices"], "samples": b["plot"]["samples"],
+            "capacity": b["plot"]["capacity"], "span_s": round(b["plot"]["spanS"], 2),
+            "draw_ms": round(b["drawMs"] or 0, 2)}
+
+
+def run(args):
+    os.makedirs(args.out, exist_ok=True)
+    stack = live_stack.LiveStack(args.bin_dir, log_dir=args.out)
+    browser = None
+    streamer = None
+    try:
+        ports = stack.start_server(name="server-biofeedback")
+        http = ports["http"]
+        check(api(http, "PUT", "/api/subjects/S01/measurements", MEASURE)[0] == 200,
+              "measurements set")
+        check(api(http, "POST", "/api/subjects/S01/calibration/start")[0] == 200, "calibrating")
+        with socket.create_connection(("127.0.0.1", ports["ingest_tcp"])) as s:
+            s.sendall((json.dumps({"type": "markers", "subject": "S01", "frame": 1, "time": 0.0,
+                                   "markers": POSE}) + "\n").encode())
+        time.sleep(0.5)
+        code, cal = api(http, "POST", "/api/subjects/S01/calibration/lock", {"force": True})
+        check(code == 200, f"locked on one static frame ({code})")
+
+        browser = cdp.Browser(args.chromium, width=1920, height=1080,
+                              log_path=os.path.join(args.out, "chromium-biofeedback.log"))
+        browser.open_page(f"http://127.0.0.1:{http}/?subject=S01&plots=Elbow.0,Shoulder.0")
+        browser.wait_for(f"{STATUS} && {STATUS}.connected", timeout=20)
+        streamer = Streamer(ports["ingest_tcp"], 100, 2)
+        browser.wait_for(f"{STATUS}.subjectFrames > 20 && {STATUS}.state === 'tracking'", timeout=20)
+
+        # The therapist panel: a target typed into the page reaches the API.
+        browser.evaluate("""(() => {
+          document.getElementById('targets-panel').open = true;
+          const f = document.getElementById('target-form').elements;
+          f.name.value = 'elbow'; f.output.value = 'LElbowAngles.x';
+          f.low.value = '80'; f.high.value = '100'; f.hold.value = '0.5';
+          document.getElementById('target-form').requestSubmit();
+        })()""")
+        browser.wait_for(f"{STATUS}.targets.includes('elbow')", timeout=10)
+        code, t = api(http, "GET", "/api/subjects/S01/targets")
+        check(code == 200 and t["targets"] == [{"name": "elbow", "output": "LElbowAngles.x",
+                                                "low": 80, "high": 100, "hold_s": 0.5}],
+              f"the target set in the page is the API's ({t})")
+
+        # Frames in and out of the band flip the cue (the server's verdicts).
+        seen = set()
+        deadline = time.monotonic() + 8
+        while time.monotonic() < deadline and not {"in", "out"} <= seen:
+            seen.add(status(browser)["cues"].get("elbow"))
+            time.sleep(0.05)
+        check({"in", "out"} <= seen, f"the cue flips between in and out of band ({seen})")
+        browser.wait_for(f"{STATUS}.cueLeaves > 0", timeout=5)
+        check(True, "leaving the band is counted (the sound cue's trigger)")
+        tile = browser.evaluate("(() => { const t = document.querySelector('.cue');"
+                                " const r = t.getBoundingClientRect();"
+                                " const v = t.querySelector('.cue-value');"
+                                " return {h: r.height, font: parseFloat(getComputedStyle(v).fontSize)}; })()")
+        check(tile["font"] >= 40, f"the cue's value is large ({tile['font']} px)")
+        # Wait for an out-of-band moment, then screenshot the whole page.
+        browser.wait_for(f"{STATUS}.cues.elbow === 'out'", timeout=5)
+        shot = os.path.join(args.out, "biofeedback.png")
+        browser.screenshot(shot)
+        check(os.path.getsize(shot) > 10000, f"screenshot saved to {shot}")
+
+        browser.evaluate("document.getElementById('cuesonly').click()")
+        browser.wait_for(f"{STATUS}.cuesOnly", timeout=5)
+        big = browser.evaluate("parseFloat(getComputedStyle(document.querySelector('.cue-value')).fontSize)")
+        check(big >= 150, f"cues-only mode: the value is {big:.0f} px high on a 1080-px screen")
+        shot = os.path.join(args.out, "biofeedback-cues.png")
+        browser.screenshot(shot)
+        check(os.path.getsize(shot) > 5000, f"cues-only screenshot saved to {shot}")
+        browser.evaluate("document.body.classList.remove('cues-only')")
+
+        # Remove through the page.
+        browser.evaluate("document.querySelector('[data-remove=\"elbow\"]').click()")
+        browser.wait_for(f"{STATUS}.targets.length === 0", timeout=10)
+        check(api(http, "GET", "/api/subjects/S01/targets")[1]["targets"] == [],
+              "the target removed in the page is gone from the API")
+        errors = browser.console_errors()
+        check(not errors, f"no page errors ({errors[:3]})")
+
+        # Figures (not assertions): the page at 100 Hz, 1000 Hz, and 1000 Hz at a 60 Hz display rate.
+        api(http, "PUT", "/api/subjects/S01/targets",
+            {"targets": [{"name": "elbow", "output": "LElbowAngles.x", "low": 80, "high": 100}]})
+        figures = {}
+        for label, rate, url_rate in (("100Hz", 100, None), ("1000Hz", 1000, None),
+                                      ("1000Hz_display60", 1000, 60)):
+            frame = streamer.stop()
+            browser.open_page(f"http://127.0.0.1:{http}/?subject=S01&window=10"
+                              + (f"&rate={url_rate}" if url_rate else ""))
+            browser.wait_for(f"{STATUS} && {STATUS}.connected", timeout=20)
+            streamer = Streamer(ports["ingest_tcp"], rate, frame + 1)
+            time.sleep(args.fill_s)
+            figures[label] = measure(browser, args.measure_s)
+            print(f"figure {label}: {json.dumps(figures[label])}", flush=True)
+        check(figures["1000Hz"]["span_s"] >= 9.5,
+              f"at 1000 Hz the 10 s window fills ({figures['1000Hz']['span_s']} s held, "
+              f"buffer {figures['1000Hz']['capacity']} samples)")
+        with open(os.path.join(args.out, "biofeedback-figures.json"), "w") as f:
+            json.dump({"date": time.strftime("%Y-%m-%d %H:%M"), "load": os.getloadavg(),
+                       "figures": figures}, f, indent=1)
+        return 0
+    except (Failure, cdp.CdpError, RuntimeError) as e:
+        print(f"FAIL: {e}", flush=True)
+        if browser:
+            try:
+                browser.screenshot(os.path.join(args.out, "biofeedback-failed.png"))
+                print("status:", json.dumps(status(browser))[:2000])
+            except (cdp.CdpError, OSError):
+                pass
+        print(f"--- server log (tail) ---\n{stack.tail('server-biofeedback')}")
+        return 1
+    finally:
+        if streamer:
+            streamer.stop()
+        if browser:
+            browser.close()
+        stack.close()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bin-dir", required=True)
+    parser.add_argument("--out", required=True, help="directory for the screenshots and logs")
+    parser.add_argument("--chromium", default=os.environ.get("PIGSTREAM_CHROMIUM", "/usr/bin/chromium"))
+    parser.add_argument("--fill-s", type=float, default=10.5, help="streaming before a measurement")
+    parser.add_argument("--measure-s", type=float, default=3.0, help="length of a measurement")
+    args = parser.parse_args()
+    if not os.access(args.chromium, os.X_OK):
+        live_stack.skip_or_fail(f"{args.chromium} not found (Debian package chromium)")
+    sys.exit(run(args))
+
+
+if __name__ == "__main__":
+    main()
