@@ -73,7 +73,8 @@ void GapFiller::start_static() {
 void GapFiller::add_static_frame(const MarkerFrame& frame) {
   for (std::size_t c = 0; c < kClusters; ++c) {
     if (!complete(frame, c)) continue;
-    for (std::size_t i = 0; i < kClusterSize; ++i) static_sum_[c][i] += frame.at(kGapClusters[c][i]);
+    for (std::size_t i = 0; i < kClusterSize; ++i)
+      static_sum_[c][i] += frame.at(kGapClusters[c][i]);
     ++static_count_[c];
   }
 }

@@ -32,8 +32,7 @@ core::Result<core::Target> target_from_json(const json& j,
     t.name = n->get<std::string>();
     if (path_name && t.name != *path_name) {
       return Status::InvalidArgument("target \"name\" '" + t.name.substr(0, 64) +
-                                     "' differs from the path's '" + std::string(*path_name) +
-                                     "'");
+                                     "' differs from the path's '" + std::string(*path_name) + "'");
     }
   } else if (path_name) {
     t.name = std::string(*path_name);
@@ -159,7 +158,8 @@ core::Result<BiofeedbackState> decode_biofeedback_state(std::string_view bytes,
   if (!j->is_object() || j->value("type", std::string()) != "biofeedback_state") {
     return fail("not a biofeedback_state message");
   }
-  if (auto v = j->find("v"); v != j->end() && !(v->is_number() && supported_version(v->get<double>()))) {
+  if (auto v = j->find("v");
+      v != j->end() && !(v->is_number() && supported_version(v->get<double>()))) {
     return fail(unsupported_version(v->dump().substr(0, 32)).message());
   }
   auto s = j->find("subject");
@@ -188,8 +188,8 @@ core::Result<BiofeedbackState> decode_biofeedback_state(std::string_view bytes,
 
 namespace {
 // {"enabled":bool,"<number_key>":number in (0, 1000]} over `enabled` and `number`.
-core::Status decode_switch_body(std::string_view body, std::string_view number_key,
-                                bool& enabled, double& number) {
+core::Status decode_switch_body(std::string_view body, std::string_view number_key, bool& enabled,
+                                double& number) {
   std::string error;
   auto j = parse(body, error);
   if (!j) return Status::InvalidArgument(error);
@@ -224,7 +224,8 @@ core::Result<core::SmoothingConfig> decode_smoothing_body(std::string_view body,
   return c;
 }
 
-core::Result<core::GapConfig> decode_gaps_body(std::string_view body, const core::GapConfig& current) {
+core::Result<core::GapConfig> decode_gaps_body(std::string_view body,
+                                               const core::GapConfig& current) {
   core::GapConfig c = current;
   double ms = c.max_gap_s * 1e3;
   if (auto st = decode_switch_body(body, "max_gap_ms", c.enabled, ms); !st.ok()) return st;

@@ -39,7 +39,7 @@ std::unique_ptr<StateStore> make_null_state_store();
 // `suffix` and `what` name another kind of record in the same directory (the biofeedback
 // settings: ".biofeedback.json", "biofeedback settings").
 std::unique_ptr<StateStore> make_directory_state_store(std::filesystem::path dir,
-                                                      std::string suffix = ".calibration.json",
-                                                      std::string what = "calibration");
+                                                       std::string suffix = ".calibration.json",
+                                                       std::string what = "calibration");
 
 }  // namespace pigstream::server

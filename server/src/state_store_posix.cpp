@@ -113,7 +113,7 @@ class DirectoryStateStore final : public StateStore {
   }
   const std::filesystem::path dir_;
   const std::string suffix_;  // ".calibration.json"
-  const std::string what_;         // "calibration", for the log lines
+  const std::string what_;    // "calibration", for the log lines
 };
 
 }  // namespace
@@ -121,7 +121,7 @@ class DirectoryStateStore final : public StateStore {
 std::unique_ptr<StateStore> make_null_state_store() { return std::make_unique<NullStateStore>(); }
 
 std::unique_ptr<StateStore> make_directory_state_store(std::filesystem::path dir,
-                                                      std::string suffix, std::string what) {
+                                                       std::string suffix, std::string what) {
   return std::make_unique<DirectoryStateStore>(std::move(dir), std::move(suffix), std::move(what));
 }
 

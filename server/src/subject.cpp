@@ -224,10 +224,10 @@ void Subject::detach(const Subscription* sub) {
 core::Status Subject::remove() {
   removed_.store(true);
   while (!entries_.empty()) drop_entry(entries_.size() - 1);
-  if (env_.biofeedback_store) {
-    if (auto st = env_.biofeedback_store->remove(name_); !st.ok()) return st;
-  }
-  return env_.store.remove(name_);
+  const core::Status feedback =
+      env_.biofeedback_store ? env_.biofeedback_store->remove(name_) : core::Status::Ok();
+  const core::Status calibration = env_.store.remove(name_);
+  return calibration.ok() ? feedback : calibration;
 }
 
 void Subject::drop_entry(std::size_t i) {

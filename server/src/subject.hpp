@@ -28,8 +28,8 @@
 #include "pigstream/protocol/targets.hpp"
 
 #include <array>
-#include <bitset>
 #include <atomic>
+#include <bitset>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -85,8 +85,8 @@ class Subject {
   // targets message to every attached subscriber that takes calibrations.
   // InvalidArgument: refused by core::targets_error; IOError: set but not saved.
   core::Status set_targets(std::vector<core::Target> targets);
-  core::Status add_target(core::Target target);  // FailedPrecondition when the name is used
-  core::Status put_target(core::Target target);  // adds, or replaces the one of that name
+  core::Status add_target(core::Target target);         // FailedPrecondition when the name is used
+  core::Status put_target(core::Target target);         // adds, or replaces the one of that name
   core::Status remove_target(std::string_view target);  // NotFound when there is none
   core::Status set_smoothing(const core::SmoothingConfig& config);
   core::Status set_gaps(const core::GapConfig& config);

@@ -79,8 +79,8 @@ core::Status Subject::add_target(core::Target target) {
 
 core::Status Subject::put_target(core::Target target) {
   std::vector<core::Target> next = evaluator_.targets();
-  auto it = std::find_if(next.begin(), next.end(),
-                         [&](const auto& t) { return t.name == target.name; });
+  auto it =
+      std::find_if(next.begin(), next.end(), [&](const auto& t) { return t.name == target.name; });
   if (it != next.end()) {
     *it = std::move(target);
   } else {
@@ -93,8 +93,8 @@ core::Status Subject::remove_target(std::string_view target) {
   std::vector<core::Target> next = evaluator_.targets();
   const auto n = std::erase_if(next, [&](const auto& t) { return t.name == target; });
   if (n == 0) {
-    return core::Status::NotFound("subject '" + name_ + "' has no target '" +
-                                  std::string(target) + "'");
+    return core::Status::NotFound("subject '" + name_ + "' has no target '" + std::string(target) +
+                                  "'");
   }
   return set_targets(std::move(next));
 }

@@ -76,16 +76,17 @@ TEST_P(FilterDelay, SlowSineIsDelayedByTheGroupDelay) {
   double amp = 0;
   for (int i = skip; i < n; ++i) amp = std::max(amp, std::fabs(y[i]));
   const double delay = critically_damped_delay_s(fc, rate);
-  std::printf("sine %.2f Hz at %g Hz, cutoff %g Hz: delay %.1f ms (documented %.1f ms), "
-              "gain %.3f\n",
-              f_sig, rate, fc, measured * 1e3, delay * 1e3, amp);
+  std::printf(
+      "sine %.2f Hz at %g Hz, cutoff %g Hz: delay %.1f ms (documented %.1f ms), "
+      "gain %.3f\n",
+      f_sig, rate, fc, measured * 1e3, delay * 1e3, amp);
   EXPECT_NEAR(measured, delay, 0.05 * delay);
   EXPECT_GT(amp, 0.95);
 }
 
 INSTANTIATE_TEST_SUITE_P(Rates, FilterDelay,
-                         ::testing::Values(DelayCase{100, 6}, DelayCase{120, 6},
-                                           DelayCase{1000, 6}, DelayCase{1000, 10}),
+                         ::testing::Values(DelayCase{100, 6}, DelayCase{120, 6}, DelayCase{1000, 6},
+                                           DelayCase{1000, 10}),
                          case_name);
 
 TEST(FilterCutoff, IsMinus3dBAtTheCutoff) {
@@ -93,7 +94,8 @@ TEST(FilterCutoff, IsMinus3dBAtTheCutoff) {
   CriticallyDamped f;
   double amp = 0;
   for (int i = 0; i < 5000; ++i) {
-    const double y = f.step(Vec3::Constant(std::sin(2 * std::numbers::pi * fc * i * dt)), dt, fc).x();
+    const double y =
+        f.step(Vec3::Constant(std::sin(2 * std::numbers::pi * fc * i * dt)), dt, fc).x();
     if (i > 2000) amp = std::max(amp, std::fabs(y));
   }
   EXPECT_NEAR(amp, std::sqrt(0.5), 0.01);

@@ -152,8 +152,8 @@ TEST(GapFillerGolden, WalkingTrialBlankedMarkersGiveJointCentresNearNexus) {
     std::size_t first, length;
   };
   std::vector<Blank> blanks;
-  const Marker kBlanked[] = {Marker::C7, Marker::STRN, Marker::CLAV, Marker::T10, Marker::LFHD,
-                             Marker::RBHD};
+  const Marker kBlanked[] = {Marker::C7,  Marker::STRN, Marker::CLAV,
+                             Marker::T10, Marker::LFHD, Marker::RBHD};
   std::size_t at = 20, n = 0;
   while (at + 25 < frames.size()) {
     blanks.push_back({kBlanked[n % std::size(kBlanked)], at, 5 + (n * 5) % 16});
@@ -194,11 +194,12 @@ TEST(GapFillerGolden, WalkingTrialBlankedMarkersGiveJointCentresNearNexus) {
       ++compared;
     }
   }
-  std::printf("gaps: %zu blanks, %zu filled frames, %zu frames beyond the limit left null, "
-              "joint centres from filled thorax markers vs Nexus: max %.2f mm, mean %.2f mm "
-              "(%zu compared)\n",
-              blanks.size(), filled_frames, beyond_limit_blank, max_err,
-              compared ? sum_err / static_cast<double>(compared) : 0.0, compared);
+  std::printf(
+      "gaps: %zu blanks, %zu filled frames, %zu frames beyond the limit left null, "
+      "joint centres from filled thorax markers vs Nexus: max %.2f mm, mean %.2f mm "
+      "(%zu compared)\n",
+      blanks.size(), filled_frames, beyond_limit_blank, max_err,
+      compared ? sum_err / static_cast<double>(compared) : 0.0, compared);
   EXPECT_GT(filled_frames, 50u);
   EXPECT_GT(beyond_limit_blank, 0u) << "some blanks must be longer than the limit";
   EXPECT_GT(compared, 100u);

@@ -8,6 +8,7 @@ pigstream_test(protocol_jsonl_test SOURCES jsonl_test.cpp LIBS pigstream::protoc
 pigstream_test(protocol_labels_test SOURCES labels_test.cpp c3d_writer.cpp LIBS pigstream::protocol)
 pigstream_test(protocol_hot_path_test SOURCES hot_path_test.cpp LIBS pigstream::protocol)
 pigstream_test(protocol_nats_subjects_test SOURCES nats_subjects_test.cpp LIBS pigstream::protocol)
+pigstream_test(protocol_targets_test SOURCES targets_test.cpp LIBS pigstream::protocol nlohmann_json::nlohmann_json)
 
 # Benchmark of the per-frame codecs (a program, not a ctest test).
 if(benchmark_FOUND)

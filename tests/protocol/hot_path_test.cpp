@@ -1,6 +1,7 @@
 // The per-frame codecs allocate nothing once the caller's buffers are warm: counted with a
 // replaced global operator new (this test binary only).
 #include "pigstream/protocol/messages.hpp"
+#include "pigstream/protocol/targets.hpp"
 
 #include "samples.hpp"
 
@@ -59,6 +60,35 @@ TEST(HotPath, DecodeMarkersAllocatesNothingIntoAWarmMessage) {
   }
   EXPECT_EQ(g_allocations.load() - before, 0u);
   EXPECT_EQ(msg.frame.present.count(), core::kMarkerCount);
+}
+
+TEST(HotPath, FeedbackIsEvaluatedAndEncodedWithoutAllocating) {
+  const core::Kinematics k = testing::full_kinematics();
+  core::TargetEvaluator ev;
+  std::vector<core::Target> targets;
+  for (const char* output : {"LElbowAngles.x", "RShoulderAngles.y", "LWJC.thorax.z"}) {
+    targets.push_back(
+        {std::string("t_") + output, *core::target_output_from_name(output), -10, 10, 0.5});
+  }
+  ev.set(targets);
+  std::vector<core::TargetVerdict> verdicts;
+  FrameNotes notes;
+  notes.targets = &ev.targets();
+  notes.verdicts = &verdicts;
+  notes.smoothed = true;
+  notes.filled.set(static_cast<std::size_t>(core::Marker::C7));
+  std::string out;
+  ev.evaluate(k, 0.0, verdicts);
+  encode_kinematics("S01", k, 42, PartsFilter{}, out, &notes);  // warm up
+  const std::size_t before = g_allocations.load();
+  for (int i = 1; i <= 100; ++i) {
+    ev.evaluate(k, i * 0.01, verdicts);
+    out.clear();
+    encode_kinematics("S01", k, 42, PartsFilter{}, out, &notes);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0u);
+  EXPECT_NE(out.find("\"feedback\":{\"t_LElbowAngles.x\":{"), std::string::npos) << out;
+  EXPECT_NE(out.find("\"filled\":{\"markers\":[\"C7\"]"), std::string::npos);
 }
 
 TEST(HotPath, CountingAllocatorSeesAllocations) {

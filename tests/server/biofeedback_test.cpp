@@ -122,7 +122,8 @@ TEST(BiofeedbackRoutes, TargetsAreSetAddedReplacedRemovedAndValidated) {
   ASSERT_EQ(r.status, 200) << r.body;
   EXPECT_EQ(json::parse(r.body)["targets"].size(), 2u);
   EXPECT_EQ(json::parse(r.body)["targets"][1]["hold_s"], nullptr);
-  r = http_request(http, "POST", base, R"({"name":"wrist","output":"LWJC.thorax.z","low":0,"high":1})");
+  r = http_request(http, "POST", base,
+                   R"({"name":"wrist","output":"LWJC.thorax.z","low":0,"high":1})");
   EXPECT_EQ(r.status, 409) << "a name is added once; PUT .../targets/wrist replaces";
   r = http_request(http, "PUT", base + "/wrist", R"({"output":"RWJC.thorax.x","low":0,"high":1})");
   ASSERT_EQ(r.status, 200) << r.body;
@@ -193,8 +194,11 @@ TEST(BiofeedbackFrames, FeedbackInEveryFrameNullWhereTheOutputIsNullAndAnnounced
   }
   const double low = lo + (hi - lo) / 3, high = hi - (hi - lo) / 3;
   const json body = {{"targets",
-                      {{{"name", "elbow"}, {"output", "LElbowAngles.x"}, {"low", low},
-                        {"high", high}, {"hold_s", 0.2}}}}};
+                      {{{"name", "elbow"},
+                        {"output", "LElbowAngles.x"},
+                        {"low", low},
+                        {"high", high},
+                        {"hold_s", 0.2}}}}};
   ASSERT_EQ(http_request(http, "PUT", "/api/subjects/S01/targets", body.dump()).status, 200);
   auto announced = sub->read_line(5s);
   ASSERT_TRUE(announced);
@@ -274,10 +278,10 @@ TEST(BiofeedbackState, TargetsSmoothingAndGapsSurviveARestartAndDeleteRemovesThe
                            R"({"enabled":true,"cutoff_hz":8})")
                   .status,
               200);
-    ASSERT_EQ(http_request(http, "PUT", "/api/subjects/S01/gaps",
-                           R"({"enabled":true,"max_gap_ms":50})")
-                  .status,
-              200);
+    ASSERT_EQ(
+        http_request(http, "PUT", "/api/subjects/S01/gaps", R"({"enabled":true,"max_gap_ms":50})")
+            .status,
+        200);
     EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(state) / "S01.biofeedback.json"));
   }
   {

@@ -146,8 +146,13 @@ export class PlotPanel {
     let hi = -Infinity;
     let tEnd = NaN;
     let first = 0;
-    // Per side: the plotted (unwrapped) values of the samples in the window.
-    const plotted = channels.map(() => []);
+    // Per side: the plotted (unwrapped) values of the samples in the window, in buffers
+    // kept between frames (no per-frame allocation at 1 kHz).
+    const need = ring ? ring.length : 0;
+    if (!this.plotted || this.plotted[0].length < need) {
+      this.plotted = [new Float64Array(need * 2 || 1), new Float64Array(need * 2 || 1)];
+    }
+    const plotted = this.plotted;
     if (ring && ring.length) {
       tEnd = ring.lastTime();
       // Oldest sample still inside the window (times increase within the ring).
@@ -164,11 +169,11 @@ export class PlotPanel {
         for (let i = first; i < ring.length; ++i) {
           const v = ring.value(ring.slot(i), ch);
           if (!Number.isFinite(v)) {
-            plotted[c].push(NaN);
+            plotted[c][i - first] = NaN;
             continue;
           }
           prev = unwrapDeg(prev, v);
-          plotted[c].push(prev);
+          plotted[c][i - first] = prev;
           lo = Math.min(lo, prev);
           hi = Math.max(hi, prev);
         }
@@ -236,7 +241,7 @@ export class PlotPanel {
         let pen = false;
         let prevT = NaN;
         let last = NaN;
-        // The pixel column being gathered: its samples' first, min and max plotted values.
+        // The pixel column being gathered: its samples' min and max plotted values.
         let col = NaN;
         let cMin = 0;
         let cMax = 0;

@@ -2,10 +2,11 @@
 // low-pass (two identical first-order stages, each at cutoff_hz / 0.6436 so that the pair
 // is -3 dB at cutoff_hz; Robertson & Dowling 2003). No overshoot on a step, and a delay
 // that does not depend on the speed of the motion: 2 / (2 pi f_stage) = 0.2049 / cutoff_hz
-// at low frequencies, less one sample (33 ms at 6 Hz and 1 kHz, 24 ms at 100 Hz; measured in tests/core/filter_test.cpp, documented
-// in docs/biofeedback.md). Each stage is discretised per sample from the frame's time
-// step, so any frame rate (and jitter) works; a marker that disappears, or a time step
-// that is not in (0, kMaxStepS], restarts the marker's filter at its next position.
+// at low frequencies, less one sample (33 ms at 6 Hz and 1 kHz, 24 ms at 100 Hz; measured in
+// tests/core/filter_test.cpp, documented in docs/biofeedback.md). Each stage is discretised per
+// sample from the frame's time step, so any frame rate (and jitter) works; a marker that
+// disappears, or a time step that is not in (0, kMaxStepS], restarts the marker's filter at its
+// next position.
 //
 // Ownership: one MarkerSmoother per subject (per marker state). Thread safety: none.
 // No allocation.

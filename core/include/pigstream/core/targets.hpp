@@ -37,7 +37,7 @@ std::optional<double> target_value(const Kinematics& k, const TargetOutput& o);
 struct Target {
   std::string name;  // [A-Za-z0-9_.-]{1,64}, unique within a subject
   TargetOutput output;
-  double low = 0, high = 0;     // the band, inclusive; finite, low <= high
+  double low = 0, high = 0;      // the band, inclusive; finite, low <= high
   std::optional<double> hold_s;  // time to hold the band, s (finite, >= 0)
   friend bool operator==(const Target&, const Target&) = default;
 };
@@ -52,10 +52,10 @@ std::string targets_error(const std::vector<Target>& targets);
 // false, and the hold restarts.
 struct TargetVerdict {
   bool valid = false;
-  double value = 0;     // the output's value
+  double value = 0;  // the output's value
   bool in_band = false;
-  double distance = 0;  // 0 inside the band; value - high above it (> 0), value - low below (< 0)
-  double held_s = 0;    // time since the output entered the band (0 outside)
+  double distance = 0;    // 0 inside the band; value - high above it (> 0), value - low below (< 0)
+  double held_s = 0;      // time since the output entered the band (0 outside)
   bool hold_met = false;  // hold_s given and held_s >= hold_s
 };
 

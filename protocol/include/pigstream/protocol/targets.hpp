@@ -44,7 +44,8 @@ core::Result<BiofeedbackState> decode_biofeedback_state(std::string_view bytes,
 // in (0, 1000]}. Unknown keys, wrong types, values out of range: InvalidArgument.
 core::Result<core::SmoothingConfig> decode_smoothing_body(std::string_view body,
                                                           const core::SmoothingConfig& current);
-core::Result<core::GapConfig> decode_gaps_body(std::string_view body, const core::GapConfig& current);
+core::Result<core::GapConfig> decode_gaps_body(std::string_view body,
+                                               const core::GapConfig& current);
 // {"subject":..,"enabled":..,"cutoff_hz":..,"filter":"critically_damped_2","group_delay_ms":..}
 void encode_smoothing(std::string_view subject, const core::SmoothingConfig& c, std::string& out);
 // {"subject":..,"enabled":..,"max_gap_ms":..,"clusters":{"head":[..],"thorax":[..]}}
