@@ -14,7 +14,9 @@ std::optional<std::uint8_t> component_from(char c) {
   return std::nullopt;
 }
 
-bool valid_target_name(std::string_view s) {
+}  // namespace
+
+bool valid_name(std::string_view s) {
   if (s.empty() || s.size() > 64) return false;
   for (char c : s) {
     const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
@@ -23,7 +25,6 @@ bool valid_target_name(std::string_view s) {
   }
   return true;
 }
-}  // namespace
 
 std::optional<TargetOutput> target_output_from_name(std::string_view s) {
   if (s.size() < 3 || s[s.size() - 2] != '.') return std::nullopt;
@@ -65,7 +66,7 @@ std::optional<double> target_value(const Kinematics& k, const TargetOutput& o) {
 }
 
 std::string target_error(const Target& t) {
-  if (!valid_target_name(t.name)) {
+  if (!valid_name(t.name)) {
     return "target name '" + t.name.substr(0, 80) + "' is not [A-Za-z0-9_.-]{1,64}";
   }
   if (!std::isfinite(t.low) || !std::isfinite(t.high)) {

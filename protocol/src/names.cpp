@@ -1,5 +1,7 @@
 #include "pigstream/protocol/messages.hpp"
 
+#include "pigstream/core/targets.hpp"
+
 namespace pigstream::protocol {
 
 std::string_view name(ErrorKind k) {
@@ -31,14 +33,6 @@ ErrorKind error_kind(const core::Status& s) {
              : ErrorKind::BadJson;
 }
 
-bool valid_subject_name(std::string_view s) {
-  if (s.empty() || s.size() > 64) return false;
-  for (char c : s) {
-    const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
-                    c == '_' || c == '.' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
+bool valid_subject_name(std::string_view s) { return core::valid_name(s); }
 
 }  // namespace pigstream::protocol

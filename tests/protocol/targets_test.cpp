@@ -41,8 +41,8 @@ TEST(TargetBody, ThePathNamesTheTarget) {
   auto t = decode_target_body(R"({"output":"LElbowAngles.x","low":0,"high":1})", "elbow");
   ASSERT_TRUE(t.ok());
   EXPECT_EQ(t->name, "elbow");
-  auto other = decode_target_body(R"({"name":"x","output":"LElbowAngles.x","low":0,"high":1})",
-                                  "elbow");
+  auto other =
+      decode_target_body(R"({"name":"x","output":"LElbowAngles.x","low":0,"high":1})", "elbow");
   ASSERT_FALSE(other.ok());
   EXPECT_NE(other.status().message().find("differs"), std::string::npos);
   EXPECT_FALSE(decode_target_body(R"({"output":"LElbowAngles.x","low":0,"high":1})").ok())
@@ -91,8 +91,9 @@ TEST(FrameNotes, FeedbackIsNullWhereTheOutputIsNullAndAbsentPiecesAreNotWritten)
   out.erase(1, 1);  // the leading comma
   out.push_back('}');
   const json j = json::parse(out);
-  EXPECT_EQ(j["feedback"]["a"],
-            json::parse(R"({"in_band":true,"distance":0,"held_s":1.25,"value":5,"hold_met":true})"));
+  EXPECT_EQ(
+      j["feedback"]["a"],
+      json::parse(R"({"in_band":true,"distance":0,"held_s":1.25,"value":5,"hold_met":true})"));
   EXPECT_EQ(j["feedback"]["b"],
             json::parse(R"({"in_band":null,"distance":null,"held_s":null,"value":null})"));
   EXPECT_FALSE(j.contains("smoothed"));

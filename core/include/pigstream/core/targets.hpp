@@ -34,6 +34,10 @@ std::string target_output_name(const TargetOutput& o);
 // The value of `o` in `k`; nullopt when the output (or, for a joint, the thorax) is null.
 std::optional<double> target_value(const Kinematics& k, const TargetOutput& o);
 
+// [A-Za-z0-9_.-]{1,64}: the rule of target names, and of subject names
+// (protocol::valid_subject_name).
+bool valid_name(std::string_view s);
+
 struct Target {
   std::string name;  // [A-Za-z0-9_.-]{1,64}, unique within a subject
   TargetOutput output;
