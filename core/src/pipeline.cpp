@@ -57,7 +57,11 @@ const char* needed_by(Marker m) {
   }
 }
 
-constexpr std::int64_t kMaxJumpBack = 1000;
+// a += b, stopping at the maximum instead of wrapping.
+void saturating_add(std::uint64_t& a, std::uint64_t b) {
+  a = (a > std::numeric_limits<std::uint64_t>::max() - b) ? std::numeric_limits<std::uint64_t>::max()
+                                                          : a + b;
+}
 
 bool usable(const MarkerFrame& f, Marker m) {
   if (!f.has(m)) return false;
@@ -264,6 +268,7 @@ struct Pipeline::Impl {
   std::optional<Vec3> cal_c7_first, cal_c7_last;
 
   // Sequencing and live progression.
+  std::int64_t max_frame_jump = Pipeline::kDefaultMaxFrameJump;
   bool sequence_pending = true;
   std::int64_t last_frame = 0;
   std::optional<Vec3> seq_c7_first;
@@ -367,30 +372,35 @@ struct Pipeline::Impl {
     cal_facing.push_back(s);  // capacity reserved by start_calibration()
   }
 
-  // Sequencing of one frame; false when it is late and dropped.
+  // Sequencing of one frame; false when it is late and dropped. A jump of more than
+  // max_frame_jump either way starts a new sequence, so that one forged frame number can
+  // neither make the real frames after it late nor count more than max_frame_jump lost.
   bool sequence(const MarkerFrame& in, FrameOutcome& o) {
     if (!sequence_pending) {
+      const auto jump_limit = static_cast<std::uint64_t>(max_frame_jump);
       if (in.frame <= last_frame) {
         const auto back =
             static_cast<std::uint64_t>(last_frame) - static_cast<std::uint64_t>(in.frame);
-        if (back <= static_cast<std::uint64_t>(kMaxJumpBack)) {
-          ++counters.late;
+        if (back <= jump_limit) {
+          saturating_add(counters.late, 1);
           return false;
         }
         sequence_pending = true;
       } else {
         const auto gap =
             static_cast<std::uint64_t>(in.frame) - static_cast<std::uint64_t>(last_frame) - 1;
-        const auto lost = static_cast<std::int64_t>(
-            std::min<std::uint64_t>(gap, std::numeric_limits<std::int64_t>::max()));
-        o.lost = lost;
-        counters.lost += static_cast<std::uint64_t>(lost);
+        if (gap >= jump_limit) {
+          sequence_pending = true;
+        } else {
+          o.lost = static_cast<std::int64_t>(gap);
+          saturating_add(counters.lost, gap);
+        }
       }
     }
     if (sequence_pending) {
       sequence_pending = false;
       o.new_sequence = true;
-      ++counters.sequences;
+      saturating_add(counters.sequences, 1);
       seq_c7_first.reset();
       seq_travel.reset();
       seq_facing.reset();
@@ -616,5 +626,9 @@ FrameOutcome Pipeline::process(const MarkerFrame& in, Kinematics& out) {
 }
 
 const PipelineCounters& Pipeline::counters() const { return impl_->counters; }
+
+void Pipeline::set_max_frame_jump(std::int64_t frames) {
+  impl_->max_frame_jump = std::max<std::int64_t>(1, frames);
+}
 
 }  // namespace pigstream::core

@@ -10,6 +10,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <new>
 
 // Counts heap allocations so that tests can assert that process() makes none.
@@ -392,6 +393,34 @@ TEST(Pipeline, LargeJumpBackAndControlCallsStartNewSequences) {
   EXPECT_TRUE(o.new_sequence && o.processed);
   EXPECT_EQ(p.counters().sequences, 5u);
   EXPECT_EQ(p.counters().lost, 0u);
+}
+
+TEST(Pipeline, AForwardJumpBeyondTheLimitStartsASequenceAndTheRealFramesAfterItAreNotLate) {
+  Pipeline p(config());
+  p.set_max_frame_jump(100);
+  Kinematics k;
+  p.process(testpose::frame(10), k);
+  EXPECT_EQ(p.process(testpose::frame(110), k).lost, 99);  // a jump of 100: lost frames
+  const FrameOutcome forged = p.process(testpose::frame(110 + 101 + 1'000'000'000'000LL), k);
+  EXPECT_TRUE(forged.processed && forged.new_sequence);
+  EXPECT_EQ(forged.lost, 0);
+  const FrameOutcome real = p.process(testpose::frame(111), k);  // far below: a new sequence
+  EXPECT_TRUE(real.processed && real.new_sequence);
+  EXPECT_TRUE(p.process(testpose::frame(112), k).processed);
+  EXPECT_EQ(p.counters().late, 0u);
+  EXPECT_EQ(p.counters().lost, 99u);
+  EXPECT_EQ(p.counters().sequences, 3u);
+}
+
+TEST(Pipeline, NoOneFrameNumberCountsMoreLostThanTheJumpLimit) {
+  Pipeline p(config());
+  Kinematics k;
+  p.process(testpose::frame(std::numeric_limits<std::int64_t>::min()), k);
+  p.process(testpose::frame(std::numeric_limits<std::int64_t>::max()), k);
+  p.process(testpose::frame(0), k);
+  p.process(testpose::frame(Pipeline::kDefaultMaxFrameJump), k);
+  EXPECT_EQ(p.counters().lost, static_cast<std::uint64_t>(Pipeline::kDefaultMaxFrameJump - 1));
+  EXPECT_EQ(p.counters().late, 0u);
 }
 
 // Walks the synthetic subject (facing +X) backwards along -X by `step` mm per frame.

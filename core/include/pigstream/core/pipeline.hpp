@@ -23,7 +23,7 @@ struct PipelineCounters {
   std::uint64_t frames_in = 0;         // frames given to process()
   std::uint64_t frames_processed = 0;  // frames that produced kinematics
   std::uint64_t late = 0;              // dropped: frame number not above the last one
-  std::uint64_t lost = 0;              // frame numbers skipped by forward jumps
+  std::uint64_t lost = 0;              // frame numbers skipped by forward jumps (saturating)
   std::uint64_t sequences = 0;         // sequences started
   std::array<std::uint64_t, kMarkerCount> occlusions{};  // per marker, processed frames
 };
@@ -85,6 +85,12 @@ class Pipeline {
   FrameOutcome process(const MarkerFrame& in, Kinematics& out);
 
   const PipelineCounters& counters() const;
+
+  // Sequencing (docs/model.md): a frame number more than `frames` (>= 1) below the last
+  // one, or more than `frames` above it, starts a new sequence instead of being late or
+  // counting lost frames. Takes effect from the next frame.
+  static constexpr std::int64_t kDefaultMaxFrameJump = 1000;
+  void set_max_frame_jump(std::int64_t frames);
 
  private:
   struct Impl;
