@@ -19,7 +19,6 @@ namespace beast = boost::beast;
 namespace http = beast::http;
 namespace websocket = beast::websocket;
 
-constexpr std::size_t kMaxHttpBody = 1 << 20;
 using Stream = beast::basic_stream<tcp, Strand, beast::unlimited_rate_policy>;
 constexpr auto kHttpIdle = std::chrono::seconds(60);
 
@@ -27,18 +26,21 @@ constexpr auto kHttpIdle = std::chrono::seconds(60);
 
 class WsSubscriber final : public SubscriberSession {
  public:
-  WsSubscriber(StrandSocket&& socket, Hub& hub, SessionLimits limits, std::string peer)
-      : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Ws, limits,
+  WsSubscriber(StrandSocket&& socket, Hub& hub, const SubscriberOptions& options, std::string peer,
+               ConnectionSlot slot)
+      : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Ws, options.limits,
                           std::move(peer)),
         ws_(std::move(socket)),
-        hub_(hub) {}
+        hub_(hub),
+        max_message_(options.listener.max_message_bytes),
+        slot_(std::move(slot)) {}
 
   void start(http::request<http::string_body> req) {
     req_ = std::move(req);
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "pigstream-server"); }));
-    ws_.read_message_max(protocol::kMaxMessageBytes);
+    ws_.read_message_max(max_message_);
     ws_.text(true);
     auto self = std::static_pointer_cast<WsSubscriber>(shared_from_this());
     ws_.async_accept(req_, [self](const beast::error_code& ec) {
@@ -82,6 +84,7 @@ class WsSubscriber final : public SubscriberSession {
   }
   void on_read(const beast::error_code& ec) {
     if (ec) {
+      if (ec == websocket::error::message_too_big) hub_.metrics().limits.count(Limit::MessageBytes);
       if (!closed()) {
         spdlog::info("ws subscriber {} #{} disconnected ({})", peer(), id(),
                      ec == websocket::error::closed ? "close frame" : ec.message());
@@ -99,6 +102,8 @@ class WsSubscriber final : public SubscriberSession {
 
   websocket::stream<Stream> ws_;
   Hub& hub_;
+  std::size_t max_message_;
+  ConnectionSlot slot_;
   http::request<http::string_body> req_;
   beast::flat_buffer buffer_;
 };
@@ -107,8 +112,8 @@ class WsSubscriber final : public SubscriberSession {
 
 class HttpSession final : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(StrandSocket&& socket, Hub& hub, SubscriberOptions options)
-      : stream_(std::move(socket)), hub_(hub), options_(options) {}
+  HttpSession(StrandSocket&& socket, Hub& hub, SubscriberOptions options, ConnectionSlot slot)
+      : stream_(std::move(socket)), hub_(hub), options_(options), slot_(std::move(slot)) {}
 
   void start() {
     asio::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->read(); });
@@ -124,7 +129,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
   void read() {
     if (closing_) return shut();
     parser_.emplace();
-    parser_->body_limit(kMaxHttpBody);
+    parser_->body_limit(options_.max_body_bytes);
+    parser_->header_limit(static_cast<std::uint32_t>(options_.max_header_bytes));
     stream_.expires_after(kHttpIdle);
     http::async_read(stream_, buffer_, *parser_,
                      [self = shared_from_this()](const beast::error_code& ec, std::size_t) {
@@ -143,15 +149,50 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
       linger_ = true;  // the peer may still be sending: drain before closing
       hub_.metrics().control_requests.fetch_add(1);
       HttpResponse r;
-      r.status = ec == http::error::body_limit ? 413 : 400;
-      protocol::encode_api_error(ec == http::error::body_limit
-                                     ? "body over " + std::to_string(kMaxHttpBody) + " bytes"
-                                     : "bad HTTP request: " + ec.message(),
-                                 r.body);
+      if (ec == http::error::body_limit) {
+        r.status = 413;
+        hub_.metrics().limits.hit(Limit::BodyBytes, "HTTP request body over " +
+                                                        std::to_string(options_.max_body_bytes) +
+                                                        " bytes from " + peer_name(stream_.socket()));
+        protocol::encode_api_error(
+            "body over " + std::to_string(options_.max_body_bytes) + " bytes", r.body);
+      } else if (ec == http::error::header_limit) {
+        r.status = 431;
+        hub_.metrics().limits.hit(Limit::HeaderBytes, "HTTP request header over " +
+                                                          std::to_string(options_.max_header_bytes) +
+                                                          " bytes from " +
+                                                          peer_name(stream_.socket()));
+        protocol::encode_api_error(
+            "header over " + std::to_string(options_.max_header_bytes) + " bytes", r.body);
+      } else {
+        r.status = 400;
+        protocol::encode_api_error("bad HTTP request: " + ec.message(), r.body);
+      }
       hub_.metrics().control_errors.fetch_add(1);
       return write(std::move(r));
     }
     http::request<http::string_body> req = parser_->release();
+    keep_alive_ = req.keep_alive();
+    version_ = req.version();
+    head_ = req.method() == http::verb::head;
+    const AccessDecision access = check_http(
+        *options_.access,
+        AccessRequest{sv(req.target()), sv(req[http::field::host]), sv(req[http::field::origin]),
+                      sv(req[http::field::authorization])});
+    if (access.status != 0) {
+      hub_.metrics().control_requests.fetch_add(1);
+      hub_.metrics().control_errors.fetch_add(1);
+      hub_.metrics().count_refused(access.reason);
+      if (auto suppressed = refusals_log().admit()) {
+        spdlog::warn("http {} {}: refused ({}) ({} more in the last 10 s)",
+                     peer_name(stream_.socket()), std::string(without_query(sv(req.target()))),
+                     access.message, *suppressed);
+      }
+      HttpResponse r;
+      r.status = access.status;
+      protocol::encode_api_error(access.message, r.body);
+      return write(std::move(r));
+    }
     if (websocket::is_upgrade(req)) {
       const std::string_view target(req.target().data(), req.target().size());
       if (target == "/ws" || target.starts_with("/ws?")) {
@@ -167,22 +208,35 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
         }
         apply_send_buffer(socket, options_.send_buffer_bytes);
         std::string peer = peer_name(socket);
-        auto ws = std::make_shared<WsSubscriber>(std::move(socket), hub_, options_.limits,
-                                                 std::move(peer));
+        auto ws = std::make_shared<WsSubscriber>(std::move(socket), hub_, options_,
+                                                 std::move(peer), std::move(slot_));
         ws->start(std::move(req));
         return;
       }
     }
-    keep_alive_ = req.keep_alive();
-    version_ = req.version();
-    head_ = req.method() == http::verb::head;
     busy_ = true;
-    HttpRequest r{std::string(req.method_string()), std::string(req.target()),
+    // The query (it may hold the token) never reaches routing, answers or logs.
+    HttpRequest r{std::string(req.method_string()), std::string(without_query(sv(req.target()))),
                   std::move(req.body())};
-    handle_http(hub_, r, [self = shared_from_this()](HttpResponse resp) {
+    Respond respond = [self = shared_from_this()](HttpResponse resp) {
       asio::post(self->stream_.get_executor(),
                  [self, resp = std::move(resp)]() mutable { self->write(std::move(resp)); });
-    });
+    };
+    if (r.target == "/metrics") {
+      // Rendered on a subscriber thread, never on the frame threads (docs/security.md).
+      asio::post(*options_.session_context,
+                 [hub = &hub_, r = std::move(r), respond = std::move(respond)]() mutable {
+                   handle_http(*hub, r, std::move(respond));
+                 });
+      return;
+    }
+    handle_http(hub_, r, std::move(respond));
+  }
+
+  static std::string_view sv(beast::string_view s) { return {s.data(), s.size()}; }
+  static LogLimiter& refusals_log() {
+    static LogLimiter log;
+    return log;
   }
 
   void write(HttpResponse resp) {
@@ -229,6 +283,7 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
   Stream stream_;
   Hub& hub_;
   SubscriberOptions options_;
+  ConnectionSlot slot_;  // moves to the WebSocket subscriber on an upgrade
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   bool keep_alive_ = false, head_ = false, busy_ = false, closing_ = false, linger_ = false;
@@ -240,10 +295,10 @@ struct HttpAccept {
   Hub* hub;
   SubscriberOptions options;
   std::shared_ptr<Tracked<HttpSession>> sessions = std::make_shared<Tracked<HttpSession>>();
-  void operator()(StrandSocket socket) {
+  void operator()(StrandSocket socket, ConnectionSlot slot) {
     boost::system::error_code ec;
     socket.set_option(tcp::no_delay(true), ec);
-    auto s = std::make_shared<HttpSession>(std::move(socket), *hub, options);
+    auto s = std::make_shared<HttpSession>(std::move(socket), *hub, options, std::move(slot));
     sessions->add(s);
     s->start();
   }
@@ -256,7 +311,7 @@ struct HttpAccept {
 
 ListenerResult start_http(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
                           SubscriberOptions options) {
-  return start_acceptor(ioc, ioc, at, "HTTP", HttpAccept{&hub, options});
+  return start_acceptor(ioc, ioc, at, "HTTP", options.listener, HttpAccept{&hub, options});
 }
 
 }  // namespace pigstream::server

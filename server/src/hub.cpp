@@ -16,7 +16,8 @@ Hub::Hub(asio::io_context& ioc, HubOptions options, StateStore& store, Metrics& 
       options_(std::move(options)),
       store_(store),
       metrics_(metrics),
-      env_{options_.input, options_.calibration_limits, store_, metrics_} {}
+      env_{options_.input, options_.calibration_limits, store_, metrics_, options_.max_frame_jump},
+      expiry_timer_(asio::make_strand(ioc)) {}
 
 // ------------------------------------------------------------------ subjects
 
@@ -33,9 +34,16 @@ core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
     return core::Status::InvalidArgument("bad subject name '" + std::string(name.substr(0, 80)) +
                                          "' (expected [A-Za-z0-9_.-]{1,64})");
   }
+  const auto& allowed = options_.allowed_subjects;
+  if (!allowed.empty() && std::find(allowed.begin(), allowed.end(), name) == allowed.end()) {
+    metrics_.count_refused("subject");
+    return core::Status::InvalidArgument("subject '" + std::string(name) +
+                                         "' refused: not in --subjects");
+  }
   std::lock_guard lock(mu_);
   if (auto it = subjects_.find(name); it != subjects_.end()) return it->second;
   if (subjects_.size() >= options_.max_subjects) {
+    metrics_.limits.hit(Limit::Subjects, "subject '" + std::string(name) + "' refused");
     return core::Status::ResourceExhausted("subject '" + std::string(name) +
                                            "' refused: --max-subjects " +
                                            std::to_string(options_.max_subjects) + " reached");
@@ -59,7 +67,8 @@ core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
   return s;
 }
 
-bool Hub::remove(std::string_view name, std::function<void(const core::Status&)> done) {
+bool Hub::remove(std::string_view name, std::function<void(const core::Status&)> done,
+                 bool log) {
   std::shared_ptr<Subject> s;
   {
     std::lock_guard lock(mu_);
@@ -68,10 +77,10 @@ bool Hub::remove(std::string_view name, std::function<void(const core::Status&)>
     s = it->second;
     subjects_.erase(it);
   }
-  asio::post(s->strand(), [s, done = std::move(done)] {
+  asio::post(s->strand(), [s, done = std::move(done), log] {
     const core::Status st = s->remove();
     if (!st.ok()) spdlog::error("subject {}: {}", s->name(), st.message());
-    spdlog::info("subject {} deleted", s->name());
+    if (log) spdlog::info("subject {} deleted", s->name());
     if (done) done(st);
   });
   return true;
@@ -108,6 +117,14 @@ void Hub::load_state() {
       continue;
     }
     if (subject.empty()) subject = record.name;
+    if (subject != record.name) {
+      // Loading it would make a subject whose reset and DELETE never remove this file.
+      spdlog::error(
+          "state file {} ignored: it holds subject '{}', not '{}' (rename it to {}.calibration.json "
+          "or delete it)",
+          record.where, subject.substr(0, 80), record.name, subject.substr(0, 80));
+      continue;
+    }
     auto s = get_or_create(subject, "state dir");
     if (!s.ok()) {
       spdlog::error("state file {} ignored: {}", record.where, s.status().message());
@@ -155,6 +172,20 @@ std::shared_ptr<Subscription> Hub::subscribe(std::shared_ptr<SubscriberSession> 
 void Hub::attach(const std::shared_ptr<SubscriberSession>& session,
                  std::shared_ptr<Subscription>& current) {
   if (session->closed()) return;
+  const auto open = metrics_.subscribers[static_cast<std::size_t>(Transport::Tcp)].load() +
+                    metrics_.subscribers[static_cast<std::size_t>(Transport::Ws)].load();
+  if (open >= static_cast<std::int64_t>(options_.max_subscribers)) {
+    metrics_.limits.hit(Limit::Subscribers, std::string(name(session->transport())) +
+                                                " subscriber " + session->peer() + " refused");
+    auto reply = std::make_shared<std::string>();
+    protocol::encode_error("too many subscribers (--max-subscribers " +
+                               std::to_string(options_.max_subscribers) + ")",
+                           *reply);
+    session->enqueue(std::move(reply));
+    session->shutdown();
+    return;
+  }
+  session->on_close([this](std::shared_ptr<Subscription> sub) { release(sub); });
   spdlog::info("{} subscriber {} #{} connected", name(session->transport()), session->peer(),
                session->id());
   track(session);
@@ -194,7 +225,49 @@ void Hub::track(const std::shared_ptr<SubscriberSession>& session) {
   sessions_.push_back(session);
 }
 
+void Hub::release(const std::shared_ptr<Subscription>& sub) {
+  sub->cancelled.store(true);
+  std::lock_guard lock(mu_);
+  std::erase(subscriptions_, sub);
+  for (auto& [n, s] : subjects_) {
+    if (!sub->wants(n)) continue;
+    asio::post(s->strand(), [s = s, sub] { s->detach(sub.get()); });
+  }
+}
+
+void Hub::start_expiry() {
+  if (options_.subject_expiry.count() <= 0) return;
+  expiry_timer_.expires_after(std::chrono::seconds(1));
+  expiry_timer_.async_wait([this](const boost::system::error_code& ec) {
+    if (ec || expiry_stopped_) return;
+    expire();
+    start_expiry();
+  });
+}
+
+void Hub::expire() {
+  const auto now = Clock::now();
+  std::vector<std::string> idle;
+  {
+    std::lock_guard lock(mu_);
+    for (auto& [n, s] : subjects_) {
+      if (s->expirable(now, options_.subject_expiry)) idle.push_back(n);
+    }
+  }
+  for (const auto& n : idle) {
+    if (remove(n, {}, false)) metrics_.subjects_expired.fetch_add(1, std::memory_order_relaxed);
+  }
+  if (!idle.empty()) {
+    spdlog::info("{} idle subject(s) never configured removed (--subject-expiry-s {}), first {}",
+                 idle.size(), options_.subject_expiry.count(), idle.front());
+  }
+}
+
 void Hub::shutdown_sessions() {
+  asio::post(expiry_timer_.get_executor(), [this] {
+    expiry_stopped_ = true;
+    expiry_timer_.cancel();
+  });
   std::vector<std::shared_ptr<SubscriberSession>> live;
   {
     std::lock_guard lock(mu_);

@@ -32,6 +32,10 @@ struct HubOptions {
   std::size_t max_subjects = 64;
   core::InputConvention input;                 // default input convention (--up-axis, --units)
   core::CalibrationLimits calibration_limits;  // new subjects' lock limits (--lock-*)
+  std::size_t max_subscribers = 256;           // TCP + WebSocket (--max-subscribers)
+  std::vector<std::string> allowed_subjects;   // --subjects; empty: any valid name
+  std::chrono::seconds subject_expiry{0};      // --subject-expiry-s; 0: never
+  std::int64_t max_frame_jump = core::Pipeline::kDefaultMaxFrameJump;  // --max-frame-jump
 };
 
 class Hub {
@@ -43,14 +47,16 @@ class Hub {
   const HubOptions& options() const { return options_; }
 
   std::shared_ptr<Subject> find(std::string_view name) const;
-  // Creates the subject if needed. InvalidArgument on a bad name, ResourceExhausted past
-  // --max-subjects. `init`, when the subject is new, runs on its strand before any
-  // subscription is attached (a restored calibration is the first one they see).
+  // Creates the subject if needed. InvalidArgument on a bad name or one not in --subjects,
+  // ResourceExhausted past --max-subjects. `init`, when the subject is new, runs on its
+  // strand before any subscription is attached (a restored calibration is the first one
+  // they see).
   core::Result<std::shared_ptr<Subject>> get_or_create(std::string_view name, std::string_view why,
                                                        std::function<void(Subject&)> init = {});
   // Unregisters the subject and runs Subject::remove on its strand, then `done` there;
   // false (and `done` not called) when unknown.
-  bool remove(std::string_view name, std::function<void(const core::Status&)> done = {});
+  bool remove(std::string_view name, std::function<void(const core::Status&)> done = {},
+              bool log = true);
   std::vector<std::shared_ptr<Subject>> subjects() const;
   std::vector<std::shared_ptr<SubscriberSession>> sessions() const;  // live ones
 
@@ -68,9 +74,13 @@ class Hub {
   void subscriber_message(const std::shared_ptr<SubscriberSession>& session, std::string_view bytes,
                           std::shared_ptr<Subscription>& current);
 
-  // Start-up, before the threads run: restores every calibration in the StateStore.
+  // Start-up, before the threads run: restores every calibration in the StateStore. A
+  // file whose subject differs from its name is refused (logged), never loaded.
   void load_state();
-  // Flushes and closes every subscriber session.
+  // Start-up: removes idle subjects that were never configured (--subject-expiry-s),
+  // checked every second until shutdown_sessions().
+  void start_expiry();
+  // Flushes and closes every subscriber session (and stops the expiry timer).
   void shutdown_sessions();
 
   // The site's subjects served by other servers and who serves ours (NATS leases,
@@ -82,6 +92,9 @@ class Hub {
 
  private:
   void track(const std::shared_ptr<SubscriberSession>& session);
+  // A session closed: its subscription ends and is detached from every subject now.
+  void release(const std::shared_ptr<Subscription>& sub);
+  void expire();
 
   asio::io_context& ioc_;
   const HubOptions options_;
@@ -94,6 +107,8 @@ class Hub {
   std::map<std::string, std::shared_ptr<Subject>, std::less<>> subjects_;
   std::vector<std::shared_ptr<Subscription>> subscriptions_;
   std::vector<std::weak_ptr<SubscriberSession>> sessions_;
+  StrandTimer expiry_timer_;    // on its own strand
+  bool expiry_stopped_ = false;  // that strand only
 };
 
 }  // namespace pigstream::server

@@ -29,13 +29,15 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
   if (!s) {
     auto created = hub_.get_or_create(msg.subject, name(transport));
     if (!created.ok()) {
-      metrics_.dropped_limit.fetch_add(1, std::memory_order_relaxed);
+      // Not in --subjects (counted as refused by the Hub) or over --max-subjects.
+      if (created.status().code() == core::StatusCode::ResourceExhausted)
+        metrics_.dropped_limit.fetch_add(1, std::memory_order_relaxed);
       log_rejected(name(transport), created.status().message());
       return;
     }
     s = std::move(created.value());
   }
-  s->count_received(transport);
+  s->count_received(transport, received);
   Message raw;
   if (s->wants_raw_markers()) raw = std::make_shared<const std::string>(bytes);
   s->count_posted();

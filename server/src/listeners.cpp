@@ -48,8 +48,11 @@ namespace {
 
 class UdpIngest final : public Listener, public std::enable_shared_from_this<UdpIngest> {
  public:
-  UdpIngest(asio::io_context& ioc, Ingest& ingest)
-      : socket_(asio::make_strand(ioc)), ingest_(ingest), buffer_(protocol::kMaxMessageBytes + 1) {}
+  UdpIngest(asio::io_context& ioc, Ingest& ingest, ListenerLimits limits)
+      : socket_(asio::make_strand(ioc)),
+        ingest_(ingest),
+        limits_(limits),
+        buffer_(limits.max_message_bytes + 1) {}
 
   core::Status open(const udp::endpoint& at) {
     boost::system::error_code ec;
@@ -85,10 +88,11 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
     if (ec == asio::error::operation_aborted || !socket_.is_open()) return;
     const auto received = Clock::now();
     if (!ec) {
-      if (n > protocol::kMaxMessageBytes) {
+      if (n > limits_.max_message_bytes) {
+        limits_.counters->count(Limit::MessageBytes);
         ingest_.reject(protocol::ErrorKind::TooLarge, "udp",
                        "datagram from " + from_.address().to_string() + " over " +
-                           std::to_string(protocol::kMaxMessageBytes) + " bytes");
+                           std::to_string(limits_.max_message_bytes) + " bytes");
       } else {
         ingest_.message(std::string_view(buffer_.data(), n), Transport::Udp, received);
       }
@@ -100,6 +104,7 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
 
   StrandUdpSocket socket_;
   Ingest& ingest_;
+  ListenerLimits limits_;
   std::vector<char> buffer_;
   udp::endpoint from_;
   std::uint16_t port_ = 0;
@@ -109,10 +114,12 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
 
 class IngestConnection final : public std::enable_shared_from_this<IngestConnection> {
  public:
-  IngestConnection(StrandSocket socket, Ingest& ingest)
+  IngestConnection(StrandSocket socket, Ingest& ingest, ListenerLimits limits, ConnectionSlot slot)
       : socket_(std::move(socket)),
         ingest_(ingest),
-        lines_(protocol::kMaxMessageBytes),
+        limits_(limits),
+        slot_(std::move(slot)),
+        lines_(limits.max_message_bytes),
         peer_(peer_name(socket_)) {}
 
   void start() {
@@ -156,9 +163,10 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
         },
         [&] {
           ++lines_seen_;
+          limits_.counters->count(Limit::MessageBytes);
           ingest_.reject(protocol::ErrorKind::TooLarge, "tcp",
                          "line from " + peer_ + " over " +
-                             std::to_string(protocol::kMaxMessageBytes) +
+                             std::to_string(limits_.max_message_bytes) +
                              " bytes discarded up to its newline (connection kept)");
         });
     read();
@@ -166,6 +174,8 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
 
   StrandSocket socket_;
   Ingest& ingest_;
+  ListenerLimits limits_;
+  ConnectionSlot slot_;
   LineSplitter lines_;
   std::string peer_;
   std::array<char, 65536> chunk_;
@@ -176,21 +186,33 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
 
 class TcpSubscriber final : public SubscriberSession {
  public:
-  TcpSubscriber(StrandSocket socket, Hub& hub, Ingest& ingest, SessionLimits limits)
-      : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Tcp, limits,
+  TcpSubscriber(StrandSocket socket, Hub& hub, Ingest& ingest, const SubscriberOptions& options,
+                ConnectionSlot slot)
+      : SubscriberSession(socket.get_executor(), hub.metrics(), Transport::Tcp, options.limits,
                           peer_name(socket)),
         socket_(std::move(socket)),
         hub_(hub),
         ingest_(ingest),
-        lines_(protocol::kMaxMessageBytes) {
+        max_line_(options.listener.max_message_bytes),
+        lines_(max_line_),
+        token_(options.access->token),
+        slot_(std::move(slot)),
+        auth_timer_(strand_) {
     buffers_.reserve(2 * kMaxBatch + 2);
   }
 
   void start() {
     auto self = std::static_pointer_cast<TcpSubscriber>(shared_from_this());
     asio::dispatch(strand_, [self] {
-      self->hub_.attach(self, self->subscription_);
-      self->start_watchdog();
+      if (self->token_.empty()) {
+        self->attach();
+      } else {
+        // Nothing is sent until {"type":"auth","token":...} (docs/security.md).
+        self->auth_timer_.expires_after(kAuthTimeout);
+        self->auth_timer_.async_wait([self](const boost::system::error_code& ec) {
+          if (!ec && !self->authenticated_) self->refuse("no auth message within 10 s");
+        });
+      }
       self->read();
     });
   }
@@ -248,37 +270,84 @@ class TcpSubscriber final : public SubscriberSession {
     auto self = shared_from_this();
     lines_.feed(
         std::string_view(chunk_.data(), n),
-        [&](std::string_view line) { hub_.subscriber_message(self, line, subscription_); },
+        [&](std::string_view line) {
+          if (refused_) return;
+          if (!token_.empty() && !authenticated_) return authenticate(line);
+          hub_.subscriber_message(self, line, subscription_);
+        },
         [&] {
+          hub_.metrics().limits.count(Limit::MessageBytes);
           ingest_.reject(protocol::ErrorKind::TooLarge, "tcp subscriber",
-                         "line from " + peer() + " over " +
-                             std::to_string(protocol::kMaxMessageBytes) +
+                         "line from " + peer() + " over " + std::to_string(max_line_) +
                              " bytes (connection kept)");
           auto reply = std::make_shared<std::string>();
-          protocol::encode_error(
-              "line over " + std::to_string(protocol::kMaxMessageBytes) + " bytes", *reply);
+          protocol::encode_error("line over " + std::to_string(max_line_) + " bytes", *reply);
           enqueue(std::move(reply));
         });
-    read();
+    if (!refused_) read();
+  }
+
+  void attach() {
+    auto self = std::static_pointer_cast<TcpSubscriber>(shared_from_this());
+    hub_.attach(self, subscription_);
+    start_watchdog();
+  }
+
+  void authenticate(std::string_view line) {
+    const auto given = decode_auth_line(line);
+    if (!given) return refuse("authentication required: send {\"type\":\"auth\",\"token\":...} first");
+    if (!token_equals(*given, token_)) return refuse("wrong token");
+    authenticated_ = true;
+    auth_timer_.cancel();
+    attach();
+  }
+
+  // Answers `why`, then closes (never echoes what was sent: it may be a token).
+  void refuse(const std::string& why) {
+    if (refused_ || closed()) return;
+    refused_ = true;
+    auth_timer_.cancel();
+    hub_.metrics().count_refused("token");
+    if (auto suppressed = refusals_log().admit()) {
+      spdlog::warn("tcp subscriber {} #{} refused: {} ({} more in the last 10 s)", peer(), id(),
+                   why, *suppressed);
+    }
+    auto reply = std::make_shared<std::string>();
+    protocol::encode_error(why, *reply);
+    enqueue(std::move(reply));
+    shutdown();
+  }
+
+  static LogLimiter& refusals_log() {
+    static LogLimiter log;
+    return log;
   }
 
   static constexpr std::size_t kMaxBatch = 32;  // messages per writev (64 iovecs)
+  static constexpr auto kAuthTimeout = std::chrono::seconds(10);
 
   StrandSocket socket_;
   Hub& hub_;
   Ingest& ingest_;
+  std::size_t max_line_;
   LineSplitter lines_;
+  const std::string token_;  // empty: no auth message expected
+  ConnectionSlot slot_;
+  StrandTimer auth_timer_;
+  bool authenticated_ = false, refused_ = false;
   std::array<char, 4096> chunk_;
   std::vector<asio::const_buffer> buffers_;
 };
 
 struct IngestAccept {
   Ingest* ingest;
+  ListenerLimits limits;
   std::shared_ptr<Tracked<IngestConnection>> conns = std::make_shared<Tracked<IngestConnection>>();
-  void operator()(StrandSocket socket) {
+  void operator()(StrandSocket socket, ConnectionSlot slot) {
     boost::system::error_code ec;
     socket.set_option(asio::socket_base::receive_buffer_size(1 << 20), ec);
-    auto c = std::make_shared<IngestConnection>(std::move(socket), *ingest);
+    auto c =
+        std::make_shared<IngestConnection>(std::move(socket), *ingest, limits, std::move(slot));
     conns->add(c);
     c->start();
   }
@@ -291,9 +360,10 @@ struct SubscriberAccept {
   Hub* hub;
   Ingest* ingest;
   SubscriberOptions options;
-  void operator()(StrandSocket socket) {
+  void operator()(StrandSocket socket, ConnectionSlot slot) {
     apply_send_buffer(socket, options.send_buffer_bytes);
-    auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, *ingest, options.limits);
+    auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, *ingest, options,
+                                             std::move(slot));
     s->start();
   }
   void close_all() {}  // sessions are closed through Hub::shutdown_sessions
@@ -301,20 +371,22 @@ struct SubscriberAccept {
 
 }  // namespace
 
-ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Ingest& ingest) {
-  auto u = std::make_shared<UdpIngest>(ioc, ingest);
+ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Ingest& ingest,
+                                ListenerLimits limits) {
+  auto u = std::make_shared<UdpIngest>(ioc, ingest, limits);
   if (auto st = u->open(at); !st.ok()) return st;
   u->start();
   return std::shared_ptr<Listener>(u);
 }
 
-ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Ingest& ingest) {
-  return start_acceptor(ioc, ioc, at, "TCP ingest", IngestAccept{&ingest});
+ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Ingest& ingest,
+                                ListenerLimits limits) {
+  return start_acceptor(ioc, ioc, at, "TCP ingest", limits, IngestAccept{&ingest, limits});
 }
 
 ListenerResult start_tcp_subscribers(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
                                      Ingest& ingest, SubscriberOptions options) {
-  return start_acceptor(ioc, *options.session_context, at, "TCP subscribers",
+  return start_acceptor(ioc, *options.session_context, at, "TCP subscribers", options.listener,
                         SubscriberAccept{&hub, &ingest, options});
 }
 

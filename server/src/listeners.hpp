@@ -4,8 +4,10 @@
 #pragma once
 
 #include "asio.hpp"
+#include "auth.hpp"
 #include "hub.hpp"
 #include "ingest.hpp"
+#include "limits.hpp"
 #include "session.hpp"
 
 #include "pigstream/core/status.hpp"
@@ -26,13 +28,19 @@ struct SubscriberOptions {
   asio::io_context* session_context = nullptr;  // where subscriber sessions run (required)
   SessionLimits limits;
   int send_buffer_bytes = 0;  // SO_SNDBUF of subscriber sockets; 0: the OS default
+  ListenerLimits listener;    // connections per listener, message size (counters required)
+  std::size_t max_header_bytes = 8192;   // HTTP
+  std::size_t max_body_bytes = 1 << 20;  // HTTP
+  const AccessPolicy* access = nullptr;  // required; outlives the listener
 };
 
 using ListenerResult = core::Result<std::shared_ptr<Listener>>;
 
 // plain Asio (listeners.cpp)
-ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Ingest& ingest);
-ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Ingest& ingest);
+ListenerResult start_udp_ingest(asio::io_context& ioc, const udp::endpoint& at, Ingest& ingest,
+                                ListenerLimits limits);
+ListenerResult start_tcp_ingest(asio::io_context& ioc, const tcp::endpoint& at, Ingest& ingest,
+                                ListenerLimits limits);
 // `ingest` counts and logs oversize subscriber lines.
 ListenerResult start_tcp_subscribers(asio::io_context& ioc, const tcp::endpoint& at, Hub& hub,
                                      Ingest& ingest, SubscriberOptions options);

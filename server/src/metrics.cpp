@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <span>
 #include <vector>
 
 namespace pigstream::server {
@@ -97,8 +98,30 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
     out += type;
     out += '\n';
   };
+  // Per-subject series for the first metrics_max_subjects subjects (by name); every
+  // subject's counters are summed in pigstream_all_subjects_total, so that /metrics stays
+  // small at any number of subjects.
+  const std::size_t shown = std::min(subs.size(), metrics.metrics_max_subjects);
+  const auto shown_subs = std::span(subs).first(shown);
+  std::vector<protocol::SubjectCounters> counters;
+  counters.reserve(shown);
+  protocol::SubjectCounters all;
+  std::array<std::uint64_t, kTransportCount> all_in{};
+  std::array<std::uint64_t, 3> states{};
+  for (std::size_t i = 0; i < subs.size(); ++i) {
+    const auto c = subs[i]->counters();  // sums its atomics: once per subject
+    for (Transport t : {Transport::Udp, Transport::Tcp})
+      all_in[static_cast<std::size_t>(t)] += subs[i]->frames_in(t);
+    all.frames_out += c.frames_out;
+    all.late += c.late;
+    all.lost += c.lost;
+    all.invalid += c.invalid;
+    all.sequences += c.sequences;
+    ++states[static_cast<std::size_t>(subs[i]->state()) % states.size()];
+    if (i < shown) counters.push_back(c);
+  }
   help("pigstream_frames_in_total", "counter", "Marker frames accepted, by subject and transport.");
-  for (auto& s : subs) {
+  for (auto& s : shown_subs) {
     const std::string subj = "subject=\"" + label_value(s->name()) + "\"";
     for (Transport t : {Transport::Udp, Transport::Tcp, Transport::Nats}) {
       append_sample(out, "pigstream_frames_in_total",
@@ -107,9 +130,10 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
     }
   }
   help("pigstream_frames_out_total", "counter", "Kinematics frames encoded and fanned out.");
-  for (auto& s : subs) {
-    append_sample(out, "pigstream_frames_out_total", "subject=\"" + label_value(s->name()) + "\"",
-                  static_cast<double>(s->counters().frames_out));
+  for (std::size_t i = 0; i < shown; ++i) {
+    append_sample(out, "pigstream_frames_out_total",
+                  "subject=\"" + label_value(subs[i]->name()) + "\"",
+                  static_cast<double>(counters[i].frames_out));
   }
   help("pigstream_parse_errors_total", "counter", "Ingest messages rejected, by kind.");
   for (std::size_t i = 0; i < kErrorKindCount; ++i) {
@@ -120,9 +144,9 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   }
   help("pigstream_frames_dropped_total", "counter",
        "Frames not processed, by subject and reason (late, lost, invalid, limit).");
-  for (auto& s : subs) {
-    const std::string subj = "subject=\"" + label_value(s->name()) + "\",reason=";
-    const auto c = s->counters();  // sums its atomics: once per subject
+  for (std::size_t i = 0; i < shown; ++i) {
+    const std::string subj = "subject=\"" + label_value(subs[i]->name()) + "\",reason=";
+    const auto& c = counters[i];
     append_sample(out, "pigstream_frames_dropped_total", subj + "\"late\"",
                   static_cast<double>(c.late));
     append_sample(out, "pigstream_frames_dropped_total", subj + "\"lost\"",
@@ -133,12 +157,13 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   append_sample(out, "pigstream_frames_dropped_total", "subject=\"\",reason=\"limit\"",
                 static_cast<double>(metrics.dropped_limit.load()));
   help("pigstream_sequences_total", "counter", "Frame sequences started, by subject.");
-  for (auto& s : subs) {
-    append_sample(out, "pigstream_sequences_total", "subject=\"" + label_value(s->name()) + "\"",
-                  static_cast<double>(s->counters().sequences));
+  for (std::size_t i = 0; i < shown; ++i) {
+    append_sample(out, "pigstream_sequences_total",
+                  "subject=\"" + label_value(subs[i]->name()) + "\"",
+                  static_cast<double>(counters[i].sequences));
   }
   help("pigstream_subject_state", "gauge", "1 for the state each subject is in.");
-  for (auto& s : subs) {
+  for (auto& s : shown_subs) {
     append_sample(out, "pigstream_subject_state",
                   "subject=\"" + label_value(s->name()) + "\",state=\"" +
                       std::string(core::name(s->state())) + "\"",
@@ -146,12 +171,66 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   }
   help("pigstream_subject_pending_frames", "gauge",
        "Frames waiting for a subject's pipeline (its strand queue depth).");
-  for (auto& s : subs) {
+  for (auto& s : shown_subs) {
     append_sample(out, "pigstream_subject_pending_frames",
                   "subject=\"" + label_value(s->name()) + "\"", static_cast<double>(s->pending()));
   }
   help("pigstream_subjects", "gauge", "Subjects that exist.");
   append_sample(out, "pigstream_subjects", "", static_cast<double>(subs.size()));
+  help("pigstream_subjects_by_state", "gauge", "Subjects in each state.");
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    append_sample(out, "pigstream_subjects_by_state",
+                  "state=\"" + std::string(core::name(static_cast<core::State>(i))) + "\"",
+                  static_cast<double>(states[i]));
+  }
+  help("pigstream_metrics_subjects_omitted", "gauge",
+       "Subjects beyond --metrics-max-subjects: no series of their own, summed in "
+       "pigstream_all_subjects_total.");
+  append_sample(out, "pigstream_metrics_subjects_omitted", "",
+                static_cast<double>(subs.size() - shown));
+  help("pigstream_all_subjects_total", "counter", "Every subject's counters summed.");
+  for (Transport t : {Transport::Udp, Transport::Tcp}) {
+    append_sample(out, "pigstream_all_subjects_total",
+                  "counter=\"frames_in\",transport=\"" + std::string(name(t)) + "\"",
+                  static_cast<double>(all_in[static_cast<std::size_t>(t)]));
+  }
+  append_sample(out, "pigstream_all_subjects_total", "counter=\"frames_out\"",
+                static_cast<double>(all.frames_out));
+  append_sample(out, "pigstream_all_subjects_total", "counter=\"late\"",
+                static_cast<double>(all.late));
+  append_sample(out, "pigstream_all_subjects_total", "counter=\"lost\"",
+                static_cast<double>(all.lost));
+  append_sample(out, "pigstream_all_subjects_total", "counter=\"invalid\"",
+                static_cast<double>(all.invalid));
+  append_sample(out, "pigstream_all_subjects_total", "counter=\"sequences\"",
+                static_cast<double>(all.sequences));
+  help("pigstream_subjects_expired_total", "counter",
+       "Idle subjects never configured nor calibrated, removed after --subject-expiry-s.");
+  append_sample(out, "pigstream_subjects_expired_total", "",
+                static_cast<double>(metrics.subjects_expired.load()));
+  help("pigstream_limit", "gauge", "Each configured limit (0: none).");
+  for (std::size_t i = 0; i < kLimitCount; ++i) {
+    append_sample(out, "pigstream_limit",
+                  "limit=\"" + std::string(name(static_cast<Limit>(i))) + "\"",
+                  static_cast<double>(metrics.limits.value[i].load()));
+  }
+  help("pigstream_limit_hits_total", "counter", "Times each limit refused something.");
+  for (std::size_t i = 0; i < kLimitCount; ++i) {
+    append_sample(out, "pigstream_limit_hits_total",
+                  "limit=\"" + std::string(name(static_cast<Limit>(i))) + "\"",
+                  static_cast<double>(metrics.limits.hits[i].load()));
+  }
+  help("pigstream_refused_total", "counter",
+       "Requests refused by access control: token, origin, host, subject (not in --subjects).");
+  for (std::size_t i = 0; i < Metrics::kRefusedReasons.size(); ++i) {
+    append_sample(out, "pigstream_refused_total",
+                  "reason=\"" + std::string(Metrics::kRefusedReasons[i]) + "\"",
+                  static_cast<double>(metrics.refused[i].load()));
+  }
+  help("pigstream_subscriber_sessions", "gauge",
+       "Subscriber session objects in memory (open or closing); returns to the open ones.");
+  append_sample(out, "pigstream_subscriber_sessions", "",
+                static_cast<double>(metrics.subscriber_sessions.load()));
   help("pigstream_subscriber_dropped_total", "counter",
        "Queued messages dropped (oldest first) because a subscriber fell behind.");
   append_sample(out, "pigstream_subscriber_dropped_total", "",
@@ -167,12 +246,13 @@ void render_metrics(const Hub& hub, const Metrics& metrics, std::string& out) {
   }
   help("pigstream_subscriber_queue_depth", "gauge",
        "Messages queued for each subscriber (id is the session number in the logs).");
-  std::size_t depth_total = 0, depth_max = 0;
+  std::size_t depth_total = 0, depth_max = 0, depth_series = 0;
   for (auto& s : sessions) {
     if (s->closed()) continue;
     const std::size_t d = s->queue_depth();
     depth_total += d;
     depth_max = std::max(depth_max, d);
+    if (++depth_series > metrics.metrics_max_subjects) continue;
     append_sample(out, "pigstream_subscriber_queue_depth",
                   "transport=\"" + std::string(name(s->transport())) + "\",id=\"" +
                       std::to_string(s->id()) + "\"",

@@ -2,6 +2,8 @@
 // atomic: any thread updates them without locks; rendering reads a near-consistent view.
 #pragma once
 
+#include "limits.hpp"
+
 #include "pigstream/protocol/messages.hpp"
 
 #include <array>
@@ -50,6 +52,19 @@ struct Metrics {
   std::atomic<std::int64_t> nats_connected{0}, nats_leases{0};
   LatencyHistogram latency;           // received -> frame in every subscriber queue
   LatencyHistogram delivery_latency;  // received -> write to one subscriber socket started
+  // Security and limits (docs/security.md).
+  LimitCounters limits;
+  std::array<std::atomic<std::uint64_t>, 4> refused{};  // kRefusedReasons: token origin host subject
+  std::atomic<std::uint64_t> subjects_expired{0};
+  std::atomic<std::int64_t> subscriber_sessions{0};  // session objects alive (open or not)
+  std::size_t metrics_max_subjects = 1000;           // set once at start-up
+  static constexpr std::array<std::string_view, 4> kRefusedReasons = {"token", "origin", "host",
+                                                                      "subject"};
+  void count_refused(std::string_view reason) {
+    for (std::size_t i = 0; i < kRefusedReasons.size(); ++i) {
+      if (kRefusedReasons[i] == reason) refused[i].fetch_add(1, std::memory_order_relaxed);
+    }
+  }
 
   void count(protocol::ErrorKind k) {
     parse_errors[static_cast<std::size_t>(k)].fetch_add(1, std::memory_order_relaxed);

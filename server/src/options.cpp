@@ -1,6 +1,9 @@
 #include "pigstream/server/server.hpp"
 
+#include "auth.hpp"
+
 #include "pigstream/core/version.hpp"
+#include "pigstream/protocol/messages.hpp"
 
 #include <boost/program_options.hpp>
 #include <nlohmann/json.hpp>
@@ -60,6 +63,26 @@ constexpr FlagInfo kFlags[] = {
      "(default off)"},
     {"nats-record-max-age-s", "recording retention: seconds kept (default 0: no limit)"},
     {"nats-record-max-bytes", "recording retention: bytes kept (default 0: no limit)"},
+    // Security and limits (docs/security.md).
+    {"token", "bearer token required by /api, /metrics, /ws and TCP subscribers (default none)"},
+    {"token-file", "read the token from this file (first line; keeps it out of ps)"},
+    {"allow-no-token", "true: run without a token although bound to a non-loopback address"},
+    {"allowed-origins", "comma-separated Origins allowed besides the same origin (default none)"},
+    {"allowed-hosts", "comma-separated Host names accepted (default: loopback names when bound "
+                      "to loopback, any otherwise)"},
+    {"max-connections", "open connections per TCP listener (default 0: from RLIMIT_NOFILE)"},
+    {"max-subscribers", "TCP and WebSocket subscribers at once (default 256)"},
+    {"max-message-bytes", "largest datagram, line or WebSocket message (default 65536)"},
+    {"max-header-bytes", "largest HTTP request header (default 8192)"},
+    {"max-body-bytes", "largest HTTP request body (default 1048576)"},
+    {"subjects", "comma-separated subject names allowed (default: any valid name)"},
+    {"subject-expiry-s",
+     "remove a subject never configured nor calibrated after this many idle seconds "
+     "(default 300; 0: never)"},
+    {"max-frame-jump",
+     "a frame number this far above or below the last one starts a new sequence (default 250)"},
+    {"metrics-max-subjects",
+     "subjects with their own /metrics series; the others are only summed (default 1000)"},
 };
 
 core::Status parse_mm(const std::string& flag, const std::string& text,
@@ -174,6 +197,41 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     return parse_uint<std::uint64_t>(flag, v, 0, std::uint64_t{1} << 40, o.nats.record_max_age_s);
   } else if (flag == "nats-record-max-bytes") {
     return parse_uint<std::uint64_t>(flag, v, 0, std::uint64_t{1} << 50, o.nats.record_max_bytes);
+  } else if (flag == "token") {
+    o.token = v;
+  } else if (flag == "token-file") {
+    std::ifstream in(v);
+    if (!in || !std::getline(in, o.token) || o.token.empty()) {
+      return core::Status::Error("--token-file: cannot read a token from '" + v + "'");
+    }
+    while (!o.token.empty() && (o.token.back() == '\r' || o.token.back() == ' '))
+      o.token.pop_back();
+  } else if (flag == "allow-no-token") {
+    if (v != "true" && v != "false")
+      return core::Status::Error("--allow-no-token: expected true or false, got '" + v + "'");
+    o.allow_no_token = v == "true";
+  } else if (flag == "allowed-origins") {
+    o.allowed_origins = split_list(v);
+  } else if (flag == "allowed-hosts") {
+    o.allowed_hosts = split_list(v);
+  } else if (flag == "max-connections") {
+    return parse_uint<std::size_t>(flag, v, 0, 1000000, o.max_connections);
+  } else if (flag == "max-subscribers") {
+    return parse_uint<std::size_t>(flag, v, 1, 1000000, o.max_subscribers);
+  } else if (flag == "max-message-bytes") {
+    return parse_uint<std::size_t>(flag, v, 256, protocol::kMaxMessageBytes, o.max_message_bytes);
+  } else if (flag == "max-header-bytes") {
+    return parse_uint<std::size_t>(flag, v, 512, 1 << 20, o.max_header_bytes);
+  } else if (flag == "max-body-bytes") {
+    return parse_uint<std::size_t>(flag, v, 1024, 64 << 20, o.max_body_bytes);
+  } else if (flag == "subjects") {
+    o.subjects = split_list(v);
+  } else if (flag == "subject-expiry-s") {
+    return parse_uint<std::uint32_t>(flag, v, 0, 86400 * 365, o.subject_expiry_s);
+  } else if (flag == "max-frame-jump") {
+    return parse_uint<std::int64_t>(flag, v, 1, std::int64_t{1} << 40, o.max_frame_jump);
+  } else if (flag == "metrics-max-subjects") {
+    return parse_uint<std::size_t>(flag, v, 0, 1000000, o.metrics_max_subjects);
   } else {
     return core::Status::Error("unknown option '" + flag + "'");
   }

@@ -15,6 +15,8 @@
 #include <spdlog/spdlog.h>
 
 #include <unistd.h>
+#include <sys/resource.h>
+#include <algorithm>
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
@@ -33,11 +35,15 @@ struct Server::Impl {
         out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
         store(make_store(options)),
-        hub(ioc, HubOptions{options.max_subjects, options.input, options.calibration_limits},
+        hub(ioc,
+            HubOptions{options.max_subjects, options.input, options.calibration_limits,
+                       options.max_subscribers, options.subjects,
+                       std::chrono::seconds(options.subject_expiry_s), options.max_frame_jump},
             *store, metrics),
         ingest(hub) {}
 
   Options options;
+  AccessPolicy access;
   asio::io_context ioc;      // ingest, subject strands, HTTP
   asio::io_context out_ioc;  // subscriber sessions (their writes never queue ahead of frames)
   std::optional<asio::executor_work_guard<asio::io_context::executor_type>> out_work;
@@ -114,6 +120,15 @@ core::Status write_ports_file(const std::string& path, const Ports& p) {
   return core::Status::Ok();
 }
 
+// --max-connections 0: a quarter of the descriptors left after a reserve, so that the
+// three TCP listeners together never exhaust them and /health stays reachable.
+std::size_t default_max_connections() {
+  rlimit r{};
+  if (::getrlimit(RLIMIT_NOFILE, &r) != 0 || r.rlim_cur == RLIM_INFINITY) return 4096;
+  const auto fds = static_cast<std::size_t>(r.rlim_cur);
+  return std::clamp<std::size_t>(fds > 64 ? (fds - 64) / 4 : 4, 4, 4096);
+}
+
 }  // namespace
 
 core::Status Server::start() {
@@ -121,23 +136,48 @@ core::Status Server::start() {
   boost::system::error_code ec;
   const auto address = asio::ip::make_address(m.options.bind, ec);
   if (ec) return core::Status::Error("--bind: bad address '" + m.options.bind + "'");
+  if (!address.is_loopback() && m.options.token.empty() && !m.options.allow_no_token) {
+    return core::Status::Error("--bind " + m.options.bind +
+                               " is not a loopback address: set --token (or --token-file), or "
+                               "--allow-no-token true to run open to the network");
+  }
+  m.access.token = m.options.token;
+  m.access.allowed_origins = m.options.allowed_origins;
+  m.access.allowed_hosts = m.options.allowed_hosts;
+  m.access.loopback_bind = address.is_loopback();
+  const std::size_t max_connections =
+      m.options.max_connections > 0 ? m.options.max_connections : default_max_connections();
+  LimitCounters& limits = m.metrics.limits;
+  limits.set(Limit::Subscribers, static_cast<std::int64_t>(m.options.max_subscribers));
+  limits.set(Limit::Subjects, static_cast<std::int64_t>(m.options.max_subjects));
+  limits.set(Limit::MessageBytes, static_cast<std::int64_t>(m.options.max_message_bytes));
+  limits.set(Limit::HeaderBytes, static_cast<std::int64_t>(m.options.max_header_bytes));
+  limits.set(Limit::BodyBytes, static_cast<std::int64_t>(m.options.max_body_bytes));
+  m.metrics.metrics_max_subjects = m.options.metrics_max_subjects;
   m.hub.load_state();
 
+  const ListenerLimits listener{max_connections, m.options.max_message_bytes, &limits};
   SubscriberOptions sub;
   sub.session_context = &m.out_ioc;
   sub.limits.queue_length = m.options.queue_length;
   sub.limits.stall_timeout = std::chrono::milliseconds(m.options.stall_timeout_ms);
   sub.send_buffer_bytes = m.options.subscriber_sndbuf;
+  sub.listener = listener;
+  sub.max_header_bytes = m.options.max_header_bytes;
+  sub.max_body_bytes = m.options.max_body_bytes;
+  sub.access = &m.access;
 
   auto fail = [&](const core::Status& st) {
     for (auto& l : m.listeners) l->close();
     m.listeners.clear();
     return st;
   };
-  auto udp_l = start_udp_ingest(m.ioc, udp::endpoint(address, m.options.ingest_udp), m.ingest);
+  auto udp_l =
+      start_udp_ingest(m.ioc, udp::endpoint(address, m.options.ingest_udp), m.ingest, listener);
   if (!udp_l.ok()) return fail(udp_l.status());
   m.listeners.push_back(*udp_l);
-  auto tcp_l = start_tcp_ingest(m.ioc, tcp::endpoint(address, m.options.ingest_tcp), m.ingest);
+  auto tcp_l =
+      start_tcp_ingest(m.ioc, tcp::endpoint(address, m.options.ingest_tcp), m.ingest, listener);
   if (!tcp_l.ok()) return fail(tcp_l.status());
   m.listeners.push_back(*tcp_l);
   auto sub_l = start_tcp_subscribers(m.ioc, tcp::endpoint(address, m.options.subscribe_tcp), m.hub,
@@ -166,6 +206,17 @@ core::Status Server::start() {
     if (auto st = m.nats->start(); !st.ok()) return fail(st);
   }
 #endif
+  spdlog::info(
+      "access: token {}, Origin same-origin{}, Host {}; limits: {} connections per listener, {} "
+      "subscribers, {} B messages, {} B headers, {} B bodies; subjects {}, idle expiry {} s, "
+      "frame jump {}",
+      m.access.token.empty() ? "none" : "required", m.access.allowed_origins.empty() ? "" : " + list",
+      !m.access.allowed_hosts.empty() ? "listed" : (m.access.loopback_bind ? "loopback" : "any"),
+      max_connections, m.options.max_subscribers, m.options.max_message_bytes,
+      m.options.max_header_bytes, m.options.max_body_bytes,
+      m.options.subjects.empty() ? "any" : std::to_string(m.options.subjects.size()) + " allowed",
+      m.options.subject_expiry_s, m.options.max_frame_jump);
+  m.hub.start_expiry();
   if (!m.options.ports_file.empty()) {
     if (auto st = write_ports_file(m.options.ports_file, m.ports); !st.ok()) return fail(st);
   }

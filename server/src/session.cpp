@@ -21,6 +21,7 @@ SubscriberSession::SubscriberSession(Strand strand, Metrics& metrics, Transport 
       ring_(std::max<std::size_t>(1, limits.queue_length)),
       watchdog_(strand_) {
   batch_.reserve(64);
+  metrics_.subscriber_sessions.fetch_add(1, std::memory_order_relaxed);
   metrics_.connections_total[static_cast<std::size_t>(transport_)].fetch_add(1);
 }
 
@@ -31,6 +32,7 @@ void SubscriberSession::count_connected() {
 }
 
 SubscriberSession::~SubscriberSession() {
+  metrics_.subscriber_sessions.fetch_sub(1, std::memory_order_relaxed);
   if (counted_.exchange(false))
     metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
 }
@@ -202,7 +204,9 @@ void SubscriberSession::mark_closed() {
   if (counted_.exchange(false))
     metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
   watchdog_.cancel();
+  if (release_ && subscription_) release_(std::move(subscription_));
   subscription_.reset();
+  release_ = nullptr;
   std::lock_guard lock(mu_);
   for (auto& slot : ring_) slot.msg.reset();
   partial_ = Slot{};

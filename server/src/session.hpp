@@ -16,6 +16,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -95,6 +96,12 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   // Counts the session in pigstream_subscribers from now until it closes (Hub::attach
   // calls it once its subscription is registered, so the gauge means "receiving").
   void count_connected();
+  // Strand only, before the session closes: `release` receives its subscription when it
+  // closes (Hub::release detaches it from every subject, so that idle subjects do not
+  // keep a closed session alive).
+  void on_close(std::function<void(std::shared_ptr<Subscription>)> release) {
+    release_ = std::move(release);
+  }
 
  protected:
   // Strand only. Writes the messages in order (at most max_batch()); must call
@@ -160,6 +167,7 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   StrandTimer watchdog_;
   std::atomic<bool> closed_{false};
   std::atomic<bool> counted_{false};
+  std::function<void(std::shared_ptr<Subscription>)> release_;  // strand only
 };
 
 }  // namespace pigstream::server

@@ -87,6 +87,12 @@ class DirectoryStateStore final : public StateStore {
       const std::string fname = entry.path().filename().string();
       if (fname.size() > kStateSuffix.size() && fname.ends_with(kStateSuffix)) {
         files.push_back(entry.path());
+      } else if (fname.ends_with(std::string(kStateSuffix) + ".tmp") && entry.is_regular_file()) {
+        // Left by a kill between write and rename: the file it was to replace is intact.
+        std::error_code rm;
+        std::filesystem::remove(entry.path(), rm);
+        spdlog::warn("state dir: stale {} {}", entry.path().string(),
+                     rm ? "could not be removed: " + rm.message() : std::string("removed"));
       }
     }
     std::sort(files.begin(), files.end());

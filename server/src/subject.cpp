@@ -7,6 +7,8 @@
 namespace pigstream::server {
 Subject::Subject(std::string name, Strand strand, const SubjectEnv& env)
     : name_(std::move(name)), strand_(std::move(strand)), env_(env) {
+  pipeline_.set_max_frame_jump(env_.max_frame_jump);
+  last_active_.store(Clock::now().time_since_epoch().count(), std::memory_order_relaxed);
   if (env_.calibration_limits.any()) {
     core::SubjectConfig cfg = pipeline_.config();
     cfg.limits = env_.calibration_limits;
@@ -16,8 +18,15 @@ Subject::Subject(std::string name, Strand strand, const SubjectEnv& env)
   announced_ = *calibration_message();
 }
 
-void Subject::count_received(Transport t) {
+void Subject::count_received(Transport t, Clock::time_point received) {
   frames_in_[static_cast<std::size_t>(t)].fetch_add(1, std::memory_order_relaxed);
+  last_active_.store(received.time_since_epoch().count(), std::memory_order_relaxed);
+}
+
+bool Subject::expirable(Clock::time_point now, Clock::duration idle) const {
+  const Clock::time_point last(Clock::duration(last_active_.load(std::memory_order_relaxed)));
+  return !configured_.load() && state() == core::State::Uncalibrated && pending() == 0 &&
+         now - last > idle;
 }
 
 protocol::SubjectCounters Subject::counters() const {
@@ -118,6 +127,7 @@ void Subject::fan_out(Clock::time_point received) {
 // ------------------------------------------------------------------ commands
 
 core::Status Subject::configure(const protocol::SubjectUpdate& u) {
+  configured_.store(true);
   core::SubjectConfig cfg = pipeline_.config();
   u.apply(cfg);
   pipeline_.configure(cfg);
@@ -137,6 +147,7 @@ core::Status Subject::configure(const protocol::SubjectUpdate& u) {
 }
 
 core::Status Subject::start_calibration() {
+  configured_.store(true);
   pipeline_.start_calibration();
   mirror_state();
   announce();
@@ -175,6 +186,7 @@ core::Status Subject::reset() {
 
 core::Status Subject::restore(const core::Calibration& calibration,
                               const std::optional<core::InputConvention>& input) {
+  configured_.store(true);
   if (input) input_ = *input;
   pipeline_.configure(calibration.config);
   if (auto st = pipeline_.import_calibration(calibration); !st.ok()) {

@@ -39,6 +39,7 @@ struct SubjectEnv {
   core::CalibrationLimits calibration_limits;  // a new subject's lock limits (--lock-*)
   StateStore& store;
   Metrics& metrics;
+  std::int64_t max_frame_jump = core::Pipeline::kDefaultMaxFrameJump;  // --max-frame-jump
 };
 
 class Subject {
@@ -84,7 +85,10 @@ class Subject {
   core::State state() const { return static_cast<core::State>(state_.load()); }
   bool removed() const { return removed_.load(std::memory_order_relaxed); }
   // Ingest side: counts before the frame is posted to the strand.
-  void count_received(Transport t);
+  void count_received(Transport t, Clock::time_point received);
+  // Idle for `idle` (no frame received), never configured, calibrated or calibrating,
+  // nothing pending: --subject-expiry-s may remove it.
+  bool expirable(Clock::time_point now, Clock::duration idle) const;
   void count_invalid() { invalid_.fetch_add(1, std::memory_order_relaxed); }
   void count_posted() { pending_.fetch_add(1, std::memory_order_relaxed); }
   // A markers subscriber is about to be attached: keep raw bytes from now on.
@@ -136,6 +140,8 @@ class Subject {
   std::atomic<std::uint8_t> state_{0};    // core::State
   std::atomic<int> markers_subscribers_{0};
   std::atomic<bool> removed_{false};
+  std::atomic<bool> configured_{false};  // set by configure, start_calibration, restore
+  std::atomic<Clock::rep> last_active_{0};  // last frame received (or creation)
 };
 
 }  // namespace pigstream::server

@@ -18,3 +18,9 @@ add_dependencies(server_test pigstream-server)
 if(TARGET pigstream-process)
   add_dependencies(server_test pigstream-process)  # compared against in one test
 endif()
+
+# Issue 11 hardening (limits, access, state dir, persistence) against the real binary.
+pigstream_test(hardening_test SOURCES hardening_test.cpp
+  LIBS pigstream::server_harness pigstream::protocol nlohmann_json::nlohmann_json
+  TIMEOUT 300 SERIAL)
+add_dependencies(hardening_test pigstream-server)

@@ -7,6 +7,7 @@
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -98,7 +99,8 @@ void sleep_for_us(int us) { std::this_thread::sleep_for(std::chrono::microsecond
 std::unique_ptr<ServerProcess> ServerProcess::start(const std::vector<std::string>& extra_args,
                                                     std::string* error,
                                                     std::filesystem::path work_dir,
-                                                    std::chrono::milliseconds timeout) {
+                                                    std::chrono::milliseconds timeout,
+                                                    int fd_limit) {
   auto fail = [&](std::string why) -> std::unique_ptr<ServerProcess> {
     if (error) *error = std::move(why);
     return nullptr;
@@ -140,6 +142,10 @@ std::unique_ptr<ServerProcess> ServerProcess::start(const std::vector<std::strin
     if (log_fd >= 0) ::dup2(log_fd, 2);
     const int null_fd = ::open("/dev/null", O_WRONLY);
     if (null_fd >= 0) ::dup2(null_fd, 1);
+    if (fd_limit > 0) {
+      const rlimit r{static_cast<rlim_t>(fd_limit), static_cast<rlim_t>(fd_limit)};
+      ::setrlimit(RLIMIT_NOFILE, &r);
+    }
     ::execv(argv[0], argv.data());
     ::_exit(127);
   }
@@ -204,17 +210,29 @@ std::string ServerProcess::log() const { return read_file(dir_ / "server.log"); 
 
 HttpReply http_request(std::uint16_t port, std::string_view method, std::string_view target,
                        std::string_view body, std::chrono::milliseconds timeout) {
-  HttpReply reply;
-  const int fd = connect_tcp(port, 0);
-  if (fd < 0) return reply;
-  std::string req = std::string(method) + " " + std::string(target) +
-                    " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n";
+  return http_request_with(port, method, target, "Host: 127.0.0.1\r\n", body, timeout);
+}
+
+HttpReply http_request_with(std::uint16_t port, std::string_view method, std::string_view target,
+                            std::string_view headers, std::string_view body,
+                            std::chrono::milliseconds timeout) {
+  std::string req = std::string(method) + " " + std::string(target) + " HTTP/1.1\r\n" +
+                    std::string(headers) + "Connection: close\r\n";
   if (!body.empty() || method == "PUT" || method == "POST") {
-    req +=
-        "Content-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
+    if (headers.find("Content-Type:") == std::string_view::npos)
+      req += "Content-Type: application/json\r\n";
+    req += "Content-Length: " + std::to_string(body.size()) + "\r\n";
   }
   req += "\r\n";
   req += body;
+  return http_exchange(port, req, timeout);
+}
+
+HttpReply http_exchange(std::uint16_t port, std::string_view req,
+                        std::chrono::milliseconds timeout) {
+  HttpReply reply;
+  const int fd = connect_tcp(port, 0);
+  if (fd < 0) return reply;
   std::string in;
   // The server may answer before reading everything (413): read even if sending failed.
   (void)send_all(fd, req);
@@ -225,6 +243,7 @@ HttpReply http_request(std::uint16_t port, std::string_view method, std::string_
       const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
       if (n <= 0) break;
       in.append(buf, static_cast<std::size_t>(n));
+      if (in.rfind("HTTP/1.1 101", 0) == 0 && in.find("\r\n\r\n") != std::string::npos) break;
     }
   }
   ::close(fd);

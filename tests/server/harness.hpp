@@ -25,11 +25,11 @@ class ServerProcess {
   // Starts build/bin/pigstream-server with every port 0 and --ports-file in `work_dir`
   // (a fresh temporary directory when empty), plus `extra_args`; waits until the ports
   // file appears (the server writes it once every listener is open). nullptr + a message
-  // in `error` when it does not start within `timeout`.
+  // in `error` when it does not start within `timeout`. fd_limit > 0: its RLIMIT_NOFILE.
   static std::unique_ptr<ServerProcess> start(
       const std::vector<std::string>& extra_args, std::string* error,
       std::filesystem::path work_dir = {},
-      std::chrono::milliseconds timeout = std::chrono::seconds(30));
+      std::chrono::milliseconds timeout = std::chrono::seconds(30), int fd_limit = 0);
   // SIGTERM, then SIGKILL if it has not exited after 10 s. A temporary directory made by
   // start() is removed, unless the current test has failed (its server.log is kept).
   ~ServerProcess();
@@ -65,6 +65,14 @@ struct HttpReply {
 HttpReply http_request(std::uint16_t port, std::string_view method, std::string_view target,
                        std::string_view body = {},
                        std::chrono::milliseconds timeout = std::chrono::seconds(10));
+// The same with `headers` (each line ending "\r\n", Host included) instead of the Host line.
+HttpReply http_request_with(std::uint16_t port, std::string_view method, std::string_view target,
+                            std::string_view headers, std::string_view body = {},
+                            std::chrono::milliseconds timeout = std::chrono::seconds(10));
+// Sends `request` as is on a fresh connection and reads the answer until the server closes
+// (or `timeout`; an upgrade answer is returned when the server stops sending).
+HttpReply http_exchange(std::uint16_t port, std::string_view request,
+                        std::chrono::milliseconds timeout = std::chrono::seconds(10));
 inline HttpReply http_get(std::uint16_t port, std::string_view target) {
   return http_request(port, "GET", target);
 }

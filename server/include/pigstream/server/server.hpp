@@ -14,6 +14,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace pigstream::server {
 
@@ -43,6 +44,21 @@ struct Options {
     std::uint64_t record_max_age_s = 0;        // 0: no age limit
     std::uint64_t record_max_bytes = 0;        // 0: no size limit
   } nats;
+
+  // Security and limits (docs/security.md).
+  std::string token;                         // --token / --token-file; empty: none
+  bool allow_no_token = false;               // --allow-no-token: waive it on a non-loopback bind
+  std::vector<std::string> allowed_origins;  // --allowed-origins, besides the same origin
+  std::vector<std::string> allowed_hosts;    // --allowed-hosts (Host header names)
+  std::size_t max_connections = 0;           // per TCP listener; 0: from RLIMIT_NOFILE
+  std::size_t max_subscribers = 256;         // TCP + WebSocket
+  std::size_t max_message_bytes = 65536;     // datagram, line, WebSocket message
+  std::size_t max_header_bytes = 8192;       // HTTP request header
+  std::size_t max_body_bytes = 1 << 20;      // HTTP request body
+  std::vector<std::string> subjects;         // --subjects allow-list; empty: any name
+  std::uint32_t subject_expiry_s = 300;      // idle uncalibrated subjects removed; 0: never
+  std::int64_t max_frame_jump = 250;         // frame-number jump starting a new sequence
+  std::size_t metrics_max_subjects = 1000;   // per-subject /metrics series (the rest summed)
 };
 
 // Parses the command line (and --config FILE; flags given on the command line win).
