@@ -13,6 +13,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdlib>
 #include <fstream>
@@ -42,13 +43,17 @@ std::unique_ptr<ServerProcess> server_with(const std::vector<std::string>& args,
   return s;
 }
 
-// A frame with a few markers (the kinematics do not matter here, only the sequencing).
+// Every marker at a fixed place (the kinematics do not matter here, only that a forced
+// lock accepts it).
 std::string frame_message(std::string_view subject, std::int64_t n) {
   core::MarkerFrame f;
   f.frame = n;
   f.time = static_cast<double>(n) / 100.0;
-  f.set(core::Marker::C7, core::Vec3(0, 0, 1400));
-  f.set(core::Marker::CLAV, core::Vec3(150, 0, 1350));
+  for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
+    const auto k = static_cast<double>(i);
+    f.set(static_cast<core::Marker>(i), core::Vec3(40.0 * std::fmod(k, 6.0), 70.0 * std::fmod(k, 4.0),
+                                                   950.0 + 22.0 * k));
+  }
   std::string s;
   protocol::encode_markers(subject, f, s);
   return s;
@@ -342,7 +347,7 @@ TEST(HardeningFrames, AForgedFrameNumberNeitherMakesRealFramesLateNorDrivesLost)
   for (int i = 1; i <= 20; ++i) send(i);
   send(20 + 1000);                   // forged: a jump of 1000
   for (int i = 21; i <= 60; ++i) send(i);
-  send(4'000'000'000'000'000'000);   // forged: far ahead
+  send(9'000'000'000'000'000);  // forged: far ahead (the wire allows +-(2^53-1))
   for (int i = 61; i <= 80; ++i) send(i);
   ASSERT_TRUE(eventually([&] {
     return metric(http, "pigstream_frames_in_total{subject=\"S01\",transport=\"udp\"}") == 82.0;
@@ -363,7 +368,7 @@ TEST(HardeningMetrics, ManySubjectsAreSummedBeyondThePerSubjectSeriesCap) {
   ASSERT_TRUE(server);
   UdpSender udp(server->ports().ingest_udp);
   for (int i = 0; i < 300; ++i) {
-    ASSERT_TRUE(udp.send(frame_message("M" + std::to_string(i), 1)));
+    ASSERT_TRUE(udp.send(frame_message("Many" + std::to_string(i), 1)));
     pigstream::testing::sleep_for_us(200);
   }
   const auto http = server->ports().http;
@@ -444,7 +449,7 @@ TEST(HardeningState, SigkillDuringBurstsOfLocksLeavesTheOldOrTheNewCalibration) 
     lock_once(*server, 70);
   }
   for (int round = 0; round < 5; ++round) {
-    auto server = server_with({"--state-dir", state.string()}, dir / ("r" + std::to_string(round)));
+    auto server = server_with({"--state-dir", state.string()}, dir / ("round" + std::to_string(round)));
     ASSERT_TRUE(server);
     const auto http = server->ports().http;
     ASSERT_EQ(json::parse(http_get(http, "/api/subjects/S01").body)["state"], "tracking")
