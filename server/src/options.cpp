@@ -8,6 +8,8 @@
 #include <boost/program_options.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -197,15 +199,24 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     return parse_uint<std::uint64_t>(flag, v, 0, std::uint64_t{1} << 40, o.nats.record_max_age_s);
   } else if (flag == "nats-record-max-bytes") {
     return parse_uint<std::uint64_t>(flag, v, 0, std::uint64_t{1} << 50, o.nats.record_max_bytes);
-  } else if (flag == "token") {
-    o.token = v;
-  } else if (flag == "token-file") {
-    std::ifstream in(v);
-    if (!in || !std::getline(in, o.token) || o.token.empty()) {
-      return core::Status::Error("--token-file: cannot read a token from '" + v + "'");
+  } else if (flag == "token" || flag == "token-file") {
+    std::string token = v;
+    if (flag == "token-file") {
+      std::ifstream in(v);
+      if (!in || !std::getline(in, token)) {
+        return core::Status::Error("--token-file: cannot read a token from '" + v + "'");
+      }
+      while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
     }
-    while (!o.token.empty() && (o.token.back() == '\r' || o.token.back() == ' '))
-      o.token.pop_back();
+    // URL-safe, so that it passes unchanged in a page's ?token= (never echoed: a secret).
+    const bool url_safe = std::all_of(token.begin(), token.end(), [](unsigned char c) {
+      return std::isalnum(c) || c == '-' || c == '.' || c == '_' || c == '~';
+    });
+    if (token.size() < 8 || !url_safe) {
+      return core::Status::Error("--" + flag +
+                                 ": a token needs 8 or more of A-Z a-z 0-9 - . _ ~");
+    }
+    o.token = std::move(token);
   } else if (flag == "allow-no-token") {
     if (v != "true" && v != "false")
       return core::Status::Error("--allow-no-token: expected true or false, got '" + v + "'");

@@ -232,7 +232,7 @@ TEST(HardeningAccess, ANonLoopbackBindNeedsATokenUnlessWaived) {
   EXPECT_NE(error.find("--token"), std::string::npos) << error;
   auto waived = server_with({"--bind", "0.0.0.0", "--allow-no-token", "true"});
   EXPECT_TRUE(waived);
-  auto with_token = server_with({"--bind", "0.0.0.0", "--token", "t0ken"});
+  auto with_token = server_with({"--bind", "0.0.0.0", "--token", "t0ken-for-the-lab"});
   ASSERT_TRUE(with_token);
   EXPECT_EQ(http_get(with_token->ports().http, "/api/subjects").status, 401);
 }

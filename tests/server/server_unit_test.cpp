@@ -1,5 +1,6 @@
 // Units of server/src that need no sockets: the line splitter of the TCP ports and the
-// option parsing (flags, --config JSON).
+// option parsing (flags, --config JSON), the access rules (token, Origin, Host).
+#include "auth.hpp"
 #include "lines.hpp"
 
 #include "pigstream/server/server.hpp"
@@ -142,6 +143,54 @@ TEST(Options, HelpReturnsTheTextAndNoError) {
   EXPECT_TRUE(o.status().message().empty());
   EXPECT_NE(help.find("--ingest-udp"), std::string::npos);
   EXPECT_NE(help.find("--stall-timeout-ms"), std::string::npos);
+}
+
+}  // namespace
+
+namespace {
+
+TEST(Options, SecurityAndLimitFlagsParseAndBadTokensAreRefusedWithoutEchoingThem) {
+  auto o = parse({"--token", "lab-token_1.x", "--allowed-origins", "http://a:1, http://b:2",
+                  "--subjects", "S01,S02", "--max-frame-jump", "100", "--subject-expiry-s", "0",
+                  "--max-connections", "10", "--allow-no-token", "true"});
+  ASSERT_TRUE(o.ok()) << o.status().message();
+  EXPECT_EQ(o->token, "lab-token_1.x");
+  EXPECT_EQ(o->allowed_origins, (std::vector<std::string>{"http://a:1", "http://b:2"}));
+  EXPECT_EQ(o->subjects, (std::vector<std::string>{"S01", "S02"}));
+  EXPECT_EQ(o->max_frame_jump, 100);
+  EXPECT_EQ(o->subject_expiry_s, 0u);
+  EXPECT_EQ(o->max_connections, 10u);
+  EXPECT_TRUE(o->allow_no_token);
+  const auto bad = parse({"--token", "short&x"});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().message().find("short&x"), std::string::npos);
+  EXPECT_FALSE(parse({"--max-message-bytes", "100000"}).ok());  // above the protocol's limit
+}
+
+using pigstream::server::AccessPolicy;
+using pigstream::server::AccessRequest;
+using pigstream::server::check_http;
+
+TEST(Access, TokenOriginAndHostRules) {
+  AccessPolicy p;
+  p.token = "abcdefgh";
+  p.allowed_origins = {"http://lab:1"};
+  EXPECT_TRUE(pigstream::server::token_equals("abcdefgh", "abcdefgh"));
+  EXPECT_FALSE(pigstream::server::token_equals("abcdefg", "abcdefgh"));
+  EXPECT_FALSE(pigstream::server::token_equals("abcdefghi", "abcdefgh"));
+  EXPECT_EQ(check_http(p, {"/health", "127.0.0.1:9873", "", ""}).status, 0u);
+  EXPECT_EQ(check_http(p, {"/index.html", "localhost:9873", "", ""}).status, 0u);
+  EXPECT_EQ(check_http(p, {"/api/subjects", "127.0.0.1", "", ""}).status, 401u);
+  EXPECT_EQ(check_http(p, {"/ws?x=1&token=abcdefgh", "[::1]:80", "", ""}).status, 0u);
+  EXPECT_EQ(check_http(p, {"/metrics", "", "", "Bearer abcdefgh"}).status, 0u);
+  EXPECT_EQ(check_http(p, {"/health", "evil.example", "", ""}).status, 403u);
+  EXPECT_EQ(check_http(p, {"/health", "127.0.0.1:1", "http://127.0.0.1:2", ""}).status, 403u);
+  EXPECT_EQ(check_http(p, {"/health", "127.0.0.1:1", "http://127.0.0.1:1", ""}).status, 0u);
+  EXPECT_EQ(check_http(p, {"/health", "127.0.0.1:1", "http://lab:1", ""}).status, 0u);
+  p.loopback_bind = false;
+  EXPECT_EQ(check_http(p, {"/health", "lab.example", "", ""}).status, 0u);
+  EXPECT_EQ(pigstream::server::decode_auth_line(R"({"type":"auth","token":"t"})"), "t");
+  EXPECT_FALSE(pigstream::server::decode_auth_line(R"({"type":"subscribe"})"));
 }
 
 }  // namespace

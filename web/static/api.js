@@ -10,8 +10,10 @@ export function httpBase(wsUrl) {
 }
 
 export class ApiPoller {
-  constructor(base, intervalMs = 2000) {
+  // token: the server's --token (from the page's ?token=), sent as a bearer token.
+  constructor(base, intervalMs = 2000, token = null) {
     this.base = base;
+    this.headers = token ? { Authorization: `Bearer ${token}` } : {};
     this.intervalMs = intervalMs;
     this.subjects = new Map(); // name -> state, from GET /api/subjects
     this.counters = new Map(); // name -> counters object, from GET /api/subjects/{name}
@@ -21,7 +23,7 @@ export class ApiPoller {
   }
 
   async getJson(path) {
-    const r = await fetch(`${this.base}${path}`, { cache: 'no-store' });
+    const r = await fetch(`${this.base}${path}`, { cache: 'no-store', headers: this.headers });
     if (!r.ok) throw new Error(`${path}: HTTP ${r.status}`);
     return r.json();
   }

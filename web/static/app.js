@@ -49,7 +49,7 @@ const connection = new Connection(params.get('ws') || defaultUrl(), {
     : null,
 });
 
-const api = new ApiPoller(httpBase(connection.url));
+const api = new ApiPoller(httpBase(connection.url), 2000, params.get('token'));
 
 // -- controls --------------------------------------------------------------------------
 const subjectSelect = $('subject');

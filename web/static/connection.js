@@ -2,9 +2,11 @@
 // (0.25 s doubling to 5 s, reset once a connection opens), optionally sends a subscribe
 // message first, and hands every JSON object received to onMessage.
 
+// The page's ?token= (a server started with --token) is passed on to /ws.
 export function defaultUrl(loc = window.location) {
   const scheme = loc.protocol === 'https:' ? 'wss:' : 'ws:';
-  return `${scheme}//${loc.host}/ws`;
+  const token = new URLSearchParams(loc.search).get('token');
+  return `${scheme}//${loc.host}/ws${token ? `?token=${encodeURIComponent(token)}` : ''}`;
 }
 
 export class Connection {
