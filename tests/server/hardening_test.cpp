@@ -141,7 +141,7 @@ TEST(HardeningConnections, OutOfDescriptorsTheAcceptLoopWaitsInsteadOfSpinning) 
   pigstream::testing::sleep_for_ms(1000);
   const double cpu = cpu_seconds(server->pid()) - cpu_before;
   const std::size_t lines = count_lines(server->log()) - lines_before;
-  EXPECT_LT(cpu, 0.3) << "the accept loop spins out of descriptors";
+  EXPECT_LT(cpu, 0.1) << "the accept loop spins out of descriptors";
   EXPECT_LE(lines, 3u) << "accept failures are logged per attempt";
   flood.clear();
   EXPECT_TRUE(eventually([&] { return http_get(server->ports().http, "/health").status == 200; }));
