@@ -59,8 +59,9 @@ const char* needed_by(Marker m) {
 
 // a += b, stopping at the maximum instead of wrapping.
 void saturating_add(std::uint64_t& a, std::uint64_t b) {
-  a = (a > std::numeric_limits<std::uint64_t>::max() - b) ? std::numeric_limits<std::uint64_t>::max()
-                                                          : a + b;
+  a = (a > std::numeric_limits<std::uint64_t>::max() - b)
+          ? std::numeric_limits<std::uint64_t>::max()
+          : a + b;
 }
 
 bool usable(const MarkerFrame& f, Marker m) {

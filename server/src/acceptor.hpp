@@ -64,8 +64,8 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
 
   void admit(StrandSocket socket) {
     if (limits_.max_connections > 0 && open_->load() >= limits_.max_connections) {
-      limits_.counters->hit(Limit::Connections, what_ + ": connection from " +
-                                                    peer_name(socket) + " closed (" +
+      limits_.counters->hit(Limit::Connections, what_ + ": connection from " + peer_name(socket) +
+                                                    " closed (" +
                                                     std::to_string(limits_.max_connections) +
                                                     " open, --max-connections)");
       boost::system::error_code ignore;
@@ -80,15 +80,14 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
   // Out of descriptors (or memory) nothing can be accepted until something closes:
   // retrying at once would spin. Wait, then accept again.
   void accept_failed(const boost::system::error_code& ec) {
-    const bool exhausted =
-        ec == asio::error::no_descriptors ||
-        ec == boost::system::errc::too_many_files_open_in_system ||
-        ec == asio::error::no_buffer_space || ec == asio::error::no_memory;
+    const bool exhausted = ec == asio::error::no_descriptors ||
+                           ec == boost::system::errc::too_many_files_open_in_system ||
+                           ec == asio::error::no_buffer_space || ec == asio::error::no_memory;
     const auto wait = exhausted ? std::chrono::milliseconds(100) : std::chrono::milliseconds(10);
     if (exhausted) {
-      limits_.counters->hit(Limit::FileDescriptors,
-                            what_ + ": accept failed: " + ec.message() + "; retrying every " +
-                                std::to_string(wait.count()) + " ms");
+      limits_.counters->hit(Limit::FileDescriptors, what_ + ": accept failed: " + ec.message() +
+                                                        "; retrying every " +
+                                                        std::to_string(wait.count()) + " ms");
     } else if (auto suppressed = other_errors_.admit()) {
       spdlog::warn("{}: accept failed: {} ({} more in the last 10 s)", what_, ec.message(),
                    *suppressed);

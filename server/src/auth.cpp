@@ -69,8 +69,8 @@ AccessDecision check_http(const AccessPolicy& policy, const AccessRequest& req) 
     const std::string h = host_name(req.host);
     const bool ok = policy.allowed_hosts.empty()
                         ? (!policy.loopback_bind || loopback_name(h))
-                        : std::find(policy.allowed_hosts.begin(), policy.allowed_hosts.end(),
-                                    h) != policy.allowed_hosts.end();
+                        : std::find(policy.allowed_hosts.begin(), policy.allowed_hosts.end(), h) !=
+                              policy.allowed_hosts.end();
     if (!ok) {
       d.status = 403;
       d.reason = "host";
@@ -102,8 +102,8 @@ AccessDecision check_http(const AccessPolicy& policy, const AccessRequest& req) 
     if (!token_equals(given, policy.token)) {
       d.status = 401;
       d.reason = "token";
-      d.message = given.empty() ? "a token is required (Authorization: Bearer, or ?token=)"
-                                : "wrong token";
+      d.message =
+          given.empty() ? "a token is required (Authorization: Bearer, or ?token=)" : "wrong token";
     }
   }
   return d;

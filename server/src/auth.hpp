@@ -31,8 +31,8 @@ struct AccessRequest {
 };
 
 struct AccessDecision {
-  unsigned status = 0;  // 0: allowed; else 401 or 403
-  std::string message;  // for the client and the log (never the token)
+  unsigned status = 0;      // 0: allowed; else 401 or 403
+  std::string message;      // for the client and the log (never the token)
   std::string_view reason;  // "token", "origin", "host" (the /metrics label)
 };
 

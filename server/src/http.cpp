@@ -151,17 +151,17 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
       HttpResponse r;
       if (ec == http::error::body_limit) {
         r.status = 413;
-        hub_.metrics().limits.hit(Limit::BodyBytes, "HTTP request body over " +
-                                                        std::to_string(options_.max_body_bytes) +
-                                                        " bytes from " + peer_name(stream_.socket()));
+        hub_.metrics().limits.hit(
+            Limit::BodyBytes, "HTTP request body over " + std::to_string(options_.max_body_bytes) +
+                                  " bytes from " + peer_name(stream_.socket()));
         protocol::encode_api_error(
             "body over " + std::to_string(options_.max_body_bytes) + " bytes", r.body);
       } else if (ec == http::error::header_limit) {
         r.status = 431;
-        hub_.metrics().limits.hit(Limit::HeaderBytes, "HTTP request header over " +
-                                                          std::to_string(options_.max_header_bytes) +
-                                                          " bytes from " +
-                                                          peer_name(stream_.socket()));
+        hub_.metrics().limits.hit(Limit::HeaderBytes,
+                                  "HTTP request header over " +
+                                      std::to_string(options_.max_header_bytes) + " bytes from " +
+                                      peer_name(stream_.socket()));
         protocol::encode_api_error(
             "header over " + std::to_string(options_.max_header_bytes) + " bytes", r.body);
       } else {
@@ -175,10 +175,10 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
     keep_alive_ = req.keep_alive();
     version_ = req.version();
     head_ = req.method() == http::verb::head;
-    const AccessDecision access = check_http(
-        *options_.access,
-        AccessRequest{sv(req.target()), sv(req[http::field::host]), sv(req[http::field::origin]),
-                      sv(req[http::field::authorization])});
+    const AccessDecision access =
+        check_http(*options_.access, AccessRequest{sv(req.target()), sv(req[http::field::host]),
+                                                   sv(req[http::field::origin]),
+                                                   sv(req[http::field::authorization])});
     if (access.status != 0) {
       hub_.metrics().control_requests.fetch_add(1);
       hub_.metrics().control_errors.fetch_add(1);
@@ -208,8 +208,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession> {
         }
         apply_send_buffer(socket, options_.send_buffer_bytes);
         std::string peer = peer_name(socket);
-        auto ws = std::make_shared<WsSubscriber>(std::move(socket), hub_, options_,
-                                                 std::move(peer), std::move(slot_));
+        auto ws = std::make_shared<WsSubscriber>(std::move(socket), hub_, options_, std::move(peer),
+                                                 std::move(slot_));
         ws->start(std::move(req));
         return;
       }

@@ -67,8 +67,7 @@ core::Result<std::shared_ptr<Subject>> Hub::get_or_create(std::string_view name,
   return s;
 }
 
-bool Hub::remove(std::string_view name, std::function<void(const core::Status&)> done,
-                 bool log) {
+bool Hub::remove(std::string_view name, std::function<void(const core::Status&)> done, bool log) {
   std::shared_ptr<Subject> s;
   {
     std::lock_guard lock(mu_);
@@ -120,7 +119,8 @@ void Hub::load_state() {
     if (subject != record.name) {
       // Loading it would make a subject whose reset and DELETE never remove this file.
       spdlog::error(
-          "state file {} ignored: it holds subject '{}', not '{}' (rename it to {}.calibration.json "
+          "state file {} ignored: it holds subject '{}', not '{}' (rename it to "
+          "{}.calibration.json "
           "or delete it)",
           record.where, subject.substr(0, 80), record.name, subject.substr(0, 80));
       continue;
@@ -178,9 +178,9 @@ void Hub::attach(const std::shared_ptr<SubscriberSession>& session,
     metrics_.limits.hit(Limit::Subscribers, std::string(name(session->transport())) +
                                                 " subscriber " + session->peer() + " refused");
     auto reply = std::make_shared<std::string>();
-    protocol::encode_error("too many subscribers (--max-subscribers " +
-                               std::to_string(options_.max_subscribers) + ")",
-                           *reply);
+    protocol::encode_error(
+        "too many subscribers (--max-subscribers " + std::to_string(options_.max_subscribers) + ")",
+        *reply);
     session->enqueue(std::move(reply));
     session->shutdown();
     return;

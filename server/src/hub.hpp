@@ -107,7 +107,7 @@ class Hub {
   std::map<std::string, std::shared_ptr<Subject>, std::less<>> subjects_;
   std::vector<std::shared_ptr<Subscription>> subscriptions_;
   std::vector<std::weak_ptr<SubscriberSession>> sessions_;
-  StrandTimer expiry_timer_;    // on its own strand
+  StrandTimer expiry_timer_;     // on its own strand
   bool expiry_stopped_ = false;  // that strand only
 };
 

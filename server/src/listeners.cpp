@@ -295,7 +295,8 @@ class TcpSubscriber final : public SubscriberSession {
 
   void authenticate(std::string_view line) {
     const auto given = decode_auth_line(line);
-    if (!given) return refuse("authentication required: send {\"type\":\"auth\",\"token\":...} first");
+    if (!given)
+      return refuse("authentication required: send {\"type\":\"auth\",\"token\":...} first");
     if (!token_equals(*given, token_)) return refuse("wrong token");
     authenticated_ = true;
     auth_timer_.cancel();
@@ -362,8 +363,8 @@ struct SubscriberAccept {
   SubscriberOptions options;
   void operator()(StrandSocket socket, ConnectionSlot slot) {
     apply_send_buffer(socket, options.send_buffer_bytes);
-    auto s = std::make_shared<TcpSubscriber>(std::move(socket), *hub, *ingest, options,
-                                             std::move(slot));
+    auto s =
+        std::make_shared<TcpSubscriber>(std::move(socket), *hub, *ingest, options, std::move(slot));
     s->start();
   }
   void close_all() {}  // sessions are closed through Hub::shutdown_sessions

@@ -54,7 +54,8 @@ struct Metrics {
   LatencyHistogram delivery_latency;  // received -> write to one subscriber socket started
   // Security and limits (docs/security.md).
   LimitCounters limits;
-  std::array<std::atomic<std::uint64_t>, 4> refused{};  // kRefusedReasons: token origin host subject
+  std::array<std::atomic<std::uint64_t>, 4>
+      refused{};  // kRefusedReasons: token origin host subject
   std::atomic<std::uint64_t> subjects_expired{0};
   std::atomic<std::int64_t> subscriber_sessions{0};  // session objects alive (open or not)
   std::size_t metrics_max_subjects = 1000;           // set once at start-up

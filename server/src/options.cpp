@@ -70,8 +70,9 @@ constexpr FlagInfo kFlags[] = {
     {"token-file", "read the token from this file (first line; keeps it out of ps)"},
     {"allow-no-token", "true: run without a token although bound to a non-loopback address"},
     {"allowed-origins", "comma-separated Origins allowed besides the same origin (default none)"},
-    {"allowed-hosts", "comma-separated Host names accepted (default: loopback names when bound "
-                      "to loopback, any otherwise)"},
+    {"allowed-hosts",
+     "comma-separated Host names accepted (default: loopback names when bound "
+     "to loopback, any otherwise)"},
     {"max-connections", "open connections per TCP listener (default 0: from RLIMIT_NOFILE)"},
     {"max-subscribers", "TCP and WebSocket subscribers at once (default 256)"},
     {"max-message-bytes", "largest datagram, line or WebSocket message (default 65536)"},
@@ -213,8 +214,7 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
       return std::isalnum(c) || c == '-' || c == '.' || c == '_' || c == '~';
     });
     if (token.size() < 8 || !url_safe) {
-      return core::Status::Error("--" + flag +
-                                 ": a token needs 8 or more of A-Z a-z 0-9 - . _ ~");
+      return core::Status::Error("--" + flag + ": a token needs 8 or more of A-Z a-z 0-9 - . _ ~");
     }
     o.token = std::move(token);
   } else if (flag == "allow-no-token") {

@@ -210,7 +210,8 @@ core::Status Server::start() {
       "access: token {}, Origin same-origin{}, Host {}; limits: {} connections per listener, {} "
       "subscribers, {} B messages, {} B headers, {} B bodies; subjects {}, idle expiry {} s, "
       "frame jump {}",
-      m.access.token.empty() ? "none" : "required", m.access.allowed_origins.empty() ? "" : " + list",
+      m.access.token.empty() ? "none" : "required",
+      m.access.allowed_origins.empty() ? "" : " + list",
       !m.access.allowed_hosts.empty() ? "listed" : (m.access.loopback_bind ? "loopback" : "any"),
       max_connections, m.options.max_subscribers, m.options.max_message_bytes,
       m.options.max_header_bytes, m.options.max_body_bytes,

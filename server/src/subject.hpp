@@ -140,7 +140,7 @@ class Subject {
   std::atomic<std::uint8_t> state_{0};    // core::State
   std::atomic<int> markers_subscribers_{0};
   std::atomic<bool> removed_{false};
-  std::atomic<bool> configured_{false};  // set by configure, start_calibration, restore
+  std::atomic<bool> configured_{false};     // set by configure, start_calibration, restore
   std::atomic<Clock::rep> last_active_{0};  // last frame received (or creation)
 };
 

@@ -51,8 +51,8 @@ std::string frame_message(std::string_view subject, std::int64_t n) {
   f.time = static_cast<double>(n) / 100.0;
   for (std::size_t i = 0; i < core::kMarkerCount; ++i) {
     const auto k = static_cast<double>(i);
-    f.set(static_cast<core::Marker>(i), core::Vec3(40.0 * std::fmod(k, 6.0), 70.0 * std::fmod(k, 4.0),
-                                                   950.0 + 22.0 * k));
+    f.set(static_cast<core::Marker>(i),
+          core::Vec3(40.0 * std::fmod(k, 6.0), 70.0 * std::fmod(k, 4.0), 950.0 + 22.0 * k));
   }
   std::string s;
   protocol::encode_markers(subject, f, s);
@@ -159,7 +159,8 @@ TEST(HardeningSessions, ClosedSubscribersAreNotKeptByIdleSubjects) {
     ASSERT_TRUE(udp.send(frame_message("Idle" + std::to_string(i), 1)));
     pigstream::testing::sleep_for_us(200);
   }
-  ASSERT_TRUE(eventually([&] { return metric(server->ports().http, "pigstream_subjects") == 32.0; }));
+  ASSERT_TRUE(
+      eventually([&] { return metric(server->ports().http, "pigstream_subjects") == 32.0; }));
   for (int i = 0; i < 300; ++i) {
     auto c = LineClient::connect(server->ports().subscribe_tcp);
     ASSERT_TRUE(c);
@@ -201,7 +202,8 @@ TEST(HardeningAccess, TheTokenGuardsApiMetricsWsAndTcpSubscribersAndIsNeverLogge
   // TCP subscribers: a first line that is not the auth message is answered and closed.
   auto bad = LineClient::connect(server->ports().subscribe_tcp);
   ASSERT_TRUE(bad);
-  ASSERT_TRUE(bad->send(R"({"type":"auth","token":"nope"})" "\n"));
+  ASSERT_TRUE(bad->send(R"({"type":"auth","token":"nope"})"
+                        "\n"));
   const auto refused = bad->read_line(5s);
   ASSERT_TRUE(refused);
   EXPECT_NE(refused->find("wrong token"), std::string::npos) << *refused;
@@ -244,8 +246,9 @@ TEST(HardeningAccess, CrossOriginRequestsAndForeignHostsAreRefused) {
   const std::string host = "Host: 127.0.0.1:" + std::to_string(http) + "\r\n";
   // A web page elsewhere POSTs text/plain (no preflight): refused, nothing created.
   const auto cross = http_request_with(http, "POST", "/api/subjects/S01/calibration/start",
-                                       host + "Origin: http://evil.example\r\n"
-                                              "Content-Type: text/plain\r\n",
+                                       host +
+                                           "Origin: http://evil.example\r\n"
+                                           "Content-Type: text/plain\r\n",
                                        "x");
   EXPECT_EQ(cross.status, 403) << cross.body;
   EXPECT_EQ(http_get(http, "/api/subjects/S01").status, 404);
@@ -254,10 +257,10 @@ TEST(HardeningAccess, CrossOriginRequestsAndForeignHostsAreRefused) {
                               host + "Origin: http://127.0.0.1:" + std::to_string(http) + "\r\n")
                 .status,
             200);
-  EXPECT_EQ(http_request_with(http, "GET", "/api/subjects",
-                              host + "Origin: http://lab.example:8080\r\n")
-                .status,
-            200);
+  EXPECT_EQ(
+      http_request_with(http, "GET", "/api/subjects", host + "Origin: http://lab.example:8080\r\n")
+          .status,
+      200);
   // /ws from a foreign origin.
   const auto ws = pigstream::testing::http_exchange(
       http,
@@ -274,8 +277,8 @@ TEST(HardeningAccess, CrossOriginRequestsAndForeignHostsAreRefused) {
 }
 
 TEST(HardeningLimits, HeaderMessageAndSubscriberLimitsAreEnforcedCountedAndReported) {
-  auto server = server_with({"--max-header-bytes", "1024", "--max-message-bytes", "512",
-                             "--max-subscribers", "2"});
+  auto server = server_with(
+      {"--max-header-bytes", "1024", "--max-message-bytes", "512", "--max-subscribers", "2"});
   ASSERT_TRUE(server);
   const auto http = server->ports().http;
   const auto big = http_request_with(
@@ -284,14 +287,13 @@ TEST(HardeningLimits, HeaderMessageAndSubscriberLimitsAreEnforcedCountedAndRepor
   EXPECT_EQ(metric(http, "pigstream_limit_hits_total{limit=\"header_bytes\"}"), 1.0);
   UdpSender udp(server->ports().ingest_udp);
   ASSERT_TRUE(udp.send(std::string(600, ' ')));
-  EXPECT_TRUE(eventually([&] {
-    return metric(http, "pigstream_limit_hits_total{limit=\"message_bytes\"}") == 1.0;
-  }));
+  EXPECT_TRUE(eventually(
+      [&] { return metric(http, "pigstream_limit_hits_total{limit=\"message_bytes\"}") == 1.0; }));
   EXPECT_EQ(metric(http, "pigstream_limit{limit=\"message_bytes\"}"), 512.0);
   auto a = LineClient::connect(server->ports().subscribe_tcp);
   auto b = LineClient::connect(server->ports().subscribe_tcp);
-  ASSERT_TRUE(eventually(
-      [&] { return metric(http, "pigstream_subscribers{transport=\"tcp\"}") == 2.0; }));
+  ASSERT_TRUE(
+      eventually([&] { return metric(http, "pigstream_subscribers{transport=\"tcp\"}") == 2.0; }));
   auto c = LineClient::connect(server->ports().subscribe_tcp);
   ASSERT_TRUE(c);
   const auto answer = c->read_line(5s);
@@ -309,8 +311,8 @@ TEST(HardeningSubjects, OnlyListedNamesBecomeSubjectsAndIdleJunkExpires) {
   UdpSender udp(listed->ports().ingest_udp);
   ASSERT_TRUE(udp.send(frame_message("Junk", 1)));
   ASSERT_TRUE(udp.send(frame_message("S01", 1)));
-  ASSERT_TRUE(eventually(
-      [&] { return metric(listed->ports().http, "pigstream_subjects") == 1.0; }));
+  ASSERT_TRUE(
+      eventually([&] { return metric(listed->ports().http, "pigstream_subjects") == 1.0; }));
   EXPECT_TRUE(eventually([&] {
     return metric(listed->ports().http, "pigstream_refused_total{reason=\"subject\"}") == 1.0;
   }));
@@ -322,8 +324,9 @@ TEST(HardeningSubjects, OnlyListedNamesBecomeSubjectsAndIdleJunkExpires) {
   const auto http = expiring->ports().http;
   UdpSender udp2(expiring->ports().ingest_udp);
   for (const char* junk : {"J1", "J2"}) ASSERT_TRUE(udp2.send(frame_message(junk, 1)));
-  ASSERT_EQ(http_request(http, "PUT", "/api/subjects/Real/measurements", R"({"LElbowWidth":80})").status,
-            200);
+  ASSERT_EQ(
+      http_request(http, "PUT", "/api/subjects/Real/measurements", R"({"LElbowWidth":80})").status,
+      200);
   ASSERT_TRUE(eventually([&] { return metric(http, "pigstream_subjects") == 3.0; }));
   EXPECT_EQ(http_request(http, "POST", "/api/subjects/Other/calibration/start").status, 409);
   // The junk goes; the configured subject stays, and a real one then gets a slot.
@@ -345,7 +348,7 @@ TEST(HardeningFrames, AForgedFrameNumberNeitherMakesRealFramesLateNorDrivesLost)
     pigstream::testing::sleep_for_us(300);
   };
   for (int i = 1; i <= 20; ++i) send(i);
-  send(20 + 1000);                   // forged: a jump of 1000
+  send(20 + 1000);  // forged: a jump of 1000
   for (int i = 21; i <= 60; ++i) send(i);
   send(9'000'000'000'000'000);  // forged: far ahead (the wire allows +-(2^53-1))
   for (int i = 61; i <= 80; ++i) send(i);
@@ -401,9 +404,8 @@ TEST(HardeningState, AFileNamedForAnotherSubjectIsRefusedAndStaleTmpFilesAreRemo
     ASSERT_EQ(http_request(http, "POST", "/api/subjects/S01/calibration/start").status, 200);
     UdpSender udp(server->ports().ingest_udp);
     ASSERT_TRUE(udp.send(frame_message("S01", 1)));
-    ASSERT_TRUE(eventually([&] {
-      return metric(http, "pigstream_frames_out_total{subject=\"S01\"}") == 1.0;
-    }));
+    ASSERT_TRUE(eventually(
+        [&] { return metric(http, "pigstream_frames_out_total{subject=\"S01\"}") == 1.0; }));
     ASSERT_EQ(http_request(http, "POST", "/api/subjects/S01/calibration/lock", R"({"force":true})")
                   .status,
               200);
@@ -432,9 +434,8 @@ void lock_once(const ServerProcess& server, int width) {
   UdpSender udp(server.ports().ingest_udp);
   const auto before = metric(http, "pigstream_frames_out_total{subject=\"S01\"}").value_or(0);
   ASSERT_TRUE(udp.send(frame_message("S01", 1)));
-  ASSERT_TRUE(eventually([&] {
-    return metric(http, "pigstream_frames_out_total{subject=\"S01\"}") == before + 1;
-  }));
+  ASSERT_TRUE(eventually(
+      [&] { return metric(http, "pigstream_frames_out_total{subject=\"S01\"}") == before + 1; }));
   ASSERT_EQ(
       http_request(http, "POST", "/api/subjects/S01/calibration/lock", R"({"force":true})").status,
       200);
@@ -449,7 +450,8 @@ TEST(HardeningState, SigkillDuringBurstsOfLocksLeavesTheOldOrTheNewCalibration) 
     lock_once(*server, 70);
   }
   for (int round = 0; round < 5; ++round) {
-    auto server = server_with({"--state-dir", state.string()}, dir / ("round" + std::to_string(round)));
+    auto server =
+        server_with({"--state-dir", state.string()}, dir / ("round" + std::to_string(round)));
     ASSERT_TRUE(server);
     const auto http = server->ports().http;
     ASSERT_EQ(json::parse(http_get(http, "/api/subjects/S01").body)["state"], "tracking")
@@ -515,9 +517,9 @@ TEST(HardeningState, ALockThatCannotBeWrittenAnswersAnErrorAndKeepsTheOldFile) {
   { std::ofstream(dir / "plain-file") << "x"; }
   auto nowhere = server_with({"--state-dir", (dir / "plain-file" / "state").string()}, dir / "n");
   ASSERT_TRUE(nowhere);
-  ASSERT_EQ(http_request(nowhere->ports().http, "POST", "/api/subjects/S01/calibration/start")
-                .status,
-            200);
+  ASSERT_EQ(
+      http_request(nowhere->ports().http, "POST", "/api/subjects/S01/calibration/start").status,
+      200);
   UdpSender udp2(nowhere->ports().ingest_udp);
   ASSERT_TRUE(udp2.send(frame_message("S01", 1)));
   ASSERT_TRUE(eventually([&] {
