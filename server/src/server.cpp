@@ -44,11 +44,13 @@ struct Server::Impl {
 
   Options options;
   AccessPolicy access;
+  // Before the contexts: handlers they still hold at destruction (after a forced stop)
+  // may own sessions, whose destructors count in it.
+  Metrics metrics;
   asio::io_context ioc;      // ingest, subject strands, HTTP
   asio::io_context out_ioc;  // subscriber sessions (their writes never queue ahead of frames)
   std::optional<asio::executor_work_guard<asio::io_context::executor_type>> out_work;
   asio::signal_set signals;
-  Metrics metrics;
   std::unique_ptr<StateStore> store;
   Hub hub;
   Ingest ingest;
