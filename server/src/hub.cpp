@@ -229,9 +229,17 @@ void Hub::release(const std::shared_ptr<Subscription>& sub) {
   sub->cancelled.store(true);
   std::lock_guard lock(mu_);
   std::erase(subscriptions_, sub);
+  // Weak references: a handler left in a stopped io_context (a session closing after the
+  // frame threads returned) must own neither the subject nor the session, which would
+  // then outlive the subscriber context their sockets belong to.
+  const std::weak_ptr<Subscription> weak = sub;
   for (auto& [n, s] : subjects_) {
     if (!sub->wants(n)) continue;
-    asio::post(s->strand(), [s = s, sub] { s->detach(sub.get()); });
+    asio::post(s->strand(), [subject = std::weak_ptr<Subject>(s), weak] {
+      auto live = weak.lock();
+      auto subj = subject.lock();
+      if (live && subj) subj->detach(live.get());
+    });
   }
 }
 
