@@ -12,6 +12,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <cerrno>
 #include <mutex>
 #include <vector>
 
@@ -80,9 +81,10 @@ class Acceptor final : public Listener, public std::enable_shared_from_this<Acce
   // Out of descriptors (or memory) nothing can be accepted until something closes:
   // retrying at once would spin. Wait, then accept again.
   void accept_failed(const boost::system::error_code& ec) {
-    const bool exhausted = ec == asio::error::no_descriptors ||
-                           ec == boost::system::errc::too_many_files_open_in_system ||
-                           ec == asio::error::no_buffer_space || ec == asio::error::no_memory;
+    // errno values (system category); comparing with errc enums trips UBSan's vptr check
+    // across Boost's error categories.
+    const int v = ec.value();
+    const bool exhausted = v == EMFILE || v == ENFILE || v == ENOBUFS || v == ENOMEM;
     const auto wait = exhausted ? std::chrono::milliseconds(100) : std::chrono::milliseconds(10);
     if (exhausted) {
       limits_.counters->hit(Limit::FileDescriptors, what_ + ": accept failed: " + ec.message() +
