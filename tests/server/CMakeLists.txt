@@ -24,3 +24,9 @@ pigstream_test(biofeedback_test SOURCES biofeedback_test.cpp
   LIBS pigstream::server_harness pigstream::clients pigstream::protocol nlohmann_json::nlohmann_json
   TIMEOUT 300)
 add_dependencies(biofeedback_test pigstream-server)
+
+# Issue 11 hardening (limits, access, state dir, persistence) against the real binary.
+pigstream_test(hardening_test SOURCES hardening_test.cpp
+  LIBS pigstream::server_harness pigstream::protocol nlohmann_json::nlohmann_json
+  TIMEOUT 300 SERIAL)
+add_dependencies(hardening_test pigstream-server)

@@ -88,6 +88,7 @@ std::vector<json> read_until_frame(LineClient& sub, std::int64_t last) {
   return out;
 }
 
+// A subscriber of a calibrated subject, attached to it when this returns.
 std::unique_ptr<LineClient> subscriber(const ServerProcess& server, std::string_view subscribe) {
   auto sub = LineClient::connect(server.ports().subscribe_tcp);
   EXPECT_TRUE(sub);
@@ -95,6 +96,11 @@ std::unique_ptr<LineClient> subscriber(const ServerProcess& server, std::string_
   EXPECT_TRUE(sub->send(std::string(subscribe) + "\n"));
   while (auto line = sub->read_line(5s)) {
     if (line->find("\"type\":\"subscribed\"") != std::string::npos) break;
+  }
+  // The answer comes before the subscription reaches the (calibrated) subject; the subject's
+  // calibration message, sent when it attaches, says frames sent from now on will arrive.
+  while (auto line = sub->read_line(10s)) {
+    if (line->find("\"type\":\"calibration\"") != std::string::npos) break;
   }
   return sub;
 }

@@ -54,7 +54,7 @@ const connection = new Connection(params.get('ws') || defaultUrl(), {
   subscribe,
 });
 
-const api = new ApiPoller(httpBase(connection.url));
+const api = new ApiPoller(httpBase(connection.url), 2000, params.get('token'));
 
 // -- biofeedback: cues, sound, the therapist panel, cues-only mode ----------------------
 const beeper = new Beeper();
