@@ -101,41 +101,46 @@ double band_distance(double value, double low, double high) {
 }
 
 void TargetEvaluator::set(std::vector<Target> targets) {
-  std::vector<std::optional<double>> since(targets.size());
+  std::vector<Track> track(targets.size());
   for (std::size_t i = 0; i < targets.size(); ++i) {
     for (std::size_t j = 0; j < targets_.size(); ++j) {
-      if (targets_[j] == targets[i]) since[i] = in_band_since_[j];
+      if (targets_[j] == targets[i]) track[i] = track_[j];
     }
   }
   targets_ = std::move(targets);
-  in_band_since_ = std::move(since);
+  track_ = std::move(track);
 }
 
 void TargetEvaluator::evaluate(const Kinematics& k, double t_s, std::vector<TargetVerdict>& out) {
   if (last_t_ && t_s < *last_t_) {
-    for (auto& s : in_band_since_) s.reset();
+    for (auto& s : track_) s.in_band_since.reset();
   }
   last_t_ = t_s;
   out.resize(targets_.size());
   for (std::size_t i = 0; i < targets_.size(); ++i) {
     const Target& t = targets_[i];
+    Track& s = track_[i];
     TargetVerdict& v = out[i];
     v = TargetVerdict{};
     const std::optional<double> value = target_value(k, t.output);
     if (!value || !std::isfinite(*value)) {
-      in_band_since_[i].reset();
+      s.in_band_since.reset();
+      v.left = s.left;
       continue;
     }
     v.valid = true;
     v.value = *value;
     v.distance = band_distance(*value, t.low, t.high);
     v.in_band = v.distance == 0;
+    if (!v.in_band && s.last_in_band.value_or(false) && s.left < UINT32_MAX) ++s.left;
+    s.last_in_band = v.in_band;
+    v.left = s.left;
     if (!v.in_band) {
-      in_band_since_[i].reset();
+      s.in_band_since.reset();
       continue;
     }
-    if (!in_band_since_[i]) in_band_since_[i] = t_s;
-    v.held_s = t_s - *in_band_since_[i];
+    if (!s.in_band_since) s.in_band_since = t_s;
+    v.held_s = t_s - *s.in_band_since;
     v.hold_met = t.hold_s && v.held_s >= *t.hold_s;
   }
 }

@@ -6,6 +6,7 @@
 #include "pigstream/core/gaps.hpp"
 #include "pigstream/protocol/messages.hpp"
 
+#include <charconv>
 #include <cstring>
 
 #include <nlohmann/json.hpp>
@@ -326,6 +327,9 @@ void append_frame_notes(const FrameNotes& notes, std::string& out) {
         out.append(buf, p);
       }
       if (ts[i].hold_s) out.append(v.hold_met ? ",\"hold_met\":true" : ",\"hold_met\":false");
+      out.append(",\"left\":");
+      char num[16];
+      out.append(num, std::to_chars(num, num + sizeof num, v.left).ptr);
       out.push_back('}');
     }
     out.push_back('}');

@@ -112,6 +112,31 @@ TEST(TargetEvaluator, HoldCountsFromEnteringTheBandAndRestartsOnLeaving) {
   EXPECT_EQ(v[0].held_s, 0) << "re-entering starts a new hold";
 }
 
+TEST(TargetEvaluator, LeftCountsEveryLeaveOnEveryFrameAcrossFramesWithoutValue) {
+  TargetEvaluator ev;
+  ev.set({elbow(80, 100)});
+  std::vector<TargetVerdict> v;
+  ev.evaluate(with_left_elbow(70), 0.0, v);
+  EXPECT_EQ(v[0].left, 0u) << "starting outside is not a leave";
+  ev.evaluate(with_left_elbow(90), 0.001, v);
+  ev.evaluate(with_left_elbow(101), 0.002, v);  // left for one frame only
+  EXPECT_EQ(v[0].left, 1u);
+  ev.evaluate(with_left_elbow(102), 0.003, v);
+  EXPECT_EQ(v[0].left, 1u) << "staying outside is one leave";
+  ev.evaluate(with_left_elbow(90), 0.004, v);
+  EXPECT_EQ(v[0].left, 1u);
+  ev.evaluate(Kinematics{}, 0.005, v);  // no value: neither in nor out
+  EXPECT_EQ(v[0].left, 1u) << "the count is reported in frames without a value";
+  ev.evaluate(with_left_elbow(79), 0.006, v);
+  EXPECT_EQ(v[0].left, 2u) << "in band, no value, out of band is a leave";
+  ev.set({elbow(80, 100)});  // unchanged: keeps its count
+  ev.evaluate(with_left_elbow(79), 0.007, v);
+  EXPECT_EQ(v[0].left, 2u);
+  ev.set({elbow(81, 100)});  // changed: starts afresh
+  ev.evaluate(with_left_elbow(79), 0.008, v);
+  EXPECT_EQ(v[0].left, 0u);
+}
+
 TEST(TargetEvaluator, NullOutputIsNoVerdictAndRestartsTheHold) {
   TargetEvaluator ev;
   ev.set({elbow(80, 100)});

@@ -81,6 +81,7 @@ TEST(FrameNotes, FeedbackIsNullWhereTheOutputIsNullAndAbsentPiecesAreNotWritten)
   in.in_band = true;
   in.held_s = 1.25;
   in.hold_met = true;
+  in.left = 3;
   std::vector<core::TargetVerdict> verdicts{in, core::TargetVerdict{}};
   FrameNotes notes;
   EXPECT_FALSE(notes.any());
@@ -93,9 +94,10 @@ TEST(FrameNotes, FeedbackIsNullWhereTheOutputIsNullAndAbsentPiecesAreNotWritten)
   const json j = json::parse(out);
   EXPECT_EQ(
       j["feedback"]["a"],
-      json::parse(R"({"in_band":true,"distance":0,"held_s":1.25,"value":5,"hold_met":true})"));
+      json::parse(
+          R"({"in_band":true,"distance":0,"held_s":1.25,"value":5,"hold_met":true,"left":3})"));
   EXPECT_EQ(j["feedback"]["b"],
-            json::parse(R"({"in_band":null,"distance":null,"held_s":null,"value":null})"));
+            json::parse(R"({"in_band":null,"distance":null,"held_s":null,"value":null,"left":0})"));
   EXPECT_FALSE(j.contains("smoothed"));
   EXPECT_FALSE(j.contains("filled"));
 }

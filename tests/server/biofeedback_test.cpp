@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdlib>
+#include <optional>
 
 namespace {
 
@@ -222,7 +223,8 @@ TEST(BiofeedbackFrames, FeedbackInEveryFrameNullWhereTheOutputIsNullAndAnnounced
   }
   ASSERT_TRUE(ingest->send(batch));
   lines = read_until_frame(*sub, static_cast<std::int64_t>(n));
-  std::size_t in = 0, out = 0, nulls = 0, held = 0;
+  std::size_t in = 0, out = 0, nulls = 0, held = 0, leaves = 0;
+  std::optional<bool> last_inside;  // of the last frame with a value
   for (const auto& j : lines) {
     if (j["type"] != "kinematics") continue;
     ASSERT_TRUE(j.contains("feedback")) << j.dump();
@@ -231,11 +233,15 @@ TEST(BiofeedbackFrames, FeedbackInEveryFrameNullWhereTheOutputIsNullAndAnnounced
     if (angle.is_null()) {
       EXPECT_TRUE(fb["in_band"].is_null());
       EXPECT_TRUE(fb["distance"].is_null());
+      EXPECT_EQ(fb["left"], leaves) << "the count is in frames without a value too";
       ++nulls;
       continue;
     }
     const double x = angle[0].get<double>();
     const bool inside = x >= low && x <= high;
+    if (!inside && last_inside.value_or(false)) ++leaves;
+    last_inside = inside;
+    EXPECT_EQ(fb["left"], leaves) << "every leave counted, on the frame it happens";
     EXPECT_EQ(fb["in_band"].get<bool>(), inside) << x;
     EXPECT_NEAR(fb["value"].get<double>(), x, 1e-5);
     if (inside) {
@@ -251,6 +257,7 @@ TEST(BiofeedbackFrames, FeedbackInEveryFrameNullWhereTheOutputIsNullAndAnnounced
   EXPECT_GT(out, 10u);
   EXPECT_EQ(nulls, 5u);
   EXPECT_GT(held, 0u) << "some stretch in the band lasted 0.2 s";
+  EXPECT_GT(leaves, 0u);
 
   // A new subscriber is sent the targets with the calibration.
   auto late = LineClient::connect(server->ports().subscribe_tcp);

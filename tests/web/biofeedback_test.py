@@ -5,7 +5,8 @@ extends), headless Chromium over the DevTools protocol (cdp.py). Asserts that a 
 entered through the page's therapist panel reaches the control API, that frames in and
 out of the band flip the cue (the server's verdicts), that the band is shaded and the
 cues-only mode shows; saves screenshots. Then measures, without asserting any timing,
-the page at 100 Hz and at 1000 Hz (and at 1000 Hz with a 60 Hz display rate): frames
+the page at 100 Hz and at 1000 Hz at its default display rate (and at 1000 Hz with every
+frame, ?rate=full): frames
 drawn per second, Chromium's CPU, plot vertices per panel, the plot buffer.
 
     biofeedback_test.py --bin-dir build/bin --out build/tests/web [--chromium PATH]
@@ -210,12 +211,14 @@ def run(args):
         errors = browser.console_errors()
         check(not errors, f"no page errors ({errors[:3]})")
 
-        # Figures (not assertions): the page at 100 Hz, 1000 Hz, and 1000 Hz at a 60 Hz display rate.
+        # Figures (not assertions): the page at 100 Hz and 1000 Hz at its default display rate,
+        # and at 1000 Hz with every frame (?rate=full).
         api(http, "PUT", "/api/subjects/S01/targets",
             {"targets": [{"name": "elbow", "output": "LElbowAngles.x", "low": 80, "high": 100}]})
         figures = {}
+        # Default: the page's display rate (at most 120 frames/s); "full": every frame.
         for label, rate, url_rate in (("100Hz", 100, None), ("1000Hz", 1000, None),
-                                      ("1000Hz_display60", 1000, 60)):
+                                      ("1000Hz_full", 1000, "full")):
             frame = streamer.stop()
             browser.open_page(f"http://127.0.0.1:{http}/?subject=S01&window=10"
                               + (f"&rate={url_rate}" if url_rate else ""))
@@ -224,9 +227,15 @@ def run(args):
             time.sleep(args.fill_s)
             figures[label] = measure(browser, args.measure_s)
             print(f"figure {label}: {json.dumps(figures[label])}", flush=True)
-        check(figures["1000Hz"]["span_s"] >= 9.5,
-              f"at 1000 Hz the 10 s window fills ({figures['1000Hz']['span_s']} s held, "
-              f"buffer {figures['1000Hz']['capacity']} samples)")
+        for label in ("1000Hz", "1000Hz_full"):
+            check(figures[label]["span_s"] >= 9.5,
+                  f"{label}: the 10 s window fills ({figures[label]['span_s']} s held, "
+                  f"buffer {figures[label]['capacity']} samples)")
+        check(figures["1000Hz"]["frames_per_s"] < 200,
+              f"by default a 1000 Hz stream reaches the page at a display rate "
+              f"({figures['1000Hz']['frames_per_s']:.0f} frames/s)")
+        check(figures["1000Hz_full"]["frames_per_s"] > 500,
+              f"?rate=full: every frame ({figures['1000Hz_full']['frames_per_s']:.0f} frames/s)")
         with open(os.path.join(args.out, "biofeedback-figures.json"), "w") as f:
             json.dump({"date": time.strftime("%Y-%m-%d %H:%M"), "load": os.getloadavg(),
                        "figures": figures}, f, indent=1)

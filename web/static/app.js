@@ -4,8 +4,9 @@
 // URL options: ?subject=NAME (start on it), ?ws=URL (another server),
 // ?plots=Elbow.0,Shoulder.1 (panels), ?window=10 (seconds), ?markers=1 (also draw the raw
 // markers: subscribes to the "markers" part), ?rate=60 (display rate: the server sends at
-// most that many frames a second, max_rate_hz; the cues still show the server's verdicts,
-// computed on every frame), ?cues=1 (cues only), ?sound=1 (the cue's tone).
+// most that many frames a second, max_rate_hz; default 120, so a 100 Hz stream arrives whole
+// and a 1 kHz one is not parsed frame by frame; ?rate=full: every frame; the cues still show
+// the server's verdicts, computed on every frame), ?cues=1 (cues only), ?sound=1 (the tone).
 
 import { Store } from './store.js';
 import { Connection, defaultUrl } from './connection.js';
@@ -37,7 +38,10 @@ const view = {
 
 // -- connection ------------------------------------------------------------------------
 const wantMarkers = params.get('markers') === '1';
-const displayRateHz = Number(params.get('rate')) > 0 ? Number(params.get('rate')) : 0;
+const DEFAULT_DISPLAY_RATE_HZ = 120;  // above 100 Hz streams, below what a page can parse at 1 kHz
+const rateParam = params.get('rate');
+const displayRateHz = rateParam === 'full' ? 0
+  : Number(rateParam) > 0 ? Number(rateParam) : DEFAULT_DISPLAY_RATE_HZ;
 const subscribe = wantMarkers || displayRateHz ? { type: 'subscribe' } : null;
 if (wantMarkers) subscribe.parts = ['joints', 'segments', 'angles', 'markers'];
 if (displayRateHz) subscribe.max_rate_hz = displayRateHz;

@@ -23,7 +23,8 @@ export function parseTargets(msg) {
     }));
 }
 
-// A frame's `feedback` object: name -> {inBand (true/false/null), distance, heldS, value, holdMet}.
+// A frame's `feedback` object: name -> {inBand (true/false/null), distance, heldS, value, holdMet,
+// left (the server's count of leaves, made on every frame, so one between two drawn frames counts)}.
 export function parseFeedback(fb) {
   const out = new Map();
   if (!fb || typeof fb !== 'object') return out;
@@ -35,6 +36,7 @@ export function parseFeedback(fb) {
       heldS: finite(v.held_s),
       value: finite(v.value),
       holdMet: typeof v.hold_met === 'boolean' ? v.hold_met : null,
+      left: Number.isInteger(v.left) ? v.left : null,
     });
   }
   return out;
@@ -85,6 +87,7 @@ export class CueBoard {
     this.beeper = beeper;
     this.tiles = new Map();
     this.lastInBand = new Map();
+    this.lastLeft = new Map();
     this.leaves = 0;
     this.key = '';
   }
@@ -95,6 +98,7 @@ export class CueBoard {
     if (key !== this.key) {
       this.key = key;
       this.tiles.clear();
+      this.lastLeft.clear();
       this.root.replaceChildren(...targets.map((t) => {
         const tile = document.createElement('div');
         tile.className = 'cue none';
@@ -132,11 +136,20 @@ export class CueBoard {
         hintText = v.distance > 0 ? `${fmt(v.distance)}${u} above` : `${fmt(-v.distance)}${u} below`;
       }
       if (hint.textContent !== hintText) hint.textContent = hintText;
+      // A leave is the server's: its `left` count went up since the last frame drawn (even
+      // when the frames between, never drawn or never sent, went out and back in). A server
+      // without the count: this page's own in-to-out change between two drawn frames.
+      const count = v ? v.left : null;
+      const lastCount = this.lastLeft.get(name);
       const was = this.lastInBand.get(name);
-      if (was === true && state === 'out') {
-        ++this.leaves;
+      const left = count !== null
+        ? lastCount !== undefined && count > lastCount
+        : was === true && state === 'out';
+      if (left) {
+        this.leaves += count !== null ? count - lastCount : 1;
         this.beeper?.beep();
       }
+      if (count !== null) this.lastLeft.set(name, count);
       if (state !== 'none') this.lastInBand.set(name, state === 'in');
     }
   }

@@ -61,6 +61,10 @@ struct TargetVerdict {
   double distance = 0;    // 0 inside the band; value - high above it (> 0), value - low below (< 0)
   double held_s = 0;      // time since the output entered the band (0 outside)
   bool hold_met = false;  // hold_s given and held_s >= hold_s
+  // Times the output has left the band since the target was set: frames whose value is out
+  // of the band while the last frame with a value was in it (frames without a value skipped).
+  // Counted on every frame, so a display that sees fewer frames still sees each leave.
+  std::uint32_t left = 0;
 };
 
 // Signed distance from `value` to [low, high] (0 inside).
@@ -79,7 +83,12 @@ class TargetEvaluator {
 
  private:
   std::vector<Target> targets_;
-  std::vector<std::optional<double>> in_band_since_;  // per target
+  struct Track {
+    std::optional<double> in_band_since;
+    std::optional<bool> last_in_band;  // of the last frame with a value
+    std::uint32_t left = 0;
+  };
+  std::vector<Track> track_;  // per target
   std::optional<double> last_t_;
 };
 
