@@ -132,7 +132,7 @@ def measure(browser, seconds):
             "frames_per_s": (b["frames"] - a["frames"]) / (t1 - t0),
             "vertices": b["plot"]["vertices"], "samples": b["plot"]["samples"],
             "capacity": b["plot"]["capacity"], "span_s": round(b["plot"]["spanS"], 2),
-            "draw_ms": round(b["drawMs"] or 0, 2)}
+            "draw_ms": round(b["drawMs"] or 0, 2), "display_rate_hz": b.get("displayRateHz")}
 
 
 def run(args):
@@ -216,7 +216,8 @@ def run(args):
         api(http, "PUT", "/api/subjects/S01/targets",
             {"targets": [{"name": "elbow", "output": "LElbowAngles.x", "low": 80, "high": 100}]})
         figures = {}
-        # Default: the page's display rate (at most 120 frames/s); "full": every frame.
+        # Default: every frame, until a stream is faster than 180 Hz, then a 120 Hz display
+        # rate; "full": every frame.
         for label, rate, url_rate in (("100Hz", 100, None), ("1000Hz", 1000, None),
                                       ("1000Hz_full", 1000, "full")):
             frame = streamer.stop()
@@ -231,7 +232,9 @@ def run(args):
             check(figures[label]["span_s"] >= 9.5,
                   f"{label}: the 10 s window fills ({figures[label]['span_s']} s held, "
                   f"buffer {figures[label]['capacity']} samples)")
-        check(figures["1000Hz"]["frames_per_s"] < 200,
+        check(figures["100Hz"]["display_rate_hz"] is None,
+              "by default a 100 Hz stream is taken whole (no display rate)")
+        check(figures["1000Hz"]["display_rate_hz"] == 120 and figures["1000Hz"]["frames_per_s"] < 200,
               f"by default a 1000 Hz stream reaches the page at a display rate "
               f"({figures['1000Hz']['frames_per_s']:.0f} frames/s)")
         check(figures["1000Hz_full"]["frames_per_s"] > 500,

@@ -4,9 +4,9 @@
 // URL options: ?subject=NAME (start on it), ?ws=URL (another server),
 // ?plots=Elbow.0,Shoulder.1 (panels), ?window=10 (seconds), ?markers=1 (also draw the raw
 // markers: subscribes to the "markers" part), ?rate=60 (display rate: the server sends at
-// most that many frames a second, max_rate_hz; default 120, so a 100 Hz stream arrives whole
-// and a 1 kHz one is not parsed frame by frame; ?rate=full: every frame; the cues still show
-// the server's verdicts, computed on every frame), ?cues=1 (cues only), ?sound=1 (the tone).
+// most that many frames a second, max_rate_hz; by default 120 once a stream comes faster
+// than 180 Hz, so a 1 kHz one is not parsed frame by frame; ?rate=full: every frame; the cues
+// still show the server's verdicts, computed on every frame), ?cues=1 (cues only), ?sound=1.
 
 import { Store } from './store.js';
 import { Connection, defaultUrl } from './connection.js';
@@ -38,13 +38,25 @@ const view = {
 
 // -- connection ------------------------------------------------------------------------
 const wantMarkers = params.get('markers') === '1';
-const DEFAULT_DISPLAY_RATE_HZ = 120;  // above 100 Hz streams, below what a page can parse at 1 kHz
+// Display rate: ?rate=N caps at once; by default the page takes every frame until a stream
+// comes faster than AUTO_CAP_ABOVE_HZ, then resubscribes at DEFAULT_DISPLAY_RATE_HZ (the
+// server thins by arrival time, so a cap would also thin a 100 Hz stream's bunched frames).
+const DEFAULT_DISPLAY_RATE_HZ = 120;
+const AUTO_CAP_ABOVE_HZ = 180;
 const rateParam = params.get('rate');
-const displayRateHz = rateParam === 'full' ? 0
-  : Number(rateParam) > 0 ? Number(rateParam) : DEFAULT_DISPLAY_RATE_HZ;
+const autoCap = rateParam === null;
+const displayRateHz = Number(rateParam) > 0 ? Number(rateParam) : 0;
 const subscribe = wantMarkers || displayRateHz ? { type: 'subscribe' } : null;
 if (wantMarkers) subscribe.parts = ['joints', 'segments', 'angles', 'markers'];
 if (displayRateHz) subscribe.max_rate_hz = displayRateHz;
+view.displayRateHz = displayRateHz || null;
+// Called with the selected subject's incoming rate; once capped, stays capped (reconnects too).
+function capDisplayRate(rateHz) {
+  if (!autoCap || view.displayRateHz || !(rateHz > AUTO_CAP_ABOVE_HZ)) return;
+  view.displayRateHz = DEFAULT_DISPLAY_RATE_HZ;
+  connection.subscribe = { ...(subscribe || { type: 'subscribe' }), max_rate_hz: DEFAULT_DISPLAY_RATE_HZ };
+  if (connection.ws && connection.state === 'open') connection.ws.send(JSON.stringify(connection.subscribe));
+}
 const connection = new Connection(params.get('ws') || defaultUrl(), {
   onMessage: (msg, now) => store.handle(msg, now),
   onBadMessage: (text) => {
@@ -241,6 +253,7 @@ const fmtNum = (v, digits = 0) => (v === null || v === undefined || !Number.isFi
 function updateStatusText(subject, nowMs) {
   const k = subject?.latest;
   const sum = subject ? subject.meter.summary(nowMs) : null;
+  if (sum) capDisplayRate(sum.rateHz);
   const cal = subject?.calibration;
   const fps = view.fpsTimes.length > 1
     ? ((view.fpsTimes.length - 1) * 1000) / (view.fpsTimes[view.fpsTimes.length - 1] - view.fpsTimes[0]) : 0;
@@ -349,7 +362,7 @@ function publishStatus(subject, plotPoints) {
     smoothed: subject?.smoothed ?? null,
     filled: subject ? [...subject.filled] : [],
     targetRequests: targetPanel.requests,
-    displayRateHz,
+    displayRateHz: view.displayRateHz,  // null: every frame
   };
   window.pigstreamStatus = Object.freeze(status);
 }
