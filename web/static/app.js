@@ -5,7 +5,7 @@
 // ?plots=Elbow.0,Shoulder.1 (panels), ?window=10 (seconds), ?markers=1 (also draw the raw
 // markers: subscribes to the "markers" part), ?rate=60 (display rate: the server sends at
 // most that many frames a second, max_rate_hz; by default 120 once a stream comes faster
-// than 180 Hz, so a 1 kHz one is not parsed frame by frame; ?rate=full: every frame; the cues
+// than 300 Hz for 1 s, so a 1 kHz one is not parsed frame by frame; ?rate=full: every frame; the cues
 // still show the server's verdicts, computed on every frame), ?cues=1 (cues only), ?sound=1.
 
 import { Store } from './store.js';
@@ -42,7 +42,8 @@ const wantMarkers = params.get('markers') === '1';
 // comes faster than AUTO_CAP_ABOVE_HZ, then resubscribes at DEFAULT_DISPLAY_RATE_HZ (the
 // server thins by arrival time, so a cap would also thin a 100 Hz stream's bunched frames).
 const DEFAULT_DISPLAY_RATE_HZ = 120;
-const AUTO_CAP_ABOVE_HZ = 180;
+const AUTO_CAP_ABOVE_HZ = 300;
+const AUTO_CAP_READINGS = 5;  // consecutive status readings (200 ms apart): not one burst
 const rateParam = params.get('rate');
 const autoCap = rateParam === null;
 const displayRateHz = Number(rateParam) > 0 ? Number(rateParam) : 0;
@@ -52,7 +53,9 @@ if (displayRateHz) subscribe.max_rate_hz = displayRateHz;
 view.displayRateHz = displayRateHz || null;
 // Called with the selected subject's incoming rate; once capped, stays capped (reconnects too).
 function capDisplayRate(rateHz) {
-  if (!autoCap || view.displayRateHz || !(rateHz > AUTO_CAP_ABOVE_HZ)) return;
+  if (!autoCap || view.displayRateHz) return;
+  view.fastReadings = rateHz > AUTO_CAP_ABOVE_HZ ? (view.fastReadings || 0) + 1 : 0;
+  if (view.fastReadings < AUTO_CAP_READINGS) return;
   view.displayRateHz = DEFAULT_DISPLAY_RATE_HZ;
   connection.subscribe = { ...(subscribe || { type: 'subscribe' }), max_rate_hz: DEFAULT_DISPLAY_RATE_HZ };
   if (connection.ws && connection.state === 'open') connection.ws.send(JSON.stringify(connection.subscribe));
