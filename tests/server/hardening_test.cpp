@@ -128,6 +128,13 @@ TEST(HardeningConnections, TheConnectionCapKeepsHealthReachableWhenAFloodWouldEx
 }
 
 TEST(HardeningConnections, OutOfDescriptorsTheAcceptLoopWaitsInsteadOfSpinning) {
+#if defined(__SANITIZE_ADDRESS__)
+  // The sanitizer build (address,undefined) cannot run out of descriptors: UBSan's vptr check
+  // probes memory through a pipe, and with no descriptor left it reports every virtual call
+  // (an error_category's, in Boost.System) as "invalid vptr" and stops the server. The
+  // Release suite runs this test.
+  GTEST_SKIP() << "UBSan's vptr check needs a free descriptor; run in the Release suite";
+#endif
   // No effective cap: the flood exhausts the 128 descriptors.
   auto server = server_with({"--max-connections", "100000"}, {}, 128);
   ASSERT_TRUE(server);
