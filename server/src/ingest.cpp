@@ -25,6 +25,8 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
                                       std::string(expected_subject) + "'");
     return;
   }
+  SiteGate* const site = transport == Transport::Nats ? nullptr : site_;
+  if (site && !site->admit(msg.subject, transport)) return;
   std::shared_ptr<Subject> s = hub_.find(msg.subject);
   if (!s) {
     auto created = hub_.get_or_create(msg.subject, name(transport));
@@ -44,6 +46,7 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
   asio::post(s->strand(), [s, frame = msg.frame, received, raw = std::move(raw)]() mutable {
     s->ingest(frame, received, raw);
   });
+  if (site) site->accepted(msg.subject, bytes);
 }
 
 void Ingest::reject(protocol::ErrorKind kind, std::string_view source, std::string_view message) {

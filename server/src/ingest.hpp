@@ -16,6 +16,17 @@
 
 namespace pigstream::server {
 
+// With --nats (NatsNode): the site's say on marker frames from UDP/TCP. Called on the
+// listeners' I/O threads, concurrently; the gate counts and logs its refusals itself.
+class SiteGate {
+ public:
+  virtual ~SiteGate() = default;
+  // Whether this server may process `subject`'s frame now (it holds the subject's lease).
+  virtual bool admit(std::string_view subject, Transport transport) = 0;
+  // An admitted frame, once posted to its subject: `bytes` as received.
+  virtual void accepted(std::string_view subject, std::string_view bytes) = 0;
+};
+
 class Ingest {
  public:
   explicit Ingest(Hub& hub) : hub_(hub), metrics_(hub.metrics()) {}
@@ -25,6 +36,8 @@ class Ingest {
   // (NATS: the subject named by the NATS subject) when given must be the message's.
   void message(std::string_view bytes, Transport transport, Clock::time_point received,
                std::string_view expected_subject = {});
+  // Sets the gate for UDP/TCP frames (not owned; outlives the I/O threads). Before they run.
+  void set_site_gate(SiteGate* gate) { site_ = gate; }
   // Counts a message rejected before decoding (e.g. too large) and logs it.
   void reject(protocol::ErrorKind kind, std::string_view source, std::string_view message);
 
@@ -33,6 +46,7 @@ class Ingest {
 
   Hub& hub_;
   Metrics& metrics_;
+  SiteGate* site_ = nullptr;
   std::atomic<std::int64_t> last_reject_log_ns_{0};
   std::atomic<std::uint64_t> suppressed_rejects_{0};
 };

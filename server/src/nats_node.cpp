@@ -52,7 +52,7 @@ std::optional<LeaseValue> parse_lease(std::string_view bytes) {
 
 // ------------------------------------------------------------------ implementation
 
-struct NatsNode::Impl {
+struct NatsNode::Impl final : SiteGate {
   Impl(const Options::Nats& o, std::string default_id, Hub& h, Ingest& i, asio::io_context& ctx,
        NatsCalibrationStore& s)
       : options(o),
@@ -83,6 +83,7 @@ struct NatsNode::Impl {
   struct Outgoing {
     Message msg;
     protocol::NatsStream stream;
+    std::string subject;  // Markers only (republished UDP/TCP frames)
   };
   std::mutex pub_mu;
   std::condition_variable pub_cv;
@@ -103,6 +104,10 @@ struct NatsNode::Impl {
   kvStore* calibrations = nullptr;
   std::thread worker;
   std::atomic<std::int64_t> last_error_log_ns{0};
+  std::atomic<bool> site_ready{false};  // the buckets are there (setup() done)
+  std::map<std::string, std::string, std::less<>> held_elsewhere;  // guarded by owned_mu
+  std::atomic<std::int64_t> last_refusal_log_ns{0};
+  std::atomic<std::uint64_t> suppressed_refusals{0};
 
   bool connected() const { return nc && natsConnection_Status(nc) == NATS_CONN_STATUS_CONNECTED; }
 
@@ -117,7 +122,7 @@ struct NatsNode::Impl {
   }
 
   // ---- publish
-  void push(Message msg, protocol::NatsStream stream) {
+  void push(Message msg, protocol::NatsStream stream, std::string subject = {}) {
     bool wake = false;
     {
       std::lock_guard lock(pub_mu);
@@ -126,7 +131,7 @@ struct NatsNode::Impl {
         return;
       }
       wake = pub_queue.empty();
-      pub_queue.push_back({std::move(msg), stream});
+      pub_queue.push_back({std::move(msg), stream, std::move(subject)});
     }
     if (wake) pub_cv.notify_one();
   }
@@ -147,18 +152,21 @@ struct NatsNode::Impl {
           metrics.nats_dropped_disconnected.fetch_add(1, std::memory_order_relaxed);
           continue;
         }
-        const auto head = protocol::message_head(*o.msg);
-        if (!head) continue;
-        auto& cache = names[static_cast<int>(o.stream)];
-        auto it = cache.find(head->subject);
-        if (it == cache.end()) {
-          it = cache
-                   .emplace(std::string(head->subject),
-                            protocol::nats_subject(head->subject, o.stream))
-                   .first;
+        std::string_view subject = o.subject;
+        if (o.stream != protocol::NatsStream::Markers) {
+          const auto head = protocol::message_head(*o.msg);
+          if (!head) continue;
+          subject = head->subject;
         }
-        const natsStatus s = natsConnection_Publish(nc, it->second.c_str(), o.msg->data(),
-                                                    static_cast<int>(o.msg->size()));
+        auto& cache = names[static_cast<int>(o.stream)];
+        auto it = cache.find(subject);
+        if (it == cache.end()) {
+          it = cache.emplace(std::string(subject), protocol::nats_subject(subject, o.stream)).first;
+        }
+        const natsStatus s = o.stream == protocol::NatsStream::Markers
+                                 ? publish_republished(it->second, *o.msg)
+                                 : natsConnection_Publish(nc, it->second.c_str(), o.msg->data(),
+                                                          static_cast<int>(o.msg->size()));
         if (s == NATS_OK) {
           metrics.nats_published.fetch_add(1, std::memory_order_relaxed);
         } else {
@@ -170,12 +178,60 @@ struct NatsNode::Impl {
     }
   }
 
+  // A UDP/TCP marker frame on pigstream.<token>.markers, marked with our id so that no
+  // server (this one included) ingests it again.
+  natsStatus publish_republished(const std::string& nats_subject, const std::string& bytes) {
+    natsMsg* m = nullptr;
+    natsStatus s = natsMsg_Create(&m, nats_subject.c_str(), nullptr, bytes.data(),
+                                  static_cast<int>(bytes.size()));
+    if (s == NATS_OK) s = natsMsgHeader_Set(m, protocol::kNatsOriginHeader, id.c_str());
+    if (s == NATS_OK) s = natsConnection_PublishMsg(nc, m);
+    natsMsg_Destroy(m);
+    return s;
+  }
+
+  // ---- UDP/TCP frames (SiteGate; the listeners' I/O threads)
+  bool admit(std::string_view subject, Transport transport) override {
+    if (owns(subject)) return true;
+    want_claim(std::string(subject));
+    // No site to ask (NATS down, or JetStream not ready yet): served locally as without
+    // --nats; the lease is claimed once the site answers.
+    if (!site_ready.load(std::memory_order_acquire) || !connected()) return true;
+    metrics.nats_local_frames_refused.fetch_add(1, std::memory_order_relaxed);
+    std::string holder;
+    {
+      std::lock_guard lock(owned_mu);
+      if (auto it = held_elsewhere.find(subject); it != held_elsewhere.end()) holder = it->second;
+    }
+    const std::int64_t now = Clock::now().time_since_epoch().count();
+    std::int64_t last = last_refusal_log_ns.load();
+    if (now - last >= 1'000'000'000 && last_refusal_log_ns.compare_exchange_strong(last, now)) {
+      const std::uint64_t more = suppressed_refusals.exchange(0);
+      spdlog::warn(
+          "nats: subject {}: {} frame refused: {} ({} more refused in the last second, "
+          "pigstream_nats_local_frames_refused_total)",
+          subject, name(transport),
+          holder.empty() ? "its lease is being claimed" : "its lease is held by " + holder, more);
+    } else {
+      suppressed_refusals.fetch_add(1, std::memory_order_relaxed);
+    }
+    return false;
+  }
+
+  void accepted(std::string_view subject, std::string_view bytes) override {
+    push(std::make_shared<const std::string>(bytes), protocol::NatsStream::Markers,
+         std::string(subject));
+  }
+
   // ---- ingest (libnats's delivery thread)
   static void on_markers(natsConnection*, natsSubscription*, natsMsg* m, void* closure) {
     auto* self = static_cast<Impl*>(closure);
     const auto received = Clock::now();
     const auto route = protocol::parse_nats_subject(natsMsg_GetSubject(m));
-    if (!route || route->stream != protocol::NatsStream::Markers) {
+    const char* origin = nullptr;
+    if (natsMsgHeader_Get(m, protocol::kNatsOriginHeader, &origin) == NATS_OK) {
+      // A frame some server received over UDP/TCP and processed already: recording only.
+    } else if (!route || route->stream != protocol::NatsStream::Markers) {
       self->ingest.reject(protocol::ErrorKind::BadSubject, "nats",
                           std::string("bad NATS subject ") + natsMsg_GetSubject(m));
     } else if (!self->owns(route->subject_name)) {
@@ -235,6 +291,7 @@ struct NatsNode::Impl {
     }
     if (options.record) setup_record(ctx);
     js = ctx;
+    site_ready.store(true, std::memory_order_release);
     spdlog::info("nats: JetStream ready (buckets {}, {}; lease ttl {} ms{})", kLeaseBucket,
                  kCalibrationBucket, lease_ttl.count(), options.record ? ", recording" : "");
     return true;
@@ -280,7 +337,13 @@ struct NatsNode::Impl {
                                                    static_cast<std::size_t>(kvEntry_ValueLen(e))));
     const std::uint64_t last = kvEntry_Revision(e);
     kvEntry_Destroy(e);
-    if (!held || held->server != id) return std::nullopt;
+    if (!held || held->server != id) {
+      if (held) {
+        std::lock_guard lock(owned_mu);
+        held_elsewhere[subject] = held->server;
+      }
+      return std::nullopt;
+    }
     if (kvStore_Update(&rev, leases, key.c_str(), value.data(), static_cast<int>(value.size()),
                        last) == NATS_OK) {
       return rev;
@@ -329,6 +392,7 @@ struct NatsNode::Impl {
     {
       std::lock_guard lock(owned_mu);
       owned[subject] = *rev;
+      held_elsewhere.erase(subject);
       metrics.nats_leases.store(static_cast<std::int64_t>(owned.size()));
     }
     spdlog::info("nats: subject {}: lease taken by {} ({})", subject, id,
@@ -543,6 +607,7 @@ core::Status NatsNode::start() {
       m.options.url, [&m](Message msg, protocol::NatsStream st) { m.push(std::move(msg), st); });
   m.subscription = m.hub.subscribe(m.session, protocol::SubscribeRequest{}, nullptr);
   m.hub.set_site_directory([&m] { return m.site_directory(); });
+  m.ingest.set_site_gate(&m);
   return core::Status::Ok();
 }
 

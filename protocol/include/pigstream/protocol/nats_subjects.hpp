@@ -21,6 +21,11 @@ std::string nats_token(std::string_view subject_name);
 // nullopt: not a token nats_token could have written (bad escape, empty).
 std::optional<std::string> subject_from_token(std::string_view token);
 
+// The NATS header a server sets on the marker frames it republishes (frames it received
+// over UDP/TCP, put on pigstream.<token>.markers for the site's recording); its value is
+// the server's --nats-id. Servers never ingest marker messages carrying it.
+inline constexpr const char* kNatsOriginHeader = "Pigstream-Origin";
+
 // "pigstream.<token>.<stream>".
 std::string nats_subject(std::string_view subject_name, NatsStream stream);
 struct NatsRoute {
