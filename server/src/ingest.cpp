@@ -26,7 +26,7 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
     return;
   }
   SiteGate* const site = transport == Transport::Nats ? nullptr : site_;
-  if (site && !site->admit(msg.subject, transport)) return;
+  if (site && !site->admit(msg.subject, bytes, transport, received)) return;
   std::shared_ptr<Subject> s = hub_.find(msg.subject);
   if (!s) {
     auto created = hub_.get_or_create(msg.subject, name(transport));

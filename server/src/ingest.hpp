@@ -21,8 +21,11 @@ namespace pigstream::server {
 class SiteGate {
  public:
   virtual ~SiteGate() = default;
-  // Whether this server may process `subject`'s frame now (it holds the subject's lease).
-  virtual bool admit(std::string_view subject, Transport transport) = 0;
+  // True: process the frame now (this server holds the subject's lease, or there is no site
+  // to ask). False: the gate took the frame: kept until its lease claim completes (then
+  // handed to Ingest::message again) or refused (another server holds the lease).
+  virtual bool admit(std::string_view subject, std::string_view bytes, Transport transport,
+                     Clock::time_point received) = 0;
   // An admitted frame, once posted to its subject: `bytes` as received.
   virtual void accepted(std::string_view subject, std::string_view bytes) = 0;
 };

@@ -106,6 +106,12 @@ struct NatsNode::Impl final : SiteGate {
   std::atomic<std::int64_t> last_error_log_ns{0};
   std::atomic<bool> site_ready{false};  // the buckets are there (setup() done)
   std::map<std::string, std::string, std::less<>> held_elsewhere;  // guarded by owned_mu
+  struct PendingFrame {  // a UDP/TCP frame kept while its subject's lease is claimed
+    std::string bytes;
+    Transport transport;
+    Clock::time_point received;
+  };
+  std::map<std::string, std::vector<PendingFrame>, std::less<>> pending_frames;  // owned_mu
   std::atomic<std::int64_t> last_refusal_log_ns{0};
   std::atomic<std::uint64_t> suppressed_refusals{0};
 
@@ -190,32 +196,92 @@ struct NatsNode::Impl final : SiteGate {
     return s;
   }
 
-  // ---- UDP/TCP frames (SiteGate; the listeners' I/O threads)
-  bool admit(std::string_view subject, Transport transport) override {
-    if (owns(subject)) return true;
-    want_claim(std::string(subject));
-    // No site to ask (NATS down, or JetStream not ready yet): served locally as without
-    // --nats; the lease is claimed once the site answers.
-    if (!site_ready.load(std::memory_order_acquire) || !connected()) return true;
-    metrics.nats_local_frames_refused.fetch_add(1, std::memory_order_relaxed);
+  // ---- UDP/TCP frames (SiteGate; the listeners' I/O threads, and the worker's flush)
+  // A subject fed over UDP/TCP takes the site lease like a NATS-fed one. Until its claim
+  // completes its frames are kept (at most kMaxPendingFrames), then processed in order when
+  // the claim succeeds, refused when another server holds the lease.
+  static constexpr std::size_t kMaxPendingFrames = 4096;
+  static thread_local bool flushing;  // the worker, handing kept frames to Ingest
+
+  bool admit(std::string_view subject, std::string_view bytes, Transport transport,
+             Clock::time_point received) override {
+    if (flushing) return true;
     std::string holder;
     {
       std::lock_guard lock(owned_mu);
-      if (auto it = held_elsewhere.find(subject); it != held_elsewhere.end()) holder = it->second;
+      auto pending = pending_frames.find(subject);
+      if (pending == pending_frames.end() && owned.find(subject) != owned.end()) return true;
+      // No site to ask (NATS down, or JetStream not ready yet): served locally as without
+      // --nats; the lease is claimed once the site answers.
+      const bool site = site_ready.load(std::memory_order_acquire) && connected();
+      if (!site && pending == pending_frames.end()) {
+        want_claim(std::string(subject));
+        return true;
+      }
+      if (auto it = held_elsewhere.find(subject); it != held_elsewhere.end()) {
+        holder = it->second;
+      } else {
+        if (pending == pending_frames.end())
+          pending = pending_frames.emplace(std::string(subject), std::vector<PendingFrame>{}).first;
+        if (pending->second.size() < kMaxPendingFrames) {
+          pending->second.push_back({std::string(bytes), transport, received});
+          want_claim(std::string(subject));
+          return false;
+        }
+      }
     }
+    want_claim(std::string(subject));
+    refused(subject, transport, 1, holder);
+    return false;
+  }
+
+  // Counts `n` refused UDP/TCP frames; one log line a second at most.
+  void refused(std::string_view subject, Transport transport, std::uint64_t n,
+               const std::string& holder) {
+    metrics.nats_local_frames_refused.fetch_add(n, std::memory_order_relaxed);
     const std::int64_t now = Clock::now().time_since_epoch().count();
     std::int64_t last = last_refusal_log_ns.load();
     if (now - last >= 1'000'000'000 && last_refusal_log_ns.compare_exchange_strong(last, now)) {
       const std::uint64_t more = suppressed_refusals.exchange(0);
       spdlog::warn(
-          "nats: subject {}: {} frame refused: {} ({} more refused in the last second, "
+          "nats: subject {}: {} {} frame(s) refused: {} ({} more refused in the last second, "
           "pigstream_nats_local_frames_refused_total)",
-          subject, name(transport),
-          holder.empty() ? "its lease is being claimed" : "its lease is held by " + holder, more);
+          subject, n, name(transport),
+          holder.empty() ? "its lease claim is pending" : "its lease is held by " + holder, more);
     } else {
-      suppressed_refusals.fetch_add(1, std::memory_order_relaxed);
+      suppressed_refusals.fetch_add(n, std::memory_order_relaxed);
     }
-    return false;
+  }
+
+  // After a claim attempt (worker): the kept frames go to the pipeline in order (lease
+  // ours) or are refused (another server's). Frames arriving meanwhile join the queue, so
+  // the order holds until the queue is gone.
+  void settle_pending(const std::string& subject) {
+    for (;;) {
+      std::vector<PendingFrame> frames;
+      std::string holder;
+      bool ours = false;
+      {
+        std::lock_guard lock(owned_mu);
+        auto it = pending_frames.find(subject);
+        if (it == pending_frames.end()) return;
+        ours = owned.find(subject) != owned.end();
+        if (auto h = held_elsewhere.find(subject); h != held_elsewhere.end()) holder = h->second;
+        if (!ours && holder.empty()) return;  // claim not decided: keep them
+        if (it->second.empty()) {
+          pending_frames.erase(it);
+          return;
+        }
+        frames.swap(it->second);
+      }
+      if (!ours) {
+        refused(subject, frames.front().transport, frames.size(), holder);
+        continue;
+      }
+      flushing = true;  // admit() lets these through
+      for (auto& f : frames) ingest.message(f.bytes, f.transport, f.received);
+      flushing = false;
+    }
   }
 
   void accepted(std::string_view subject, std::string_view bytes) override {
@@ -494,6 +560,10 @@ struct NatsNode::Impl final : SiteGate {
         if (stopping) return;
         wanted.swap(claims_wanted);
       }
+      {
+        std::lock_guard lock(owned_mu);  // kept frames whose claim is not decided yet
+        for (const auto& [subject, frames] : pending_frames) wanted.insert(subject);
+      }
       if (!setup()) continue;
       const auto now = Clock::now();
       write_calibrations();
@@ -504,6 +574,7 @@ struct NatsNode::Impl final : SiteGate {
         last = now;
         take_over(subject);
       }
+      for (const auto& subject : wanted) settle_pending(subject);
       if (now >= next_renew) {
         next_renew = now + renew_every;
         renew();
@@ -529,6 +600,8 @@ struct NatsNode::Impl final : SiteGate {
     spdlog::warn("nats: disconnected from {}, reconnecting", self->options.url);
   }
 };
+
+thread_local bool NatsNode::Impl::flushing = false;
 
 // ------------------------------------------------------------------ the publishing session
 

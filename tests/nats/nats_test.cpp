@@ -627,4 +627,126 @@ TEST(NatsRecording, ARecordingReplayedThroughAServerGivesTheOriginalKinematics) 
   fs::remove_all(dir);
 }
 
+// ------------------------------------------------------------------ UDP-fed subjects on the site
+
+// Sends frames [from, to) of `frames` over UDP, paced.
+void send_udp(UdpSender& udp, const std::vector<std::string>& frames, std::size_t from,
+              std::size_t to) {
+  for (std::size_t i = from; i < to; ++i) {
+    ASSERT_TRUE(udp.send(frames[i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+}
+
+TEST(NatsRecording, AUdpFedSubjectRecordedOnJetStreamReplaysThroughNatsWithTheSameKinematics) {
+  REQUIRE_NATS(nats);
+  auto a = start_server(nats, {"--nats-record", "on", "--nats-record-max-age-s", "600"});
+  ASSERT_TRUE(a);
+  Tap tap(nats.url(), "pigstream.V.kinematics");
+  ASSERT_TRUE(tap.ok());
+  std::size_t statics = 0;
+  auto frames = take_messages("V", &statics);
+  frames.resize(statics + 150);
+  UdpSender udp(a->ports().ingest_udp);
+  // The first frames make the server claim V's lease; they are kept until it has it.
+  send_udp(udp, frames, 0, frames.size());
+  ASSERT_TRUE(eventually([&] { return tap.messages().size() == frames.size(); }))
+      << tap.messages().size();
+
+  // The original run's kinematics, read back from the recording.
+  const fs::path dir = pigstream::testing::fresh_dir("nats-udp-recording");
+  const fs::path bin = pigstream::testing::bin_dir();
+  std::string err;
+  ASSERT_EQ(pigstream::testing::run_program(
+                bin / "pigstream-record",
+                {"--nats", nats.url(), "--subject", "V", "--from-start", "--frames",
+                 std::to_string(frames.size()), "--out", (dir / "original.jsonl").string()},
+                dir, "record", 60s, &err),
+            0)
+      << err;
+  const auto original = pigstream::testing::lines_of_type(
+      pigstream::testing::read_lines(dir / "original.jsonl"), "kinematics");
+  ASSERT_EQ(original.size(), frames.size());
+  EXPECT_EQ(nats_metric(*a, "pigstream_nats_local_frames_refused_total"), 0);
+
+  // The UDP frames' markers, replayed from JetStream into a second server.
+  std::string error;
+  auto b = ServerProcess::start({}, &error);
+  ASSERT_TRUE(b) << error;
+  auto tcp = LineClient::connect(b->ports().subscribe_tcp);
+  ASSERT_TRUE(tcp);
+  ASSERT_EQ(pigstream::testing::run_program(bin / "pigstream-replay",
+                                            {nats.url() + "/V", "--speed", "4", "--no-control",
+                                             "--ports-file", b->ports_file()},
+                                            dir, "replay", 60s, &err),
+            0)
+      << err;
+  std::vector<std::string> replayed;
+  while (replayed.size() < original.size()) {
+    auto line = tcp->read_line(5s);
+    if (!line) break;
+    const auto head = protocol::message_head(*line);
+    if (head && head->type == "kinematics") replayed.push_back(*line);
+  }
+  ASSERT_EQ(replayed.size(), original.size());
+  for (std::size_t i = 0; i < original.size(); ++i)
+    ASSERT_EQ(strip_latency(replayed[i]), strip_latency(original[i])) << "message " << i;
+  fs::remove_all(dir);
+}
+
+TEST(NatsSite, AUdpFedSubjectIsLeasedItsRepublishedMarkersAreNotProcessedByAnotherServer) {
+  REQUIRE_NATS(nats);
+  auto a = start_server(nats);
+  auto b = start_server(nats);
+  ASSERT_TRUE(a && b);
+  Tap markers(nats.url(), "pigstream.W.markers");
+  Tap kinematics(nats.url(), "pigstream.W.kinematics");
+  ASSERT_TRUE(markers.ok() && kinematics.ok());
+  std::size_t statics = 0;
+  auto frames = take_messages("W", &statics);
+  frames.resize(statics + 100);
+  UdpSender to_a(a->ports().ingest_udp);
+  ASSERT_TRUE(to_a.send(frames[0]));  // kept until the lease is claimed, then processed
+  std::string holder;
+  ASSERT_TRUE(eventually([&] {
+    holder = served_by(subjects_of(*a), "W");
+    return !holder.empty();
+  }));
+  // The lease is the site's: the other server lists it with its holder.
+  ASSERT_TRUE(eventually([&] { return served_by(subjects_of(*b), "W") == holder; }));
+  EXPECT_EQ(nats_metric(*a, "pigstream_nats_leases"), 1);
+  EXPECT_EQ(nats_metric(*b, "pigstream_nats_leases"), 0);
+
+  send_udp(to_a, frames, 1, frames.size());
+  ASSERT_TRUE(eventually([&] { return kinematics.messages().size() == frames.size(); }))
+      << kinematics.messages().size();
+  // Every accepted frame went to NATS as received; the other server ignored them all.
+  ASSERT_TRUE(eventually([&] { return markers.messages().size() == frames.size(); }));
+  const auto republished = markers.messages();
+  for (std::size_t i = 0; i < republished.size(); ++i)
+    ASSERT_EQ(republished[i].data, frames[i]) << "frame " << i + 1;
+  EXPECT_EQ(nats_metric(*b, "pigstream_frames_in_total{subject=\"W\",transport=\"nats\"}"), -1);
+  EXPECT_EQ(nats_metric(*b, "pigstream_nats_frames_not_owned_total"), 0);
+  EXPECT_EQ(nats_metric(*b, "pigstream_nats_leases"), 0);
+  EXPECT_EQ(nats_metric(*a, "pigstream_frames_in_total{subject=\"W\",transport=\"udp\"}"),
+            static_cast<double>(frames.size()));
+  EXPECT_EQ(nats_metric(*a, "pigstream_frames_in_total{subject=\"W\",transport=\"nats\"}"), -1);
+  EXPECT_EQ(nats_metric(*a, "pigstream_nats_local_frames_refused_total"), 0);
+
+  // A bridge sending the same subject to the other server over UDP is refused there, counted
+  // and logged, while the lease holder goes on.
+  UdpSender to_b(b->ports().ingest_udp);
+  for (std::size_t i = 0; i < 20; ++i) {
+    ASSERT_TRUE(to_b.send(frames[statics + i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+  EXPECT_TRUE(eventually(
+      [&] { return nats_metric(*b, "pigstream_nats_local_frames_refused_total") == 20; }))
+      << nats_metric(*b, "pigstream_nats_local_frames_refused_total");
+  EXPECT_EQ(nats_metric(*b, "pigstream_frames_in_total{subject=\"W\",transport=\"udp\"}"), -1);
+  EXPECT_NE(b->log().find("its lease is held by " + holder), std::string::npos) << b->log();
+  EXPECT_EQ(served_by(subjects_of(*b), "W"), holder);
+  EXPECT_EQ(markers.messages().size(), frames.size());  // nothing from the refused ones
+}
+
 }  // namespace
