@@ -730,7 +730,7 @@ TEST(NatsSite, AUdpFedSubjectIsLeasedItsRepublishedMarkersAreNotProcessedByAnoth
   EXPECT_EQ(nats_metric(*b, "pigstream_nats_leases"), 0);
   EXPECT_EQ(nats_metric(*a, "pigstream_frames_in_total{subject=\"W\",transport=\"udp\"}"),
             static_cast<double>(frames.size()));
-  EXPECT_EQ(nats_metric(*a, "pigstream_frames_in_total{subject=\"W\",transport=\"nats\"}"), -1);
+  EXPECT_EQ(nats_metric(*a, "pigstream_frames_in_total{subject=\"W\",transport=\"nats\"}"), 0);
   EXPECT_EQ(nats_metric(*a, "pigstream_nats_local_frames_refused_total"), 0);
 
   // A bridge sending the same subject to the other server over UDP is refused there, counted
