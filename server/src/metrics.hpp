@@ -48,7 +48,7 @@ struct Metrics {
   // NATS (--nats, nats_node.cpp): messages published, and not published by reason.
   std::atomic<std::uint64_t> nats_published{0}, nats_dropped_queue_full{0},
       nats_dropped_disconnected{0}, nats_dropped_error{0};
-  std::atomic<std::uint64_t> nats_frames_not_owned{0};  // markers of a subject leased elsewhere
+  std::atomic<std::uint64_t> nats_frames_not_owned{0};      // markers of a subject leased elsewhere
   std::atomic<std::uint64_t> nats_local_frames_refused{0};  // UDP/TCP frames, lease not ours
   std::atomic<std::int64_t> nats_connected{0}, nats_leases{0};
   LatencyHistogram latency;           // received -> frame in every subscriber queue

@@ -4,7 +4,10 @@
 //    publisher thread sends them to pigstream.<token>.{kinematics,calibration}. A full
 //    queue or a lost connection drops messages (counted), never the pipeline's time;
 //  - ingest: pigstream.*.markers goes through Ingest like UDP/TCP, for the subjects whose
-//    lease this server holds;
+//    lease this server holds (messages with the Pigstream-Origin header are never ingested);
+//  - the SiteGate for UDP/TCP frames: their subjects take the lease too (frames kept while
+//    it is claimed, refused when another server holds it), and each accepted frame is
+//    republished to pigstream.<token>.markers with Pigstream-Origin: <id>;
 //  - site: a worker thread claims and renews subject leases (key-value bucket
 //    "pigstream_leases", TTL --nats-lease-ttl-ms), writes locked calibrations to
 //    "pigstream_calibrations" (NatsCalibrationStore), restores them on takeover and keeps

@@ -569,6 +569,34 @@ TEST(NatsOutage, KillingNatsLosesOnlyTheOutagesFramesOnNatsAndNeverStallsLocalSu
 
 // ------------------------------------------------------------------ JetStream recording
 
+// Replays `subject`'s marker frames recorded on JetStream (`from`: --from, 0 none) into a
+// server without NATS and expects its kinematics to be `original` (latency aside).
+void expect_replay_gives(const NatsServer& nats, const std::string& subject, int from,
+                         const std::vector<std::string>& original, const fs::path& dir) {
+  std::string error;
+  auto b = ServerProcess::start({}, &error);
+  ASSERT_TRUE(b) << error;
+  auto tcp = LineClient::connect(b->ports().subscribe_tcp);
+  ASSERT_TRUE(tcp);
+  std::vector<std::string> args = {
+      nats.url() + "/" + subject, "--speed", "4", "--no-control", "--ports-file", b->ports_file()};
+  if (from > 0) args.insert(args.end(), {"--from", std::to_string(from)});
+  ASSERT_EQ(pigstream::testing::run_program(pigstream::testing::bin_dir() / "pigstream-replay",
+                                            args, dir, "replay", 60s, &error),
+            0)
+      << error;
+  std::vector<std::string> replayed;
+  while (replayed.size() < original.size()) {
+    auto line = tcp->read_line(5s);
+    if (!line) break;
+    const auto head = protocol::message_head(*line);
+    if (head && head->type == "kinematics") replayed.push_back(*line);
+  }
+  ASSERT_EQ(replayed.size(), original.size());
+  for (std::size_t i = 0; i < original.size(); ++i)
+    ASSERT_EQ(strip_latency(replayed[i]), strip_latency(original[i])) << "message " << i;
+}
+
 TEST(NatsRecording, ARecordingReplayedThroughAServerGivesTheOriginalKinematics) {
   REQUIRE_NATS(nats);
   auto a = start_server(nats, {"--nats-record", "on", "--nats-record-max-age-s", "600"});
@@ -603,27 +631,7 @@ TEST(NatsRecording, ARecordingReplayedThroughAServerGivesTheOriginalKinematics) 
   ASSERT_EQ(original.size(), frames.size() - 1);
 
   // Replayed from JetStream into a server without NATS.
-  std::string error;
-  auto b = ServerProcess::start({}, &error);
-  ASSERT_TRUE(b) << error;
-  auto tcp = LineClient::connect(b->ports().subscribe_tcp);
-  ASSERT_TRUE(tcp);
-  ASSERT_EQ(pigstream::testing::run_program(bin / "pigstream-replay",
-                                            {nats.url() + "/R", "--from", "2", "--speed", "4",
-                                             "--no-control", "--ports-file", b->ports_file()},
-                                            dir, "replay", 60s, &err),
-            0)
-      << err;
-  std::vector<std::string> replayed;
-  while (replayed.size() < original.size()) {
-    auto line = tcp->read_line(5s);
-    if (!line) break;
-    const auto head = protocol::message_head(*line);
-    if (head && head->type == "kinematics") replayed.push_back(*line);
-  }
-  ASSERT_EQ(replayed.size(), original.size());
-  for (std::size_t i = 0; i < original.size(); ++i)
-    ASSERT_EQ(strip_latency(replayed[i]), strip_latency(original[i])) << "message " << i;
+  expect_replay_gives(nats, "R", 2, original, dir);
   fs::remove_all(dir);
 }
 
@@ -670,27 +678,7 @@ TEST(NatsRecording, AUdpFedSubjectRecordedOnJetStreamReplaysThroughNatsWithTheSa
   EXPECT_EQ(nats_metric(*a, "pigstream_nats_local_frames_refused_total"), 0);
 
   // The UDP frames' markers, replayed from JetStream into a second server.
-  std::string error;
-  auto b = ServerProcess::start({}, &error);
-  ASSERT_TRUE(b) << error;
-  auto tcp = LineClient::connect(b->ports().subscribe_tcp);
-  ASSERT_TRUE(tcp);
-  ASSERT_EQ(pigstream::testing::run_program(bin / "pigstream-replay",
-                                            {nats.url() + "/V", "--speed", "4", "--no-control",
-                                             "--ports-file", b->ports_file()},
-                                            dir, "replay", 60s, &err),
-            0)
-      << err;
-  std::vector<std::string> replayed;
-  while (replayed.size() < original.size()) {
-    auto line = tcp->read_line(5s);
-    if (!line) break;
-    const auto head = protocol::message_head(*line);
-    if (head && head->type == "kinematics") replayed.push_back(*line);
-  }
-  ASSERT_EQ(replayed.size(), original.size());
-  for (std::size_t i = 0; i < original.size(); ++i)
-    ASSERT_EQ(strip_latency(replayed[i]), strip_latency(original[i])) << "message " << i;
+  expect_replay_gives(nats, "V", 0, original, dir);
   fs::remove_all(dir);
 }
 
@@ -740,9 +728,9 @@ TEST(NatsSite, AUdpFedSubjectIsLeasedItsRepublishedMarkersAreNotProcessedByAnoth
     ASSERT_TRUE(to_b.send(frames[statics + i]));
     pigstream::testing::sleep_for_us(kPaceUs);
   }
-  EXPECT_TRUE(eventually(
-      [&] { return nats_metric(*b, "pigstream_nats_local_frames_refused_total") == 20; }))
-      << nats_metric(*b, "pigstream_nats_local_frames_refused_total");
+  EXPECT_TRUE(eventually([&] {
+    return nats_metric(*b, "pigstream_nats_local_frames_refused_total") == 20;
+  })) << nats_metric(*b, "pigstream_nats_local_frames_refused_total");
   EXPECT_EQ(nats_metric(*b, "pigstream_frames_in_total{subject=\"W\",transport=\"udp\"}"), -1);
   EXPECT_NE(b->log().find("its lease is held by " + holder), std::string::npos) << b->log();
   EXPECT_EQ(served_by(subjects_of(*b), "W"), holder);
