@@ -112,6 +112,7 @@ struct NatsNode::Impl final : SiteGate {
     Clock::time_point received;
   };
   std::map<std::string, std::vector<PendingFrame>, std::less<>> pending_frames;  // owned_mu
+  std::size_t pending_total = 0;  // frames in pending_frames; guarded by owned_mu
   std::atomic<std::int64_t> last_refusal_log_ns{0};
   std::atomic<std::uint64_t> suppressed_refusals{0};
 
@@ -200,7 +201,7 @@ struct NatsNode::Impl final : SiteGate {
   // A subject fed over UDP/TCP takes the site lease like a NATS-fed one. Until its claim
   // completes its frames are kept (at most kMaxPendingFrames), then processed in order when
   // the claim succeeds, refused when another server holds the lease.
-  static constexpr std::size_t kMaxPendingFrames = 4096;
+  static constexpr std::size_t kMaxPendingFrames = 4096;  // all subjects together
   static thread_local bool flushing;  // the worker, handing kept frames to Ingest
 
   bool admit(std::string_view subject, std::string_view bytes, Transport transport,
@@ -223,7 +224,8 @@ struct NatsNode::Impl final : SiteGate {
       } else {
         if (pending == pending_frames.end())
           pending = pending_frames.emplace(std::string(subject), std::vector<PendingFrame>{}).first;
-        if (pending->second.size() < kMaxPendingFrames) {
+        if (pending_total < kMaxPendingFrames) {
+          ++pending_total;
           pending->second.push_back({std::string(bytes), transport, received});
           want_claim(std::string(subject));
           return false;
@@ -273,6 +275,7 @@ struct NatsNode::Impl final : SiteGate {
           return;
         }
         frames.swap(it->second);
+        pending_total -= frames.size();
       }
       if (!ours) {
         refused(subject, frames.front().transport, frames.size(), holder);
@@ -452,6 +455,12 @@ struct NatsNode::Impl final : SiteGate {
       if (!created.ok()) {
         spdlog::warn("nats: subject {}: {}", subject, created.status().message());
         release(subject, *rev);
+        std::lock_guard lock(owned_mu);  // its kept frames: refused like the rest (limit)
+        if (auto it = pending_frames.find(subject); it != pending_frames.end()) {
+          metrics.dropped_limit.fetch_add(it->second.size(), std::memory_order_relaxed);
+          pending_total -= it->second.size();
+          pending_frames.erase(it);
+        }
         return;
       }
     }
