@@ -52,7 +52,7 @@ std::optional<LeaseValue> parse_lease(std::string_view bytes) {
 
 // ------------------------------------------------------------------ implementation
 
-struct NatsNode::Impl {
+struct NatsNode::Impl final : SiteGate {
   Impl(const Options::Nats& o, std::string default_id, Hub& h, Ingest& i, asio::io_context& ctx,
        NatsCalibrationStore& s)
       : options(o),
@@ -83,6 +83,7 @@ struct NatsNode::Impl {
   struct Outgoing {
     Message msg;
     protocol::NatsStream stream;
+    std::string subject;  // Markers only (republished UDP/TCP frames)
   };
   std::mutex pub_mu;
   std::condition_variable pub_cv;
@@ -103,6 +104,17 @@ struct NatsNode::Impl {
   kvStore* calibrations = nullptr;
   std::thread worker;
   std::atomic<std::int64_t> last_error_log_ns{0};
+  std::atomic<bool> site_ready{false};  // the buckets are there (setup() done)
+  std::map<std::string, std::string, std::less<>> held_elsewhere;  // guarded by owned_mu
+  struct PendingFrame {  // a UDP/TCP frame kept while its subject's lease is claimed
+    std::string bytes;
+    Transport transport;
+    Clock::time_point received;
+  };
+  std::map<std::string, std::vector<PendingFrame>, std::less<>> pending_frames;  // owned_mu
+  std::size_t pending_total = 0;  // frames in pending_frames; guarded by owned_mu
+  std::atomic<std::int64_t> last_refusal_log_ns{0};
+  std::atomic<std::uint64_t> suppressed_refusals{0};
 
   bool connected() const { return nc && natsConnection_Status(nc) == NATS_CONN_STATUS_CONNECTED; }
 
@@ -117,7 +129,7 @@ struct NatsNode::Impl {
   }
 
   // ---- publish
-  void push(Message msg, protocol::NatsStream stream) {
+  void push(Message msg, protocol::NatsStream stream, std::string subject = {}) {
     bool wake = false;
     {
       std::lock_guard lock(pub_mu);
@@ -126,7 +138,7 @@ struct NatsNode::Impl {
         return;
       }
       wake = pub_queue.empty();
-      pub_queue.push_back({std::move(msg), stream});
+      pub_queue.push_back({std::move(msg), stream, std::move(subject)});
     }
     if (wake) pub_cv.notify_one();
   }
@@ -147,18 +159,21 @@ struct NatsNode::Impl {
           metrics.nats_dropped_disconnected.fetch_add(1, std::memory_order_relaxed);
           continue;
         }
-        const auto head = protocol::message_head(*o.msg);
-        if (!head) continue;
-        auto& cache = names[static_cast<int>(o.stream)];
-        auto it = cache.find(head->subject);
-        if (it == cache.end()) {
-          it = cache
-                   .emplace(std::string(head->subject),
-                            protocol::nats_subject(head->subject, o.stream))
-                   .first;
+        std::string_view subject = o.subject;
+        if (o.stream != protocol::NatsStream::Markers) {
+          const auto head = protocol::message_head(*o.msg);
+          if (!head) continue;
+          subject = head->subject;
         }
-        const natsStatus s = natsConnection_Publish(nc, it->second.c_str(), o.msg->data(),
-                                                    static_cast<int>(o.msg->size()));
+        auto& cache = names[static_cast<int>(o.stream)];
+        auto it = cache.find(subject);
+        if (it == cache.end()) {
+          it = cache.emplace(std::string(subject), protocol::nats_subject(subject, o.stream)).first;
+        }
+        const natsStatus s = o.stream == protocol::NatsStream::Markers
+                                 ? publish_republished(it->second, *o.msg)
+                                 : natsConnection_Publish(nc, it->second.c_str(), o.msg->data(),
+                                                          static_cast<int>(o.msg->size()));
         if (s == NATS_OK) {
           metrics.nats_published.fetch_add(1, std::memory_order_relaxed);
         } else {
@@ -170,12 +185,122 @@ struct NatsNode::Impl {
     }
   }
 
+  // A UDP/TCP marker frame on pigstream.<token>.markers, marked with our id so that no
+  // server (this one included) ingests it again.
+  natsStatus publish_republished(const std::string& nats_subject, const std::string& bytes) {
+    natsMsg* m = nullptr;
+    natsStatus s = natsMsg_Create(&m, nats_subject.c_str(), nullptr, bytes.data(),
+                                  static_cast<int>(bytes.size()));
+    if (s == NATS_OK) s = natsMsgHeader_Set(m, protocol::kNatsOriginHeader, id.c_str());
+    if (s == NATS_OK) s = natsConnection_PublishMsg(nc, m);
+    natsMsg_Destroy(m);
+    return s;
+  }
+
+  // ---- UDP/TCP frames (SiteGate; the listeners' I/O threads, and the worker's flush)
+  // A subject fed over UDP/TCP takes the site lease like a NATS-fed one. Until its claim
+  // completes its frames are kept (at most kMaxPendingFrames), then processed in order when
+  // the claim succeeds, refused when another server holds the lease.
+  static constexpr std::size_t kMaxPendingFrames = 4096;  // all subjects together
+  static thread_local bool flushing;  // the worker, handing kept frames to Ingest
+
+  bool admit(std::string_view subject, std::string_view bytes, Transport transport,
+             Clock::time_point received) override {
+    if (flushing) return true;
+    std::string holder;
+    {
+      std::lock_guard lock(owned_mu);
+      auto pending = pending_frames.find(subject);
+      if (pending == pending_frames.end() && owned.find(subject) != owned.end()) return true;
+      // No site to ask (NATS down, or JetStream not ready yet): served locally as without
+      // --nats; the lease is claimed once the site answers.
+      const bool site = site_ready.load(std::memory_order_acquire) && connected();
+      if (!site && pending == pending_frames.end()) {
+        want_claim(std::string(subject));
+        return true;
+      }
+      if (auto it = held_elsewhere.find(subject); it != held_elsewhere.end()) {
+        holder = it->second;
+      } else {
+        if (pending == pending_frames.end())
+          pending = pending_frames.emplace(std::string(subject), std::vector<PendingFrame>{}).first;
+        if (pending_total < kMaxPendingFrames) {
+          ++pending_total;
+          pending->second.push_back({std::string(bytes), transport, received});
+          want_claim(std::string(subject));
+          return false;
+        }
+      }
+    }
+    want_claim(std::string(subject));
+    refused(subject, transport, 1, holder);
+    return false;
+  }
+
+  // Counts `n` refused UDP/TCP frames; one log line a second at most.
+  void refused(std::string_view subject, Transport transport, std::uint64_t n,
+               const std::string& holder) {
+    metrics.nats_local_frames_refused.fetch_add(n, std::memory_order_relaxed);
+    const std::int64_t now = Clock::now().time_since_epoch().count();
+    std::int64_t last = last_refusal_log_ns.load();
+    if (now - last >= 1'000'000'000 && last_refusal_log_ns.compare_exchange_strong(last, now)) {
+      const std::uint64_t more = suppressed_refusals.exchange(0);
+      spdlog::warn(
+          "nats: subject {}: {} {} frame(s) refused: {} ({} more refused in the last second, "
+          "pigstream_nats_local_frames_refused_total)",
+          subject, n, name(transport),
+          holder.empty() ? "its lease claim is pending" : "its lease is held by " + holder, more);
+    } else {
+      suppressed_refusals.fetch_add(n, std::memory_order_relaxed);
+    }
+  }
+
+  // After a claim attempt (worker): the kept frames go to the pipeline in order (lease
+  // ours) or are refused (another server's). Frames arriving meanwhile join the queue, so
+  // the order holds until the queue is gone.
+  void settle_pending(const std::string& subject) {
+    for (;;) {
+      std::vector<PendingFrame> frames;
+      std::string holder;
+      bool ours = false;
+      {
+        std::lock_guard lock(owned_mu);
+        auto it = pending_frames.find(subject);
+        if (it == pending_frames.end()) return;
+        ours = owned.find(subject) != owned.end();
+        if (auto h = held_elsewhere.find(subject); h != held_elsewhere.end()) holder = h->second;
+        if (!ours && holder.empty()) return;  // claim not decided: keep them
+        if (it->second.empty()) {
+          pending_frames.erase(it);
+          return;
+        }
+        frames.swap(it->second);
+        pending_total -= frames.size();
+      }
+      if (!ours) {
+        refused(subject, frames.front().transport, frames.size(), holder);
+        continue;
+      }
+      flushing = true;  // admit() lets these through
+      for (auto& f : frames) ingest.message(f.bytes, f.transport, f.received);
+      flushing = false;
+    }
+  }
+
+  void accepted(std::string_view subject, std::string_view bytes) override {
+    push(std::make_shared<const std::string>(bytes), protocol::NatsStream::Markers,
+         std::string(subject));
+  }
+
   // ---- ingest (libnats's delivery thread)
   static void on_markers(natsConnection*, natsSubscription*, natsMsg* m, void* closure) {
     auto* self = static_cast<Impl*>(closure);
     const auto received = Clock::now();
     const auto route = protocol::parse_nats_subject(natsMsg_GetSubject(m));
-    if (!route || route->stream != protocol::NatsStream::Markers) {
+    const char* origin = nullptr;
+    if (natsMsgHeader_Get(m, protocol::kNatsOriginHeader, &origin) == NATS_OK) {
+      // A frame some server received over UDP/TCP and processed already: recording only.
+    } else if (!route || route->stream != protocol::NatsStream::Markers) {
       self->ingest.reject(protocol::ErrorKind::BadSubject, "nats",
                           std::string("bad NATS subject ") + natsMsg_GetSubject(m));
     } else if (!self->owns(route->subject_name)) {
@@ -235,6 +360,7 @@ struct NatsNode::Impl {
     }
     if (options.record) setup_record(ctx);
     js = ctx;
+    site_ready.store(true, std::memory_order_release);
     spdlog::info("nats: JetStream ready (buckets {}, {}; lease ttl {} ms{})", kLeaseBucket,
                  kCalibrationBucket, lease_ttl.count(), options.record ? ", recording" : "");
     return true;
@@ -280,7 +406,13 @@ struct NatsNode::Impl {
                                                    static_cast<std::size_t>(kvEntry_ValueLen(e))));
     const std::uint64_t last = kvEntry_Revision(e);
     kvEntry_Destroy(e);
-    if (!held || held->server != id) return std::nullopt;
+    if (!held || held->server != id) {
+      if (held) {
+        std::lock_guard lock(owned_mu);
+        held_elsewhere[subject] = held->server;
+      }
+      return std::nullopt;
+    }
     if (kvStore_Update(&rev, leases, key.c_str(), value.data(), static_cast<int>(value.size()),
                        last) == NATS_OK) {
       return rev;
@@ -323,12 +455,19 @@ struct NatsNode::Impl {
       if (!created.ok()) {
         spdlog::warn("nats: subject {}: {}", subject, created.status().message());
         release(subject, *rev);
+        std::lock_guard lock(owned_mu);  // its kept frames: refused like the rest (limit)
+        if (auto it = pending_frames.find(subject); it != pending_frames.end()) {
+          metrics.dropped_limit.fetch_add(it->second.size(), std::memory_order_relaxed);
+          pending_total -= it->second.size();
+          pending_frames.erase(it);
+        }
         return;
       }
     }
     {
       std::lock_guard lock(owned_mu);
       owned[subject] = *rev;
+      held_elsewhere.erase(subject);
       metrics.nats_leases.store(static_cast<std::int64_t>(owned.size()));
     }
     spdlog::info("nats: subject {}: lease taken by {} ({})", subject, id,
@@ -430,6 +569,10 @@ struct NatsNode::Impl {
         if (stopping) return;
         wanted.swap(claims_wanted);
       }
+      {
+        std::lock_guard lock(owned_mu);  // kept frames whose claim is not decided yet
+        for (const auto& [subject, frames] : pending_frames) wanted.insert(subject);
+      }
       if (!setup()) continue;
       const auto now = Clock::now();
       write_calibrations();
@@ -440,6 +583,7 @@ struct NatsNode::Impl {
         last = now;
         take_over(subject);
       }
+      for (const auto& subject : wanted) settle_pending(subject);
       if (now >= next_renew) {
         next_renew = now + renew_every;
         renew();
@@ -465,6 +609,8 @@ struct NatsNode::Impl {
     spdlog::warn("nats: disconnected from {}, reconnecting", self->options.url);
   }
 };
+
+thread_local bool NatsNode::Impl::flushing = false;
 
 // ------------------------------------------------------------------ the publishing session
 
@@ -543,6 +689,7 @@ core::Status NatsNode::start() {
       m.options.url, [&m](Message msg, protocol::NatsStream st) { m.push(std::move(msg), st); });
   m.subscription = m.hub.subscribe(m.session, protocol::SubscribeRequest{}, nullptr);
   m.hub.set_site_directory([&m] { return m.site_directory(); });
+  m.ingest.set_site_gate(&m);
   return core::Status::Ok();
 }
 
