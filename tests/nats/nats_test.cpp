@@ -266,6 +266,16 @@ double nats_metric(const ServerProcess& s, const std::string& series) {
   return metric(s.ports().http, series).value_or(-1);
 }
 
+// A TCP subscriber of every subject, registered with `s`'s hub when this returns (a connect
+// completes in the kernel before the server has accepted it; frames sent before then miss it).
+std::unique_ptr<LineClient> tcp_subscriber(const ServerProcess& s) {
+  auto tcp = LineClient::connect(s.ports().subscribe_tcp);
+  if (!tcp) return tcp;
+  EXPECT_TRUE(
+      eventually([&] { return nats_metric(s, "pigstream_subscribers{transport=\"tcp\"}") >= 1; }));
+  return tcp;
+}
+
 #define REQUIRE_NATS(var) \
   NatsServer var;         \
   ASSERT_TRUE(var.start()) << "nats-server did not start"
@@ -281,7 +291,7 @@ TEST(NatsPublish, KinematicsAndCalibrationsOnNatsAreTheTcpStreamsBytes) {
   const std::string base = "pigstream." + protocol::nats_token(subject);
   Tap tap(nats.url(), base + ".*");
   ASSERT_TRUE(tap.ok());
-  auto tcp = LineClient::connect(server->ports().subscribe_tcp);
+  auto tcp = tcp_subscriber(*server);
   ASSERT_TRUE(tcp);
 
   std::size_t statics = 0;
@@ -500,7 +510,7 @@ TEST(NatsOutage, KillingNatsLosesOnlyTheOutagesFramesOnNatsAndNeverStallsLocalSu
   REQUIRE_NATS(nats);
   auto server = start_server(nats);
   ASSERT_TRUE(server);
-  auto tcp = LineClient::connect(server->ports().subscribe_tcp);
+  auto tcp = tcp_subscriber(*server);
   ASSERT_TRUE(tcp);
   std::size_t statics = 0;
   const auto frames = take_messages("O", &statics);
@@ -576,7 +586,7 @@ void expect_replay_gives(const NatsServer& nats, const std::string& subject, int
   std::string error;
   auto b = ServerProcess::start({}, &error);
   ASSERT_TRUE(b) << error;
-  auto tcp = LineClient::connect(b->ports().subscribe_tcp);
+  auto tcp = tcp_subscriber(*b);
   ASSERT_TRUE(tcp);
   std::vector<std::string> args = {
       nats.url() + "/" + subject, "--speed", "4", "--no-control", "--ports-file", b->ports_file()};
