@@ -18,4 +18,8 @@ USER pigstream
 VOLUME /var/lib/pigstream
 # ingest UDP, ingest TCP, subscribers TCP, HTTP (display, /ws, /api, /health, /metrics)
 EXPOSE 9870/udp 9871/tcp 9872/tcp 9873/tcp
-ENTRYPOINT ["pigstream-server", "--bind", "0.0.0.0", "--state-dir", "/var/lib/pigstream"]
+# Inside a container the server must listen on every interface; who reaches it is decided by
+# the ports published (docker/compose.yaml publishes them on the host's 127.0.0.1 only), so
+# the image waives the token that a non-loopback bind otherwise requires (docs/security.md).
+# Publishing on the network: add --token-file FILE (a mounted secret) to the command.
+ENTRYPOINT ["pigstream-server", "--bind", "0.0.0.0", "--allow-no-token", "true", "--state-dir", "/var/lib/pigstream"]

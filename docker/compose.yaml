@@ -4,16 +4,19 @@
 #   a NATS site (docs/scaling.md): NATS with JetStream and two pigstream servers sharing
 #   it; bridges publish marker frames to pigstream.<subject>.markers on port 4222, each
 #   subject is served by one of the two, and the other takes it over when it dies.
+# Every port is published on the host's 127.0.0.1 only: the image runs without a token
+# (docker/Dockerfile). To publish on the network, drop the 127.0.0.1: prefixes and give each
+# pigstream service --token-file (a mounted secret); see docs/security.md.
 services:
   pigstream:
     build:
       context: ..
       dockerfile: docker/Dockerfile
     ports:
-      - "9870:9870/udp"
-      - "9871:9871"
-      - "9872:9872"
-      - "9873:9873"
+      - "127.0.0.1:9870:9870/udp"
+      - "127.0.0.1:9871:9871"
+      - "127.0.0.1:9872:9872"
+      - "127.0.0.1:9873:9873"
     volumes:
       - pigstream-state:/var/lib/pigstream
     restart: unless-stopped
@@ -23,8 +26,8 @@ services:
     image: nats:2.9
     command: ["-js", "-sd", "/data", "-m", "8222"]
     ports:
-      - "4222:4222"
-      - "8222:8222"
+      - "127.0.0.1:4222:4222"
+      - "127.0.0.1:8222:8222"
     volumes:
       - nats-data:/data
     restart: unless-stopped
@@ -38,8 +41,8 @@ services:
               "--nats-record-max-age-s", "86400"]
     depends_on: [nats]
     ports:
-      - "9972:9872"
-      - "9973:9873"
+      - "127.0.0.1:9972:9872"
+      - "127.0.0.1:9973:9873"
     volumes:
       - pigstream-a-state:/var/lib/pigstream
     restart: unless-stopped
@@ -53,8 +56,8 @@ services:
               "--nats-record-max-age-s", "86400"]
     depends_on: [nats]
     ports:
-      - "10072:9872"
-      - "10073:9873"
+      - "127.0.0.1:10072:9872"
+      - "127.0.0.1:10073:9873"
     volumes:
       - pigstream-b-state:/var/lib/pigstream
     restart: unless-stopped
