@@ -265,9 +265,20 @@ TEST(Record, OutC3dStoppedAtRandomMomentsAlwaysReadsBack) {
         kReplay,
         {"--synthetic", "--transport", "tcp", "--ports-file", s.ports_file(), "--speed", "4"},
         s.dir, "replay" + std::to_string(round));
-    pigstream::testing::sleep_for_ms(wait_ms(rng));
     // SIGINT finishes the file; SIGKILL leaves it as of the last checkpoint (about 1 s ago).
     const bool kill = round % 2 == 1;
+    if (kill) {
+      // The file is empty until the first frame arrives (its header is written then, a valid
+      // file of no frames): a SIGKILL before that leaves nothing to read back.
+      ASSERT_TRUE(eventually(
+          [&] {
+            std::error_code ec;
+            return fs::file_size(file, ec) > 0;
+          },
+          30s))
+          << rec.err();
+    }
+    pigstream::testing::sleep_for_ms(wait_ms(rng));
     rec.signal(kill ? SIGKILL : SIGINT);
     const auto rc = rec.wait(30s);
     ASSERT_TRUE(rc.has_value());
