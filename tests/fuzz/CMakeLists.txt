@@ -12,8 +12,10 @@ foreach(name ${PIGSTREAM_FUZZ_TARGETS})
   list(APPEND _fuzz_bins fuzz_${name})
 endforeach()
 
-# The config file parser lives with the server's flags; only options.cpp is built here.
-target_sources(fuzz_config PRIVATE ${CMAKE_SOURCE_DIR}/server/src/options.cpp)
+# The config file parser lives with the server's flags; only options.cpp (and auth.cpp, for
+# its list splitting) is built here.
+target_sources(fuzz_config PRIVATE ${CMAKE_SOURCE_DIR}/server/src/options.cpp
+  ${CMAKE_SOURCE_DIR}/server/src/auth.cpp)
 target_include_directories(fuzz_config PRIVATE ${CMAKE_SOURCE_DIR}/server/include)
 target_link_libraries(fuzz_config PRIVATE Boost::headers Boost::program_options
   nlohmann_json::nlohmann_json)
