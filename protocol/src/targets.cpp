@@ -106,10 +106,11 @@ core::Result<std::vector<core::Target>> targets_from_json(const json& list) {
 
 }  // namespace
 
-void encode_targets(std::string_view subject, const std::vector<core::Target>& targets,
-                    std::string& out) {
+namespace {
+
+// "targets":[...] : the list both the targets message and the state file carry.
+void append_targets(const std::vector<core::Target>& targets, std::string& out) {
   using namespace detail;
-  append_head("targets", subject, out);
   out.append(",\"targets\":[");
   for (std::size_t i = 0; i < targets.size(); ++i) {
     const core::Target& t = targets[i];
@@ -126,16 +127,23 @@ void encode_targets(std::string_view subject, const std::vector<core::Target>& t
     append_optional_double(t.hold_s, out);
     out.push_back('}');
   }
-  out.append("]}");
+  out.push_back(']');
+}
+
+}  // namespace
+
+void encode_targets(std::string_view subject, const std::vector<core::Target>& targets,
+                    std::string& out) {
+  detail::append_head("targets", subject, out);
+  append_targets(targets, out);
+  out.push_back('}');
 }
 
 std::string encode_biofeedback_state(std::string_view subject, const BiofeedbackState& st) {
   using namespace detail;
   std::string out;
-  encode_targets(subject, st.targets, out);
-  // The same head as the targets message, another type.
-  out.replace(out.find("\"targets\""), 9, "\"biofeedback_state\"");
-  out.pop_back();
+  append_head("biofeedback_state", subject, out);
+  append_targets(st.targets, out);
   out.append(",\"smoothing\":{\"enabled\":");
   out.append(st.smoothing.enabled ? "true" : "false");
   out.append(",\"cutoff_hz\":");
