@@ -55,19 +55,14 @@ void Ingest::reject(protocol::ErrorKind kind, std::string_view source, std::stri
 }
 
 void Ingest::log_rejected(std::string_view source, std::string_view message) {
-  const std::int64_t now = Clock::now().time_since_epoch().count();
-  std::int64_t last = last_reject_log_ns_.load(std::memory_order_relaxed);
-  if (now - last >= 1'000'000'000 &&
-      last_reject_log_ns_.compare_exchange_strong(last, now, std::memory_order_relaxed)) {
-    const std::uint64_t suppressed = suppressed_rejects_.exchange(0);
-    if (suppressed > 0) {
+  if (const auto suppressed = reject_log_.admit()) {
+    if (*suppressed > 0) {
       spdlog::warn("{} ingest: rejected: {} ({} more rejected in the last second, see /metrics)",
-                   source, message, suppressed);
+                   source, message, *suppressed);
     } else {
       spdlog::warn("{} ingest: rejected: {}", source, message);
     }
   } else {
-    suppressed_rejects_.fetch_add(1, std::memory_order_relaxed);
     spdlog::debug("{} ingest: rejected: {}", source, message);
   }
 }

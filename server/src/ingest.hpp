@@ -6,6 +6,7 @@
 
 #include "asio.hpp"
 #include "hub.hpp"
+#include "limits.hpp"
 #include "metrics.hpp"
 
 #include "pigstream/protocol/messages.hpp"
@@ -50,8 +51,7 @@ class Ingest {
   Hub& hub_;
   Metrics& metrics_;
   SiteGate* site_ = nullptr;
-  std::atomic<std::int64_t> last_reject_log_ns_{0};
-  std::atomic<std::uint64_t> suppressed_rejects_{0};
+  LogLimiter reject_log_{std::chrono::seconds(1)};  // one rejection line a second
 };
 
 }  // namespace pigstream::server
