@@ -4,11 +4,16 @@
 #   a NATS site (docs/scaling.md): NATS with JetStream and two pigstream servers sharing
 #   it; bridges publish marker frames to pigstream.<subject>.markers on port 4222, each
 #   subject is served by one of the two, and the other takes it over when it dies.
+#   docker/site_check.sh brings it up and measures that takeover (manual, not in CI).
+# Every image builds from Debian 12 packages only (docker/Dockerfile, docker/nats.Dockerfile).
+# tests/nats/compose_test.cpp runs the commands below natively: keep each `command:` a
+# ["...", ...] sequence of quoted strings (over one line or more).
 # Every port is published on the host's 127.0.0.1 only: the image runs without a token
 # (docker/Dockerfile). To publish on the network, drop the 127.0.0.1: prefixes and give each
 # pigstream service --token-file (a mounted secret); see docs/security.md.
 services:
   pigstream:
+    image: pigstream
     build:
       context: ..
       dockerfile: docker/Dockerfile
@@ -23,7 +28,11 @@ services:
 
   nats:
     profiles: [site]
-    image: nats:2.9
+    # Debian 12's nats-server (2.9, as the tests use), built here: no Docker Hub image needed.
+    image: pigstream-nats
+    build:
+      context: .
+      dockerfile: nats.Dockerfile
     command: ["-js", "-sd", "/data", "-m", "8222"]
     ports:
       - "127.0.0.1:4222:4222"
@@ -34,6 +43,7 @@ services:
 
   pigstream-a:
     profiles: [site]
+    image: pigstream
     build:
       context: ..
       dockerfile: docker/Dockerfile
@@ -49,6 +59,7 @@ services:
 
   pigstream-b:
     profiles: [site]
+    image: pigstream
     build:
       context: ..
       dockerfile: docker/Dockerfile

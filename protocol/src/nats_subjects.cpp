@@ -27,6 +27,8 @@ std::string_view name(NatsStream s) {
       return "kinematics";
     case NatsStream::Calibration:
       return "calibration";
+    case NatsStream::Targets:
+      return "targets";
   }
   return "unknown";
 }
@@ -84,7 +86,8 @@ std::optional<NatsRoute> parse_nats_subject(std::string_view s) {
   auto subject = subject_from_token(s.substr(0, dot));
   if (!subject) return std::nullopt;
   const std::string_view stream = s.substr(dot + 1);
-  for (NatsStream k : {NatsStream::Markers, NatsStream::Kinematics, NatsStream::Calibration}) {
+  for (NatsStream k : {NatsStream::Markers, NatsStream::Kinematics, NatsStream::Calibration,
+                       NatsStream::Targets}) {
     if (stream == name(k)) return NatsRoute{std::move(*subject), k};
   }
   return std::nullopt;

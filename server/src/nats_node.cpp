@@ -1,6 +1,7 @@
 #include "nats_node.hpp"
 
 #include "pigstream/protocol/nats_subjects.hpp"
+#include "pigstream/protocol/targets.hpp"
 
 #include <nats/nats.h>
 #include <spdlog/spdlog.h>
@@ -20,6 +21,7 @@ namespace {
 
 constexpr const char* kLeaseBucket = "pigstream_leases";
 constexpr const char* kCalibrationBucket = "pigstream_calibrations";
+constexpr const char* kBiofeedbackBucket = "pigstream_biofeedback";
 constexpr const char* kRecordStream = "PIGSTREAM";
 
 std::string text(natsStatus s) { return natsStatus_GetText(s); }
@@ -54,14 +56,15 @@ std::optional<LeaseValue> parse_lease(std::string_view bytes) {
 
 struct NatsNode::Impl final : SiteGate {
   Impl(const Options::Nats& o, std::string default_id, Hub& h, Ingest& i, asio::io_context& ctx,
-       NatsCalibrationStore& s)
+       NatsSiteStore& cal, NatsSiteStore& bio)
       : options(o),
         id(o.id.empty() ? std::move(default_id) : o.id),
         hub(h),
         ingest(i),
         metrics(h.metrics()),
         session_context(ctx),
-        store(s),
+        calibration_store(cal),
+        biofeedback_store(bio),
         lease_ttl(std::chrono::milliseconds(o.lease_ttl_ms)) {}
 
   const Options::Nats options;
@@ -70,7 +73,8 @@ struct NatsNode::Impl final : SiteGate {
   Ingest& ingest;
   Metrics& metrics;
   asio::io_context& session_context;
-  NatsCalibrationStore& store;
+  NatsSiteStore& calibration_store;
+  NatsSiteStore& biofeedback_store;
   const std::chrono::milliseconds lease_ttl;
 
   natsOptions* opts = nullptr;
@@ -102,6 +106,7 @@ struct NatsNode::Impl final : SiteGate {
   jsCtx* js = nullptr;                                      // worker only (after setup)
   kvStore* leases = nullptr;
   kvStore* calibrations = nullptr;
+  kvStore* biofeedback = nullptr;
   std::thread worker;
   std::atomic<std::int64_t> last_error_log_ns{0};
   std::atomic<bool> site_ready{false};  // the buckets are there (setup() done)
@@ -145,7 +150,8 @@ struct NatsNode::Impl final : SiteGate {
 
   void run_publisher() {
     std::deque<Outgoing> batch;
-    std::map<std::string, std::string, std::less<>> names[3];  // subject -> NATS subject
+    std::map<std::string, std::string, std::less<>>
+        names[4];  // per NatsStream: subject -> NATS subject
     for (;;) {
       {
         std::unique_lock lock(pub_mu);
@@ -352,17 +358,21 @@ struct NatsNode::Impl final : SiteGate {
       return s == NATS_OK;
     };
     if (!bucket(kLeaseBucket, lease_ttl.count(), &leases) ||
-        !bucket(kCalibrationBucket, 0, &calibrations)) {
-      if (leases) kvStore_Destroy(leases);
-      leases = nullptr;
+        !bucket(kCalibrationBucket, 0, &calibrations) ||
+        !bucket(kBiofeedbackBucket, 0, &biofeedback)) {
+      for (kvStore** kv : {&leases, &calibrations, &biofeedback}) {
+        if (*kv) kvStore_Destroy(*kv);
+        *kv = nullptr;
+      }
       jsCtx_Destroy(ctx);
       return false;
     }
     if (options.record) setup_record(ctx);
     js = ctx;
     site_ready.store(true, std::memory_order_release);
-    spdlog::info("nats: JetStream ready (buckets {}, {}; lease ttl {} ms{})", kLeaseBucket,
-                 kCalibrationBucket, lease_ttl.count(), options.record ? ", recording" : "");
+    spdlog::info("nats: JetStream ready (buckets {}, {}, {}; lease ttl {} ms{})", kLeaseBucket,
+                 kCalibrationBucket, kBiofeedbackBucket, lease_ttl.count(),
+                 options.record ? ", recording" : "");
     return true;
   }
 
@@ -425,27 +435,41 @@ struct NatsNode::Impl final : SiteGate {
     const core::State state = s ? s->state() : core::State::Uncalibrated;
     const auto rev = claim(subject, state);
     if (!rev) return;
-    // The site's calibration first, so the first frame we process runs calibrated.
+    // The site's calibration and biofeedback settings first, so the first frame we process
+    // runs calibrated, with the targets the previous server evaluated.
+    const std::string key = protocol::nats_token(subject);
     std::optional<core::Calibration> cal;
     std::optional<core::InputConvention> input;
-    kvEntry* e = nullptr;
-    const std::string key = protocol::nats_token(subject);
-    if (kvStore_Get(&e, calibrations, key.c_str()) == NATS_OK) {
-      const std::string_view bytes(static_cast<const char*>(kvEntry_Value(e)),
-                                   static_cast<std::size_t>(kvEntry_ValueLen(e)));
-      auto decoded = protocol::decode_calibration_state(bytes, nullptr, &input);
+    if (auto bytes = value_of(calibrations, key)) {
+      auto decoded = protocol::decode_calibration_state(*bytes, nullptr, &input);
       if (decoded.ok()) {
         cal = std::move(*decoded);
       } else {
         spdlog::error("nats: subject {}: calibration in {} ignored: {}", subject,
                       kCalibrationBucket, decoded.status().message());
       }
-      kvEntry_Destroy(e);
     }
-    auto restore = [cal, input](Subject& subj) {
-      if (!cal) return;
-      if (auto st = subj.restore(*cal, input); !st.ok()) {
-        spdlog::error("subject {}: site calibration refused: {}", subj.name(), st.message());
+    std::optional<protocol::BiofeedbackState> feedback;
+    if (auto bytes = value_of(biofeedback, key)) {
+      auto decoded = protocol::decode_biofeedback_state(*bytes);
+      if (decoded.ok()) {
+        feedback = std::move(*decoded);
+      } else {
+        spdlog::error("nats: subject {}: biofeedback settings in {} ignored: {}", subject,
+                      kBiofeedbackBucket, decoded.status().message());
+      }
+    }
+    auto restore = [cal, input, feedback](Subject& subj) {
+      if (cal) {
+        if (auto st = subj.restore(*cal, input); !st.ok()) {
+          spdlog::error("subject {}: site calibration refused: {}", subj.name(), st.message());
+        }
+      }
+      if (feedback) {
+        if (auto st = subj.restore_biofeedback(*feedback); !st.ok()) {
+          spdlog::error("subject {}: site biofeedback settings refused: {}", subj.name(),
+                        st.message());
+        }
       }
     };
     if (s) {
@@ -470,8 +494,20 @@ struct NatsNode::Impl final : SiteGate {
       held_elsewhere.erase(subject);
       metrics.nats_leases.store(static_cast<std::int64_t>(owned.size()));
     }
-    spdlog::info("nats: subject {}: lease taken by {} ({})", subject, id,
-                 cal ? "calibration from the site" : "no calibration on the site");
+    spdlog::info("nats: subject {}: lease taken by {} ({}, {})", subject, id,
+                 cal ? "calibration from the site" : "no calibration on the site",
+                 feedback ? std::to_string(feedback->targets.size()) + " target(s) from the site"
+                          : "no biofeedback settings on the site");
+  }
+
+  // The value under `key` in `bucket`; nullopt when there is none (or NATS did not answer).
+  static std::optional<std::string> value_of(kvStore* bucket, const std::string& key) {
+    kvEntry* e = nullptr;
+    if (kvStore_Get(&e, bucket, key.c_str()) != NATS_OK) return std::nullopt;
+    std::string bytes(static_cast<const char*>(kvEntry_Value(e)),
+                      static_cast<std::size_t>(kvEntry_ValueLen(e)));
+    kvEntry_Destroy(e);
+    return bytes;
   }
 
   void release(const std::string& subject, std::uint64_t rev) {
@@ -538,20 +574,25 @@ struct NatsNode::Impl final : SiteGate {
     directory = std::move(site);
   }
 
-  void write_calibrations() {
+  // The stores' queued changes, written to their buckets (worker; stop()).
+  void write_pending() {
+    write_pending(calibration_store, calibrations, kCalibrationBucket, "calibration");
+    write_pending(biofeedback_store, biofeedback, kBiofeedbackBucket, "biofeedback settings");
+  }
+  static void write_pending(NatsSiteStore& store, kvStore* bucket, const char* bucket_name,
+                            const char* what) {
     for (auto& [subject, bytes] : store.take_pending()) {
       const std::string key = protocol::nats_token(subject);
       natsStatus s = NATS_OK;
       if (bytes) {
         std::uint64_t rev = 0;
-        s = kvStore_Put(&rev, calibrations, key.c_str(), bytes->data(),
-                        static_cast<int>(bytes->size()));
+        s = kvStore_Put(&rev, bucket, key.c_str(), bytes->data(), static_cast<int>(bytes->size()));
       } else {
-        s = kvStore_Delete(calibrations, key.c_str());
+        s = kvStore_Delete(bucket, key.c_str());
       }
       if (s != NATS_OK) {
-        spdlog::error("nats: subject {}: calibration not written to {}: {}", subject,
-                      kCalibrationBucket, text(s));
+        spdlog::error("nats: subject {}: {} not written to {}: {}", subject, what, bucket_name,
+                      text(s));
       }
     }
   }
@@ -575,7 +616,7 @@ struct NatsNode::Impl final : SiteGate {
       }
       if (!setup()) continue;
       const auto now = Clock::now();
-      write_calibrations();
+      write_pending();
       for (const auto& subject : wanted) {
         if (owns(subject)) continue;
         auto& last = last_attempt[subject];
@@ -634,6 +675,8 @@ class NatsSession final : public SubscriberSession {
         push_(m, protocol::NatsStream::Kinematics);
       } else if (head->type == "calibration") {
         push_(m, protocol::NatsStream::Calibration);
+      } else if (head->type == "targets") {
+        push_(m, protocol::NatsStream::Targets);
       }
     }
     asio::post(strand_, [self = shared_from_this(), this] { write_done({}); });
@@ -650,9 +693,10 @@ class NatsSession final : public SubscriberSession {
 // ------------------------------------------------------------------ NatsNode
 
 NatsNode::NatsNode(const Options::Nats& options, std::string default_id, Hub& hub, Ingest& ingest,
-                   asio::io_context& session_context, NatsCalibrationStore& store)
+                   asio::io_context& session_context, NatsSiteStore& calibrations,
+                   NatsSiteStore& biofeedback)
     : impl_(std::make_unique<Impl>(options, std::move(default_id), hub, ingest, session_context,
-                                   store)) {}
+                                   calibrations, biofeedback)) {}
 
 NatsNode::~NatsNode() { stop(); }
 
@@ -717,7 +761,7 @@ void NatsNode::stop() {
   if (m.leases) {
     // Let another server take our subjects at once instead of after the TTL.
     if (m.connected()) {
-      m.write_calibrations();
+      m.write_pending();
       std::lock_guard lock(m.owned_mu);
       for (auto& [subject, rev] : m.owned) m.release(subject, rev);
       m.owned.clear();
@@ -725,8 +769,10 @@ void NatsNode::stop() {
     kvStore_Destroy(m.leases);
     m.leases = nullptr;
   }
-  if (m.calibrations) kvStore_Destroy(m.calibrations);
-  m.calibrations = nullptr;
+  for (kvStore** kv : {&m.calibrations, &m.biofeedback}) {
+    if (*kv) kvStore_Destroy(*kv);
+    *kv = nullptr;
+  }
   if (m.js) jsCtx_Destroy(m.js);
   m.js = nullptr;
   if (m.nc) {

@@ -10,9 +10,11 @@
 //    republished to pigstream.<token>.markers with Pigstream-Origin: <id>;
 //  - site: a worker thread claims and renews subject leases (key-value bucket
 //    "pigstream_leases", TTL --nats-lease-ttl-ms), writes locked calibrations to
-//    "pigstream_calibrations" (NatsCalibrationStore), restores them on takeover and keeps
-//    the site directory for GET /api/subjects. With --nats-record, the JetStream stream
-//    PIGSTREAM keeps pigstream.*.markers and pigstream.*.kinematics.
+//    "pigstream_calibrations" and biofeedback settings (targets, smoothing, gaps) to
+//    "pigstream_biofeedback" (the NatsSiteStores' queues), restores both when it takes a
+//    subject (before its first frame) and keeps the site directory for GET /api/subjects. With
+//    --nats-record, the JetStream stream PIGSTREAM keeps pigstream.*.markers and
+//    pigstream.*.kinematics.
 // libnats reconnects by itself. Construct and start() before the server's threads run;
 // stop() (or the destructor) before the Hub goes. Thread-safe otherwise.
 #pragma once
@@ -31,7 +33,8 @@ namespace pigstream::server {
 class NatsNode {
  public:
   NatsNode(const Options::Nats& options, std::string default_id, Hub& hub, Ingest& ingest,
-           asio::io_context& session_context, NatsCalibrationStore& store);
+           asio::io_context& session_context, NatsSiteStore& calibrations,
+           NatsSiteStore& biofeedback);
   ~NatsNode();
   NatsNode(const NatsNode&) = delete;
   NatsNode& operator=(const NatsNode&) = delete;

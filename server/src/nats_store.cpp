@@ -2,21 +2,21 @@
 
 namespace pigstream::server {
 
-core::Status NatsCalibrationStore::save(std::string_view subject, std::string_view bytes) {
+core::Status NatsSiteStore::save(std::string_view subject, std::string_view bytes) {
   core::Status st = local_->save(subject, bytes);
   std::lock_guard lock(mu_);
   pending_[std::string(subject)] = std::string(bytes);
   return st;
 }
 
-core::Status NatsCalibrationStore::remove(std::string_view subject) {
+core::Status NatsSiteStore::remove(std::string_view subject) {
   core::Status st = local_->remove(subject);
   std::lock_guard lock(mu_);
   pending_[std::string(subject)] = std::nullopt;
   return st;
 }
 
-std::map<std::string, std::optional<std::string>> NatsCalibrationStore::take_pending() {
+std::map<std::string, std::optional<std::string>> NatsSiteStore::take_pending() {
   std::lock_guard lock(mu_);
   return std::exchange(pending_, {});
 }

@@ -35,10 +35,7 @@ struct Server::Impl {
         out_work(asio::make_work_guard(out_ioc)),
         signals(ioc, SIGINT, SIGTERM),
         store(make_store(options)),
-        biofeedback_store(options.state_dir.empty()
-                              ? make_null_state_store()
-                              : make_directory_state_store(options.state_dir, ".biofeedback.json",
-                                                           "biofeedback settings")),
+        biofeedback_store(make_biofeedback_store(options)),
         hub(ioc,
             HubOptions{options.max_subjects, options.input, options.calibration_limits,
                        biofeedback_store.get(), options.max_subscribers, options.subjects,
@@ -70,13 +67,23 @@ struct Server::Impl {
   std::unique_ptr<NatsNode> nats;  // --nats; goes before the Hub
 #endif
 
-  static std::unique_ptr<StateStore> make_store(const Options& o) {
-    auto local =
-        o.state_dir.empty() ? make_null_state_store() : make_directory_state_store(o.state_dir);
+  // With --nats, each store's changes go to the site's bucket too (nats_store.hpp).
+  static std::unique_ptr<StateStore> site_store([[maybe_unused]] const Options& o,
+                                                std::unique_ptr<StateStore> local) {
 #ifdef PIGSTREAM_HAVE_NATS
-    if (!o.nats.url.empty()) return std::make_unique<NatsCalibrationStore>(std::move(local));
+    if (!o.nats.url.empty()) return std::make_unique<NatsSiteStore>(std::move(local));
 #endif
     return local;
+  }
+  static std::unique_ptr<StateStore> make_store(const Options& o) {
+    return site_store(
+        o, o.state_dir.empty() ? make_null_state_store() : make_directory_state_store(o.state_dir));
+  }
+  static std::unique_ptr<StateStore> make_biofeedback_store(const Options& o) {
+    return site_store(o, o.state_dir.empty()
+                             ? make_null_state_store()
+                             : make_directory_state_store(o.state_dir, ".biofeedback.json",
+                                                          "biofeedback settings"));
   }
 
   void begin_stop(std::string_view why) {
@@ -209,7 +216,8 @@ core::Status Server::start() {
     ::gethostname(host, sizeof host - 1);
     m.nats = std::make_unique<NatsNode>(
         m.options.nats, std::string(host) + ":" + std::to_string(m.ports.http), m.hub, m.ingest,
-        m.out_ioc, static_cast<NatsCalibrationStore&>(*m.store));
+        m.out_ioc, static_cast<NatsSiteStore&>(*m.store),
+        static_cast<NatsSiteStore&>(*m.biofeedback_store));
     if (auto st = m.nats->start(); !st.ok()) return fail(st);
   }
 #endif

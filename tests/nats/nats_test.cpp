@@ -2,6 +2,7 @@
 // real pigstream-server processes with --nats, and libnats in the test as the bridge that
 // publishes marker frames and as the tap that reads what the servers publish.
 #include "harness.hpp"
+#include "nats_fixture.hpp"
 #include "programs.hpp"
 #include "refdata.hpp"
 
@@ -13,10 +14,7 @@
 #include <nats/nats.h>
 #include <nlohmann/json.hpp>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -27,6 +25,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <string>
 #include <thread>
@@ -36,10 +35,12 @@ namespace {
 
 using namespace std::chrono_literals;
 using pigstream::testing::eventually;
+using pigstream::testing::free_port;
 using pigstream::testing::http_get;
 using pigstream::testing::http_request;
 using pigstream::testing::LineClient;
 using pigstream::testing::metric;
+using pigstream::testing::NatsServer;
 using pigstream::testing::ServerProcess;
 using pigstream::testing::UdpSender;
 namespace fs = std::filesystem;
@@ -49,75 +50,6 @@ namespace clients = pigstream::clients;
 using json = nlohmann::json;
 
 constexpr int kPaceUs = 2000;  // 500 frames/s: loopback UDP under ASan keeps up
-
-// libnats's own threads and memory are released at the end (LeakSanitizer).
-class NatsLibrary : public ::testing::Environment {
- public:
-  void TearDown() override { nats_Close(); }
-};
-[[maybe_unused]] const auto* const kNatsLibrary =
-    ::testing::AddGlobalTestEnvironment(new NatsLibrary);
-
-std::uint16_t free_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t len = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
-
-bool port_open(std::uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = htons(port);
-  const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
-  ::close(fd);
-  return ok;
-}
-
-// nats-server -js on 127.0.0.1:<free port>, its JetStream store in a temporary directory
-// that survives kill() + restart().
-class NatsServer {
- public:
-  NatsServer() : port_(free_port()) {
-    std::string t = (fs::temp_directory_path() / "pigstream-nats-XXXXXX").string();
-    if (::mkdtemp(t.data())) dir_ = t;
-  }
-  ~NatsServer() {
-    kill();
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  bool start() {
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      const std::string port = std::to_string(port_), store = (dir_ / "js").string(),
-                        log = (dir_ / "nats.log").string();
-      ::execl(PIGSTREAM_NATS_SERVER, PIGSTREAM_NATS_SERVER, "-js", "-a", "127.0.0.1", "-p",
-              port.c_str(), "-sd", store.c_str(), "-l", log.c_str(), static_cast<char*>(nullptr));
-      ::_exit(127);
-    }
-    return eventually([&] { return port_open(port_); }, 10s);
-  }
-  void kill() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-  std::string url() const { return "nats://127.0.0.1:" + std::to_string(port_); }
-  std::uint16_t port() const { return port_; }
-
- private:
-  std::uint16_t port_;
-  fs::path dir_;
-  int pid_ = -1;
-};
 
 // The test's own NATS connection (reconnects forever): publishes, and keeps every message
 // received on `subject` (wildcards allowed) in arrival order.
@@ -151,6 +83,23 @@ class Tap {
                                   static_cast<int>(data.size())) == NATS_OK;
   }
   void flush() { natsConnection_FlushTimeout(nc_, 2000); }
+  // The value under `key` in the key-value bucket `bucket`; nullopt when there is none.
+  std::optional<std::string> kv_get(const std::string& bucket, const std::string& key) {
+    jsCtx* js = nullptr;
+    kvStore* kv = nullptr;
+    kvEntry* e = nullptr;
+    std::optional<std::string> out;
+    if (natsConnection_JetStream(&js, nc_, nullptr) == NATS_OK &&
+        js_KeyValue(&kv, js, bucket.c_str()) == NATS_OK &&
+        kvStore_Get(&e, kv, key.c_str()) == NATS_OK) {
+      out.emplace(static_cast<const char*>(kvEntry_Value(e)),
+                  static_cast<std::size_t>(kvEntry_ValueLen(e)));
+    }
+    if (e) kvEntry_Destroy(e);
+    if (kv) kvStore_Destroy(kv);
+    if (js) jsCtx_Destroy(js);
+    return out;
+  }
   struct Msg {
     std::string subject, data;
     std::chrono::steady_clock::time_point at;
@@ -395,6 +344,76 @@ TEST(NatsIngest, ABridgePublishingIntoNatsGetsTheKinematicsOfOneUsingUdp) {
 
 // ------------------------------------------------------------------ several servers
 
+// The server of `a`/`b` that serves `subject` by both servers' GET /api/subjects ("" when
+// they do not agree within the wait).
+std::string agreed_owner(const ServerProcess& a, const ServerProcess& b,
+                         const std::string& subject) {
+  std::string owner;
+  const bool agreed = eventually([&] {
+    owner = served_by(subjects_of(a), subject);
+    return !owner.empty() && owner == served_by(subjects_of(b), subject);
+  });
+  EXPECT_TRUE(agreed) << subjects_of(a).dump() << subjects_of(b).dump();
+  return agreed ? owner : std::string();
+}
+
+// Calibrates `subject` on `owner` (the synthetic subject's measurements, the static frames
+// 1..statics-1 published on NATS: frame 0 claimed the lease) and locks it; returns the locked
+// calibration message `tap` saw on NATS ("" on failure).
+std::string calibrate_over_nats(Tap& tap, const ServerProcess& owner, const std::string& subject,
+                                const std::vector<std::string>& frames, std::size_t statics) {
+  const std::string api = "/api/subjects/" + subject;
+  const std::string markers = "pigstream." + subject + ".markers";
+  std::string measurements;  // the synthetic subject's, so that every output is computed
+  protocol::encode_measurements(clients::SyntheticOptions::default_measurements(), measurements);
+  const auto put = http_request(owner.ports().http, "PUT", api + "/measurements", measurements);
+  EXPECT_EQ(put.status, 200) << measurements << " -> " << put.body;
+  EXPECT_EQ(http_request(owner.ports().http, "POST", api + "/calibration/start").status, 200);
+  for (std::size_t i = 1; i < statics; ++i) {
+    EXPECT_TRUE(tap.publish(markers, frames[i]));
+    pigstream::testing::sleep_for_us(kPaceUs);
+  }
+  EXPECT_TRUE(eventually([&] {
+    return json::parse(http_get(owner.ports().http, api).body, nullptr,
+                       false)["counters"]["frames_processed"] == statics - 1;
+  }));
+  EXPECT_EQ(http_request(owner.ports().http, "POST", api + "/calibration/lock", R"({"force":true})")
+                .status,
+            200);
+  std::string locked;
+  EXPECT_TRUE(eventually([&] {
+    for (const auto& m : tap.messages("pigstream." + subject + ".calibration")) {
+      if (m.data.find("\"locked\":true") != std::string::npos) locked = m.data;
+    }
+    return !locked.empty();
+  }));
+  return locked;
+}
+
+// Publishes the trial (frames[statics..]) for `subject` at 100 frames/s, SIGKILLs `owner`
+// before frame index `kill_at` and waits until the last frame's kinematics is on NATS;
+// returns when `owner` was killed (nullopt on failure).
+std::optional<std::chrono::steady_clock::time_point> trial_with_sigkill(
+    Tap& tap, ServerProcess& owner, const ServerProcess& taker, const std::string& subject,
+    const std::vector<std::string>& frames, std::size_t statics, std::size_t kill_at) {
+  std::optional<std::chrono::steady_clock::time_point> killed;
+  for (std::size_t i = statics; i < frames.size(); ++i) {
+    if (i == kill_at) {
+      if (!owner.stop(SIGKILL).has_value()) return std::nullopt;
+      killed = std::chrono::steady_clock::now();
+    }
+    if (!tap.publish("pigstream." + subject + ".markers", frames[i])) return std::nullopt;
+    pigstream::testing::sleep_for_ms(10);
+  }
+  tap.flush();
+  const bool all = eventually([&] {
+    const auto k = tap.messages("pigstream." + subject + ".kinematics");
+    return !k.empty() && frame_of(k.back().data) == static_cast<std::int64_t>(frames.size());
+  });
+  EXPECT_TRUE(all) << taker.log();
+  return all ? killed : std::nullopt;
+}
+
 TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrated) {
   REQUIRE_NATS(nats);
   auto a = start_server(nats, {"--nats-id", "A"});
@@ -408,72 +427,33 @@ TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrat
   ASSERT_TRUE(tap.publish("pigstream.S1.markers", frames[0]));
   ASSERT_TRUE(tap.publish("pigstream.S2.markers", other[0]));
   // Both servers agree on who serves each subject.
-  std::string owner1, owner2;
-  ASSERT_TRUE(eventually([&] {
-    const auto la = subjects_of(*a), lb = subjects_of(*b);
-    owner1 = served_by(la, "S1");
-    owner2 = served_by(la, "S2");
-    return !owner1.empty() && !owner2.empty() && owner1 == served_by(lb, "S1") &&
-           owner2 == served_by(lb, "S2");
-  })) << subjects_of(*a).dump()
-      << subjects_of(*b).dump();
+  const std::string owner1 = agreed_owner(*a, *b, "S1"), owner2 = agreed_owner(*a, *b, "S2");
   for (const auto& o : {owner1, owner2}) ASSERT_TRUE(o == "A" || o == "B") << o;
   ServerProcess& owner = owner1 == "A" ? *a : *b;
   ServerProcess& taker = owner1 == "A" ? *b : *a;
   const std::string taker_id = owner1 == "A" ? "B" : "A";
 
   // Calibrate S1 on its owner through NATS frames.
-  const std::string api = "/api/subjects/S1";
-  ASSERT_EQ(http_request(owner.ports().http, "POST", api + "/calibration/start").status, 200);
-  for (std::size_t i = 1; i < statics; ++i) {
-    ASSERT_TRUE(tap.publish("pigstream.S1.markers", frames[i]));
-    pigstream::testing::sleep_for_us(kPaceUs);
-  }
-  ASSERT_TRUE(eventually([&] {
-    return json::parse(http_get(owner.ports().http, api).body, nullptr,
-                       false)["counters"]["frames_processed"] == statics - 1;
-  }));
+  const std::string locked_calibration = calibrate_over_nats(tap, owner, "S1", frames, statics);
+  ASSERT_FALSE(locked_calibration.empty());
   // Only the owner processed S1's frames (frame 1 claimed the lease); the other has none.
   const std::string in = "pigstream_frames_in_total{subject=\"S1\",transport=\"nats\"}";
   EXPECT_EQ(nats_metric(owner, in), static_cast<double>(statics - 1));
   EXPECT_LE(nats_metric(taker, in), 0);
-  ASSERT_EQ(http_request(owner.ports().http, "POST", api + "/calibration/lock", R"({"force":true})")
-                .status,
-            200);
-  std::string locked_calibration;
-  ASSERT_TRUE(eventually([&] {
-    for (const auto& m : tap.messages("pigstream.S1.calibration")) {
-      if (m.data.find("\"locked\":true") != std::string::npos) {
-        locked_calibration = m.data;
-      }
-    }
-    return !locked_calibration.empty();
-  }));
-  pigstream::testing::sleep_for_ms(300);  // the site's calibration bucket is written
+  // The site's calibration bucket is written.
+  ASSERT_TRUE(eventually([&] { return tap.kv_get("pigstream_calibrations", "S1").has_value(); }));
 
   // The trial at 100 frames/s; SIGKILL the owner a second in.
   const std::size_t kill_at = statics + 100;
-  std::chrono::steady_clock::time_point killed;
-  for (std::size_t i = statics; i < frames.size(); ++i) {
-    if (i == kill_at) {
-      ASSERT_TRUE(owner.stop(SIGKILL).has_value());
-      killed = std::chrono::steady_clock::now();
-    }
-    ASSERT_TRUE(tap.publish("pigstream.S1.markers", frames[i]));
-    pigstream::testing::sleep_for_ms(10);
-  }
-  tap.flush();
-  ASSERT_TRUE(eventually([&] {
-    const auto k = tap.messages("pigstream.S1.kinematics");
-    return !k.empty() && frame_of(k.back().data) == static_cast<std::int64_t>(frames.size());
-  })) << taker.log();
+  const auto killed = trial_with_sigkill(tap, owner, taker, "S1", frames, statics, kill_at);
+  ASSERT_TRUE(killed);
   const auto after = subjects_of(taker);
   EXPECT_EQ(served_by(after, "S1"), taker_id);
   EXPECT_EQ(state_of(after, "S1"), "tracking");  // resumed calibrated
   // The taker announced the same locked calibration the owner had.
   std::string announced;
   for (const auto& m : tap.messages("pigstream.S1.calibration")) {
-    if (m.at > killed && announced.empty()) announced = m.data;
+    if (m.at > *killed && announced.empty()) announced = m.data;
   }
   EXPECT_EQ(announced, locked_calibration);
 
@@ -496,12 +476,94 @@ TEST(NatsSite, EachSubjectHasOneServerAndAfterSigkillTheOtherTakesItOverCalibrat
     }
   }
   EXPECT_LE(gaps, 1u);
-  const double takeover_s = std::chrono::duration<double>(first_after - killed).count();
+  const double takeover_s = std::chrono::duration<double>(first_after - *killed).count();
   std::printf("takeover: %.2f s after SIGKILL, %lld frames lost (lease ttl 1000 ms)\n", takeover_s,
               static_cast<long long>(lost));
   EXPECT_LT(takeover_s, 5.0);
   // The taker counted the frames it was not serving yet.
   EXPECT_GE(nats_metric(taker, "pigstream_nats_frames_not_owned_total"), static_cast<double>(lost));
+}
+
+TEST(NatsSite, TargetsSetOnTheServerOfASubjectComeBackWithItOnTheServerThatTakesItOver) {
+  REQUIRE_NATS(nats);
+  auto a = start_server(nats, {"--nats-id", "A"});
+  auto b = start_server(nats, {"--nats-id", "B"});
+  ASSERT_TRUE(a && b);
+  Tap tap(nats.url(), "pigstream.T.>");
+  ASSERT_TRUE(tap.ok());
+  std::size_t statics = 0;
+  const auto frames = take_messages("T", &statics);
+  ASSERT_TRUE(tap.publish("pigstream.T.markers", frames[0]));
+  const std::string owner_id = agreed_owner(*a, *b, "T");
+  ASSERT_TRUE(owner_id == "A" || owner_id == "B") << owner_id;
+  ServerProcess& owner = owner_id == "A" ? *a : *b;
+  ServerProcess& taker = owner_id == "A" ? *b : *a;
+  ASSERT_FALSE(calibrate_over_nats(tap, owner, "T", frames, statics).empty());
+
+  // A band around the middle of the trial's left elbow flexion, and smoothing on, set
+  // through the owner's control API.
+  const auto& syn = synthetic();
+  double lo = 1e9, hi = -1e9;
+  for (std::size_t i = 0; i < syn.trial_frame_count(); ++i) {
+    const double f = syn.trial_pose(i).elbow_flexion_deg[0];
+    lo = std::min(lo, f);
+    hi = std::max(hi, f);
+  }
+  const double low = lo + (hi - lo) / 3, high = hi - (hi - lo) / 3;
+  const json body = {
+      {"targets",
+       {{{"name", "elbow"}, {"output", "LElbowAngles.x"}, {"low", low}, {"high", high}}}}};
+  const auto http = owner.ports().http;
+  ASSERT_EQ(http_request(http, "PUT", "/api/subjects/T/targets", body.dump()).status, 200);
+  ASSERT_EQ(
+      http_request(http, "PUT", "/api/subjects/T/smoothing", R"({"enabled":true,"cutoff_hz":8})")
+          .status,
+      200);
+  // Announced on NATS, and written to the site's bucket (not blocking the API's answer).
+  std::string targets;
+  ASSERT_TRUE(eventually([&] {
+    const auto t = tap.messages("pigstream.T.targets");
+    if (!t.empty()) targets = t.back().data;
+    return targets.find("\"elbow\"") != std::string::npos;
+  }));
+  ASSERT_TRUE(eventually([&] {
+    const auto v = tap.kv_get("pigstream_biofeedback", "T");
+    return v && v->find("\"elbow\"") != std::string::npos &&
+           v->find("\"enabled\":true") != std::string::npos;
+  })) << tap.kv_get("pigstream_biofeedback", "T").value_or("(none)");
+
+  // The trial at 100 frames/s; SIGKILL the owner a second in.
+  const std::size_t kill_at = statics + 100;
+  const auto killed = trial_with_sigkill(tap, owner, taker, "T", frames, statics, kill_at);
+  ASSERT_TRUE(killed);
+  EXPECT_EQ(served_by(subjects_of(taker), "T"), owner_id == "A" ? "B" : "A");
+
+  // The taker announced the owner's targets, byte for byte, before its first frame.
+  std::string announced;
+  for (const auto& m : tap.messages("pigstream.T.targets")) {
+    if (m.at > *killed && announced.empty()) announced = m.data;
+  }
+  EXPECT_EQ(announced, targets);
+  // Its frames carry the same targets' verdicts, computed on the smoothed markers.
+  std::size_t after = 0, in = 0, out = 0;
+  for (const auto& m : tap.messages("pigstream.T.kinematics")) {
+    if (m.at <= *killed || frame_of(m.data) <= static_cast<std::int64_t>(kill_at)) continue;
+    const auto j = json::parse(m.data);
+    ++after;
+    ASSERT_TRUE(j.contains("feedback")) << m.data;
+    EXPECT_EQ(j.value("smoothed", false), true) << m.data;
+    const json& fb = j["feedback"]["elbow"];
+    const json& angle = j["angles"]["LElbowAngles"];
+    ASSERT_FALSE(angle.is_null()) << m.data;
+    const double x = angle[0].get<double>();
+    const bool inside = x >= low && x <= high;
+    EXPECT_EQ(fb["in_band"].get<bool>(), inside) << x;
+    (inside ? in : out) += 1;
+  }
+  EXPECT_GT(after, 0u);
+  EXPECT_GT(in + out, 0u);
+  EXPECT_EQ(taker.log().find("no biofeedback settings on the site"), std::string::npos)
+      << taker.log();
 }
 
 // ------------------------------------------------------------------ NATS outage
@@ -533,7 +595,7 @@ TEST(NatsOutage, KillingNatsLosesOnlyTheOutagesFramesOnNatsAndNeverStallsLocalSu
   for (std::size_t i = 0; i < frames.size(); ++i) {
     if (i == down_at) nats.kill();
     if (i == up_at) {
-      ASSERT_TRUE(nats.start());
+      ASSERT_TRUE(nats.restart());
     }
     ASSERT_TRUE(udp.send(frames[i]));
     pigstream::testing::sleep_for_ms(5);

@@ -50,7 +50,9 @@ TEST(NatsSubject, NamesEachStreamAndParsesBack) {
   EXPECT_EQ(nats_subject("S.1", NatsStream::Kinematics), "pigstream.S_2E1.kinematics");
   EXPECT_EQ(nats_subject("S1", NatsStream::Calibration), "pigstream.S1.calibration");
   EXPECT_EQ(nats_subject("S1", NatsStream::Markers), "pigstream.S1.markers");
-  for (NatsStream k : {NatsStream::Markers, NatsStream::Kinematics, NatsStream::Calibration}) {
+  EXPECT_EQ(nats_subject("S1", NatsStream::Targets), "pigstream.S1.targets");
+  for (NatsStream k : {NatsStream::Markers, NatsStream::Kinematics, NatsStream::Calibration,
+                       NatsStream::Targets}) {
     auto r = parse_nats_subject(nats_subject("a_b.c", k));
     ASSERT_TRUE(r);
     EXPECT_EQ(r->subject_name, "a_b.c");

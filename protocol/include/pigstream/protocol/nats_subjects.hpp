@@ -1,6 +1,6 @@
 // NATS subject names for pigstream's streams (docs/protocol.md, "NATS"): a subject name
 // becomes one NATS token, reversibly, and the token sits in
-// pigstream.<token>.{markers,kinematics,calibration}. Pure functions; thread-safe.
+// pigstream.<token>.{markers,kinematics,calibration,targets}. Pure functions; thread-safe.
 //
 // Token escaping: every byte outside [A-Za-z0-9-] is written as '_' followed by two
 // upper-case hex digits ("S.01" -> "S_2E01", "a_b" -> "a_5Fb"); everything else as is.
@@ -14,8 +14,8 @@
 
 namespace pigstream::protocol {
 
-enum class NatsStream { Markers, Kinematics, Calibration };
-std::string_view name(NatsStream s);  // "markers" "kinematics" "calibration"
+enum class NatsStream { Markers, Kinematics, Calibration, Targets };
+std::string_view name(NatsStream s);  // "markers" "kinematics" "calibration" "targets"
 
 std::string nats_token(std::string_view subject_name);
 // nullopt: not a token nats_token could have written (bad escape, empty).
@@ -36,8 +36,8 @@ struct NatsRoute {
 std::optional<NatsRoute> parse_nats_subject(std::string_view nats_subject);
 
 // The head of a server message ({"v":1,"type":"<type>","subject":"<name>",...}, as
-// encode_kinematics and encode_calibration write it): its type and subject, or nullopt
-// when the bytes do not start that way (e.g. {"type":"dropped"} notices).
+// encode_kinematics, encode_calibration and encode_targets write it): its type and subject, or
+// nullopt when the bytes do not start that way (e.g. {"type":"dropped"} notices).
 struct MessageHead {
   std::string_view type;
   std::string_view subject;
