@@ -6,7 +6,8 @@
 # docker/site_probe.py, `docker kill`s the server that serves the subject, measures when the
 # other one's kinematics arrive, restarts the killed one and checks it rejoins; then the
 # single-server default service once. Prints the figures with the date and load.
-#   docker/site_check.sh            (SITE_RUNS=3 takeovers; SITE_KEEP=1 leaves it up)
+#   docker/site_check.sh   (SITE_RUNS=3 takeovers; SITE_KEEP=1 leaves it up; SITE_BUILD=0
+#                           uses the images already built instead of building them)
 # Manual, not in CI: CI has no Docker engine. Without a reachable engine it says so and
 # exits 0. Needs python3 on the host, and `docker compose` or docker-compose (v1).
 set -euo pipefail
@@ -38,9 +39,13 @@ say() { echo "site_check: $*" >&2; }
 # The builds run with the host's network, so that they reach the Debian mirror on an engine
 # without a default bridge too; the classic builder unless DOCKER_BUILDKIT says otherwise.
 export DOCKER_BUILDKIT=${DOCKER_BUILDKIT:-0}
-say "building the images (pigstream: a full build of the programs; slow the first time)"
-docker build --network host -q -f docker/nats.Dockerfile -t pigstream-nats docker >/dev/null
-docker build --network host -q -f docker/Dockerfile -t pigstream . >/dev/null
+if [ "${SITE_BUILD:-1}" = 1 ]; then
+  say "building the images (pigstream: a full build of the programs; slow the first time)"
+  docker build --network host -q -f docker/nats.Dockerfile -t pigstream-nats docker >/dev/null
+  docker build --network host -q -f docker/Dockerfile -t pigstream . >/dev/null
+else
+  say "SITE_BUILD=0: using the images pigstream and pigstream-nats as they are"
+fi
 
 say "marker frames: pigstream-replay --synthetic into a server inside the image"
 docker run --rm --network none --entrypoint bash pigstream -c '

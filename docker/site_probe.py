@@ -6,8 +6,10 @@ Python's standard library only), finds which server serves the subject (GET /api
 on every server), calibrates it there (the first frames as the static, a forced lock),
 streams the trial at --rate, runs the holder's --kill command after --kill-after seconds,
 and reports on stderr and as one JSON line on stdout when the other server's kinematics
-came (the takeover), how many frames were lost, and who serves the subject afterwards in
-which state. Used by docker/site_check.sh (the compose site) and natively with two
+came: `takeover_s` from the start of the kill command (an upper bound: it includes the
+command's own latency, `kill_command_s`), `gap_s` from the killed server's last frame (a
+lower bound); how many frames were lost, and who serves the subject afterwards in which
+state. Used by docker/site_check.sh (the compose site) and natively with two
 pigstream-server processes (the command in docs/scaling.md).
 
   site_probe.py --nats 127.0.0.1:4222 --markers FILE.jsonl --subject S \
@@ -181,20 +183,21 @@ def main():
     t0 = time.monotonic()
     first_trial = number[0] + 1
     killed_at = None
+    killer = None
     kill_s = None
     last_before_kill = None
     i = 0
     while True:
         now = time.monotonic()
         if killed_at is None and now - t0 >= a.kill_after:
-            # Nothing is published while the command runs; the clock starts when it returns
-            # (the process is gone), so its own duration is not counted in the takeover.
+            # The clock starts when the command starts (frames go on meanwhile): the takeover
+            # includes the command's own latency (`docker kill`: the CLI and the engine).
             log("killing %s: %s" % (holder, kills[holder]))
-            subprocess.run(kills[holder], shell=True, check=False)
+            killer = subprocess.Popen(kills[holder], shell=True)
             killed_at = time.monotonic()
-            kill_s = killed_at - now
-            t0 += kill_s
             last_before_kill = number[0]
+        if kill_s is None and killed_at is not None and killer.poll() is not None:
+            kill_s = time.monotonic() - killed_at
         if killed_at is not None and now - killed_at >= a.run:
             break
         publish(trial[i % len(trial)])
@@ -203,9 +206,14 @@ def main():
     time.sleep(1.0)
 
     frames = [(t, json.loads(p)["frame"]) for t, _, p in nats.messages()]
-    after = [(t, f) for t, f in frames if f > last_before_kill]
     got = {f for _, f in frames}
-    first_after = after[0] if after else None
+    # The killed server's last frame is the one before the first gap after the kill began;
+    # the taker's first is the one after it.
+    ordered = sorted(frames, key=lambda x: x[1])
+    gap = next((i for i in range(1, len(ordered)) if ordered[i][1] >= last_before_kill and
+                ordered[i][1] != ordered[i - 1][1] + 1), None)
+    first_after = ordered[gap] if gap is not None else None
+    last_of_killed = ordered[gap - 1] if gap is not None else None
     lost = sum(1 for f in range(first_trial, max(got) + 1) if f not in got) if got else None
     survivors = {sid: b for sid, b in servers.items() if sid != holder}
     seen = holder_of(survivors, a.subject)
@@ -215,8 +223,9 @@ def main():
         "taken_by": sorted({h for h, _ in seen.values()}),
         "state_after": sorted({s for _, s in seen.values()}),
         "takeover_s": round(first_after[0] - killed_at, 3) if first_after else None,
+        "gap_s": round(first_after[0] - last_of_killed[0], 3) if first_after else None,
         "frames_lost": lost,
-        "kill_command_s": round(kill_s, 3),
+        "kill_command_s": None if kill_s is None else round(kill_s, 3),
         "frames_published": number[0],
     }
     log("takeover: %s" % json.dumps(result))
