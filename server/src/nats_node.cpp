@@ -150,8 +150,8 @@ struct NatsNode::Impl final : SiteGate {
 
   void run_publisher() {
     std::deque<Outgoing> batch;
-    std::map<std::string, std::string, std::less<>>
-        names[4];  // per NatsStream: subject -> NATS subject
+    // Per NatsStream: subject -> NATS subject.
+    std::map<std::string, std::string, std::less<>> names[4];
     for (;;) {
       {
         std::unique_lock lock(pub_mu);
