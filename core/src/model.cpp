@@ -103,7 +103,25 @@ inline Usable usable_markers(const MarkerFrame& in) {
   // Fast path: x * 0 is 0 for every finite x and NaN otherwise, so one sum tells whether
   // all positions are finite.
   double probe = 0.0;
+#if defined(__SSE2__)
+  // Two markers per step: their x, y and z gathered from three loads, summed as finite()
+  // sums them ((x + y) + z), in two accumulators.
+  static_assert(sizeof(in.p_lab) == 3 * kMarkerCount * sizeof(double), "packed positions");
+  static_assert(kMarkerCount % 4 == 0, "two steps of two markers");
+  const double* p = in.p_lab[0].data();
+  const __m128d zero = _mm_setzero_pd();
+  __m128d acc[2] = {zero, zero};
+  for (std::size_t m = 0; m < kMarkerCount; m += 2, p += 6) {
+    const __m128d a = _mm_loadu_pd(p), b = _mm_loadu_pd(p + 2), c = _mm_loadu_pd(p + 4);
+    const __m128d x = _mm_shuffle_pd(a, b, 2), y = _mm_shuffle_pd(a, c, 1),
+                  z = _mm_shuffle_pd(b, c, 2);
+    acc[(m / 2) & 1] = _mm_add_pd(acc[(m / 2) & 1], _mm_mul_pd(_mm_add_pd(_mm_add_pd(x, y), z), zero));
+  }
+  const __m128d sum = _mm_add_pd(acc[0], acc[1]);
+  probe = _mm_cvtsd_f64(sum) + _mm_cvtsd_f64(_mm_unpackhi_pd(sum, sum));
+#else
   for (const Vec3& p : in.p_lab) probe += (p.x() + p.y() + p.z()) * 0.0;
+#endif
   Usable u;
   u.bits = in.present;
   if (probe == 0.0) return u;
@@ -456,44 +474,82 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
   // ---- angles (Nexus conventions, nexus.hpp)
-  if (params.progression) {
-    const Mat3 R_lab_prog = R_lab_progression(*params.progression);
-    if (thorax_ok) {
-      const Vec3 c = cardan_yxz(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
-      set_pair(out, Angle::LThorax, Angle::RThorax, c, nexus::thorax_angles);
-    }
-    if (head_ok) {
-      const Vec3 c = cardan_yxz(RelativeRotation{R_lab_prog, head.R_lab_segment});
-      set_pair(out, Angle::LHead, Angle::RHead, c, nexus::head_angles);
+  // Each decomposition's inputs first, then every arctangent of the frame in one batch
+  // (fast_atan2_batch: the same values as fast_atan2 one after the other, with their
+  // latency chains side by side) and the arcsines, then the outputs.
+  enum Slot : int { kThoraxSlot, kHeadSlot, kNeckSlot, kSpineSlot, kShoulderSlot, kWristSlot = 6 };
+  constexpr int kSlots = 8;
+  constexpr int kElbowSlot = 2 * kSlots;  // + side: the elbows' single arctangent
+  constexpr CardanInputs kUnused{0.0, 1.0, 0.0, 0.0, 1.0};
+  CardanInputs inputs[kSlots];
+  bool slot_ok[kSlots];
+  const auto gather = [&](int slot, bool ok, auto inputs_of) {
+    slot_ok[slot] = ok;
+    inputs[slot] = ok ? inputs_of() : kUnused;
+  };
+  const bool prog = params.progression.has_value();
+  const Mat3 R_lab_prog = R_lab_progression(prog ? *params.progression : Axis::PosX);
+  gather(kThoraxSlot, prog && thorax_ok,
+         [&] { return cardan_yxz_inputs(RelativeRotation{R_lab_prog, thorax.R_lab_segment}); });
+  gather(kHeadSlot, prog && head_ok,
+         [&] { return cardan_yxz_inputs(RelativeRotation{R_lab_prog, head.R_lab_segment}); });
+  gather(kNeckSlot, head_ok && thorax_ok, [&] {
+    return cardan_zxy_inputs(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment});
+  });
+  gather(kSpineSlot, pelvis_ok && thorax_ok, [&] {
+    return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
+  });
+  double atan_y[kElbowSlot + 2], atan_x[kElbowSlot + 2], atan_out[kElbowSlot + 2];
+  bool elbow_ok[2];
+  for (int s = kL; s <= kR; ++s) {
+    gather(kShoulderSlot + s, thorax_ok && humerus_ok[s], [&] {
+      return cardan_xyz_inputs(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment});
+    });
+    gather(kWristSlot + s, radius_ok[s] && hand_ok[s], [&] {
+      return cardan_yxz_inputs(RelativeRotation{radius[s]->R_lab_segment, hand[s]->R_lab_segment});
+    });
+    // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
+    // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
+    elbow_ok[s] = humerus_ok[s] && radius_ok[s];
+    atan_y[kElbowSlot + s] = 0.0;
+    atan_x[kElbowSlot + s] = 1.0;
+    if (elbow_ok[s]) {
+      const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
+      atan_y[kElbowSlot + s] = R(0, 2);
+      atan_x[kElbowSlot + s] = R(2, 2);
     }
   }
-  if (head_ok && thorax_ok) {
-    set_pair(out, Angle::LNeck, Angle::RNeck,
-             cardan_zxy(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment}),
-             nexus::neck_spine_angles);
+  for (int k = 0; k < kSlots; ++k) {
+    atan_y[2 * k] = inputs[k].y_alpha;
+    atan_x[2 * k] = inputs[k].x_alpha;
+    atan_y[2 * k + 1] = inputs[k].y_gamma;
+    atan_x[2 * k + 1] = inputs[k].x_gamma;
   }
-  if (pelvis_ok && thorax_ok) {
-    set_pair(out, Angle::LSpine, Angle::RSpine,
-             cardan_zxy(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment}),
-             nexus::neck_spine_angles);
+  fast_atan2_batch(atan_y, atan_x, atan_out);
+  Vec3 c[kSlots];
+  for (int k = 0; k < kSlots; ++k) {
+    c[k] = Vec3(atan_out[2 * k], cardan_beta(inputs[k].s_beta), atan_out[2 * k + 1]);
+  }
+  if (slot_ok[kThoraxSlot]) {
+    set_pair(out, Angle::LThorax, Angle::RThorax, c[kThoraxSlot], nexus::thorax_angles);
+  }
+  if (slot_ok[kHeadSlot]) set_pair(out, Angle::LHead, Angle::RHead, c[kHeadSlot], nexus::head_angles);
+  if (slot_ok[kNeckSlot]) {
+    set_pair(out, Angle::LNeck, Angle::RNeck, c[kNeckSlot], nexus::neck_spine_angles);
+  }
+  if (slot_ok[kSpineSlot]) {
+    set_pair(out, Angle::LSpine, Angle::RSpine, c[kSpineSlot], nexus::neck_spine_angles);
   }
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
   for (int s = kL; s <= kR; ++s) {
-    if (thorax_ok && humerus_ok[s]) {
-      const Vec3 c = cardan_xyz(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment});
-      set_angle(out, kShoulder[s], nexus::shoulder_angles(kArms[s].side, c));
+    if (slot_ok[kShoulderSlot + s]) {
+      set_angle(out, kShoulder[s], nexus::shoulder_angles(kArms[s].side, c[kShoulderSlot + s]));
     }
-    if (humerus_ok[s] && radius_ok[s]) {
-      // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
-      // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
-      const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
-      set_angle(out, kElbow[s], Vec3(fast_atan2(R(0, 2), R(2, 2)), 0.0, 0.0));
-    }
-    if (radius_ok[s] && hand_ok[s]) {
-      const Vec3 c = cardan_yxz(RelativeRotation{radius[s]->R_lab_segment, hand[s]->R_lab_segment});
-      set_angle(out, kWrist[s], nexus::wrist_angles(kArms[s].side, c));
+    if (elbow_ok[s]) set_angle(out, kElbow[s], Vec3(atan_out[kElbowSlot + s], 0.0, 0.0));
+    if (slot_ok[kWristSlot + s]) {
+      set_angle(out, kWrist[s], nexus::wrist_angles(kArms[s].side, c[kWristSlot + s]));
     }
   }
 }

@@ -7,6 +7,9 @@
 
 #include <algorithm>
 #include <cstdio>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <cmath>
 #include <limits>
@@ -227,6 +230,43 @@ Status check_limits(const CalibrationLimits& limits, const CalibrationQuality& q
     }
   }
   return Status::Ok();
+}
+
+// Each of the 42 components of `now` moved by one turn towards `before` when it is more
+// than 180 deg away (now - 360 above, now + 360 below: a - (-360) is exactly a + 360);
+// returns the largest |now - before| after. Two components per SSE2 instruction, no
+// branches.
+double unwrap_one_turn(std::array<Vec3, kAngleCount>& now_angles,
+                       const std::array<Vec3, kAngleCount>& before_angles) {
+  constexpr std::size_t n = 3 * kAngleCount;
+  static_assert(sizeof(now_angles) == n * sizeof(double), "angles are 42 packed doubles");
+  double* now = now_angles[0].data();
+  const double* before = before_angles[0].data();
+#if defined(__SSE2__)
+  static_assert(n % 2 == 0, "pairs");
+  const __m128d sign = _mm_set1_pd(-0.0), half_turn = _mm_set1_pd(180.0),
+                minus_half_turn = _mm_set1_pd(-180.0), turn = _mm_set1_pd(360.0),
+                minus_turn = _mm_set1_pd(-360.0);
+  __m128d worst = _mm_setzero_pd();
+  for (std::size_t i = 0; i < n; i += 2) {
+    const __m128d a = _mm_loadu_pd(now + i), b = _mm_loadu_pd(before + i);
+    const __m128d d = _mm_sub_pd(a, b);
+    const __m128d shift = _mm_or_pd(_mm_and_pd(_mm_cmpgt_pd(d, half_turn), turn),
+                                    _mm_and_pd(_mm_cmplt_pd(d, minus_half_turn), minus_turn));
+    const __m128d moved = _mm_sub_pd(a, shift);
+    _mm_storeu_pd(now + i, moved);
+    worst = _mm_max_pd(worst, _mm_andnot_pd(sign, _mm_sub_pd(moved, b)));
+  }
+  return std::max(_mm_cvtsd_f64(worst), _mm_cvtsd_f64(_mm_unpackhi_pd(worst, worst)));
+#else
+  double worst = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double d = now[i] - before[i];
+    now[i] = d > 180.0 ? now[i] - 360.0 : d < -180.0 ? now[i] + 360.0 : now[i];
+    worst = std::max(worst, std::abs(now[i] - before[i]));
+  }
+  return worst;
+#endif
 }
 
 }  // namespace
@@ -501,15 +541,9 @@ struct Pipeline::Impl {
       for (std::size_t i = 0; i < kAngleCount; ++i) {
         if (!out.angle_valid.test(i)) out.angles_deg[i] = prev_angles[i];
       }
-      // One turn at most here (vectorised selects); larger steps take the full path,
-      // which unwraps again from these (same rotation) values.
-      using Flat = Eigen::Array<double, 3 * kAngleCount, 1>;
-      static_assert(sizeof(out.angles_deg) == sizeof(Flat), "angles are 42 packed doubles");
-      Eigen::Map<Flat> now(out.angles_deg[0].data());
-      const Eigen::Map<const Flat> before(prev_angles[0].data());
-      const Flat d = now - before;
-      now = (d > 180.0).select(now - 360.0, (d < -180.0).select(now + 360.0, now));
-      const double worst = (now - before).abs().maxCoeff();
+      // One turn at most here; larger steps take the full path, which unwraps again from
+      // these (same rotation) values.
+      const double worst = unwrap_one_turn(out.angles_deg, prev_angles);
       if (worst <= 90.0) {
         prev_angles = out.angles_deg;
         return;
@@ -618,7 +652,9 @@ FrameOutcome Pipeline::process(const MarkerFrame& in, Kinematics& out) {
   if (s.state == State::Calibrating) s.collect(in);
   compute_kinematics(in, s.fixed, s.params(), out);
   ++s.counters.frames_processed;
-  for (std::size_t i = 0; i < kMarkerCount; ++i) s.counters.occlusions[i] += !in.present.test(i);
+  if (!in.present.all()) {
+    for (std::size_t i = 0; i < kMarkerCount; ++i) s.counters.occlusions[i] += !in.present.test(i);
+  }
   o.processed = true;
   o.progression_changed = out.progression != s.last_progression;
   s.last_progression = out.progression;

@@ -10,6 +10,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace pigstream::core {
 
@@ -37,10 +41,21 @@ inline constexpr double kDegPerRad = 180.0 / kPi;
 
 // atan2 for the hot path: same quadrants and signed zeros as std::atan2, within 2e-16 rad
 // of it (tests/core/rotation_test.cpp), without libm's call and error handling.
-// Rational approximation of atan on [0, 1] (Cephes atan.c coefficients).
+// Rational approximation of atan on [0, 1] (Cephes atan.c coefficients): atan(t) =
+// t + t z P(z) / Q(z), z = t^2, P and Q by Horner from the highest power (Q's is 1).
+namespace atan2_detail {
+inline constexpr double kPio2 = 1.57079632679489661923, kPio4 = 0.78539816339744830962;
+inline constexpr double kMoreBits = 6.123233995736765886130e-17;  // pi/2 - kPio2
+inline constexpr double kP[5] = {-8.750608600031904122785e-1, -1.615753718733365076637e1,
+                                 -7.500855792314704667340e1, -1.228866684490136173410e2,
+                                 -6.485021904942025371773e1};
+inline constexpr double kQ[5] = {2.485846490142306297962e1, 1.650270098316988542046e2,
+                                 4.328810604912902668951e2, 4.853903996359136964868e2,
+                                 1.945506571482613964425e2};
+}  // namespace atan2_detail
+
 [[gnu::always_inline]] inline double fast_atan2(double y, double x) {
-  constexpr double kPio2 = 1.57079632679489661923, kPio4 = 0.78539816339744830962;
-  constexpr double kMoreBits = 6.123233995736765886130e-17;  // pi/2 - kPio2
+  using namespace atan2_detail;
   const double ax = std::abs(x), ay = std::abs(y);
   if (ax == 0.0 && ay == 0.0) return std::signbit(x) ? std::copysign(kPi, y) : y;
   const bool swap = ay > ax;
@@ -54,44 +69,110 @@ inline constexpr double kDegPerRad = 180.0 / kPi;
     t = num / den;
   }
   const double z = t * t;
-  const double p = (((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z -
-                     7.500855792314704667340e1) *
-                        z -
-                    1.228866684490136173410e2) *
-                       z -
-                   6.485021904942025371773e1;
-  const double q = ((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z +
-                     4.328810604912902668951e2) *
-                        z +
-                    4.853903996359136964868e2) *
-                       z +
-                   1.945506571482613964425e2;
+  const double p = (((kP[0] * z + kP[1]) * z + kP[2]) * z + kP[3]) * z + kP[4];
+  const double q = ((((z + kQ[0]) * z + kQ[1]) * z + kQ[2]) * z + kQ[3]) * z + kQ[4];
   double r = base + (t * (z * p / q) + t + more);
   if (swap) r = (kPio2 - r) + kMoreBits;
   if (std::signbit(x)) r = (kPio2 - r) + kMoreBits + kPio2;
   return std::copysign(r, y);
 }
 
+// out[i] = fast_atan2(y[i], x[i]) for i < N (N even), bit for bit: the same IEEE operations
+// per lane, two lanes per SSE2 instruction, branch-free (both reductions are evaluated and
+// selected). Independent pairs overlap in the CPU, so a batch costs little more than one.
+template <std::size_t N>
+[[gnu::always_inline]] inline void fast_atan2_batch(const double (&y)[N], const double (&x)[N],
+                                                    double (&out)[N]) {
+  static_assert(N % 2 == 0, "pairs");
+#if defined(__SSE2__)
+  using namespace atan2_detail;
+  const __m128d sign = _mm_set1_pd(-0.0), zero = _mm_setzero_pd();
+  const auto select = [](__m128d mask, __m128d a, __m128d b) {  // mask ? a : b
+    return _mm_or_pd(_mm_and_pd(mask, a), _mm_andnot_pd(mask, b));
+  };
+  const auto c = [](double v) { return _mm_set1_pd(v); };
+  for (std::size_t i = 0; i < N; i += 2) {
+    const __m128d vy = _mm_loadu_pd(y + i), vx = _mm_loadu_pd(x + i);
+    const __m128d ax = _mm_andnot_pd(sign, vx), ay = _mm_andnot_pd(sign, vy);
+    const __m128d swap = _mm_cmpgt_pd(ay, ax);
+    const __m128d num = select(swap, ax, ay), den = select(swap, ay, ax);
+    const __m128d reduce = _mm_cmpgt_pd(num, _mm_mul_pd(c(0.66), den));
+    const __m128d t = _mm_div_pd(select(reduce, _mm_sub_pd(num, den), num),
+                                 select(reduce, _mm_add_pd(num, den), den));
+    const __m128d base = _mm_and_pd(reduce, c(kPio4)), more = _mm_and_pd(reduce, c(0.5 * kMoreBits));
+    const __m128d z = _mm_mul_pd(t, t);
+    __m128d p = _mm_add_pd(_mm_mul_pd(c(kP[0]), z), c(kP[1]));
+    p = _mm_add_pd(_mm_mul_pd(p, z), c(kP[2]));
+    p = _mm_add_pd(_mm_mul_pd(p, z), c(kP[3]));
+    p = _mm_add_pd(_mm_mul_pd(p, z), c(kP[4]));
+    __m128d q = _mm_add_pd(z, c(kQ[0]));
+    q = _mm_add_pd(_mm_mul_pd(q, z), c(kQ[1]));
+    q = _mm_add_pd(_mm_mul_pd(q, z), c(kQ[2]));
+    q = _mm_add_pd(_mm_mul_pd(q, z), c(kQ[3]));
+    q = _mm_add_pd(_mm_mul_pd(q, z), c(kQ[4]));
+    const __m128d tail = _mm_div_pd(_mm_mul_pd(z, p), q);
+    __m128d r = _mm_add_pd(base, _mm_add_pd(_mm_add_pd(_mm_mul_pd(t, tail), t), more));
+    r = select(swap, _mm_add_pd(_mm_sub_pd(c(kPio2), r), c(kMoreBits)), r);
+    // x's sign bit, widened to a lane mask (SSE2 has no 64-bit arithmetic shift).
+    const __m128d negative_x = _mm_castsi128_pd(
+        _mm_shuffle_epi32(_mm_srai_epi32(_mm_castpd_si128(vx), 31), _MM_SHUFFLE(3, 3, 1, 1)));
+    r = select(negative_x,
+               _mm_add_pd(_mm_add_pd(_mm_sub_pd(c(kPio2), r), c(kMoreBits)), c(kPio2)), r);
+    r = _mm_or_pd(_mm_andnot_pd(sign, r), _mm_and_pd(sign, vy));  // copysign(r, y)
+    // Both zero: y, or pi with y's sign when x is negative.
+    const __m128d both_zero = _mm_and_pd(_mm_cmpeq_pd(ax, zero), _mm_cmpeq_pd(ay, zero));
+    const __m128d at_zero =
+        select(negative_x, _mm_or_pd(c(kPi), _mm_and_pd(sign, vy)), vy);
+    _mm_storeu_pd(out + i, select(both_zero, at_zero, r));
+  }
+#else
+  for (std::size_t i = 0; i < N; ++i) out[i] = fast_atan2(y[i], x[i]);
+#endif
+}
+
 // The decompositions read R through R(i, j) only, so `M` may be a Mat3 or a lazy view
 // such as RelativeRotation (no full product computed).
 
-// Angles (alpha, beta, gamma) with R = Rx(alpha) * Ry(beta) * Rz(gamma).
+// What one decomposition reads of R: alpha = atan2(y_alpha, x_alpha), beta =
+// asin(s_beta) (clamped to [-1, 1]), gamma = atan2(y_gamma, x_gamma). The model gathers
+// these for every angle of a frame and solves them in one batch (fast_atan2_batch).
+struct CardanInputs {
+  double y_alpha, x_alpha, s_beta, y_gamma, x_gamma;
+};
+inline double cardan_beta(double s_beta) { return std::asin(std::clamp(s_beta, -1.0, 1.0)); }
+[[gnu::always_inline]] inline Vec3 cardan_angles(const CardanInputs& in) {
+  return {fast_atan2(in.y_alpha, in.x_alpha), cardan_beta(in.s_beta),
+          fast_atan2(in.y_gamma, in.x_gamma)};
+}
+
+// R = Rx(alpha) * Ry(beta) * Rz(gamma).
+template <class M>
+[[gnu::always_inline]] inline CardanInputs cardan_xyz_inputs(const M& R) {
+  return {-R(1, 2), R(2, 2), R(0, 2), -R(0, 1), R(0, 0)};
+}
+// R = Ry(alpha) * Rx(beta) * Rz(gamma).
+template <class M>
+[[gnu::always_inline]] inline CardanInputs cardan_yxz_inputs(const M& R) {
+  return {R(0, 2), R(2, 2), -R(1, 2), R(1, 0), R(1, 1)};
+}
+// R = Rz(alpha) * Rx(beta) * Ry(gamma).
+template <class M>
+[[gnu::always_inline]] inline CardanInputs cardan_zxy_inputs(const M& R) {
+  return {-R(0, 1), R(1, 1), R(2, 1), -R(2, 0), R(2, 2)};
+}
+
+// Angles (alpha, beta, gamma) of each sequence.
 template <class M>
 [[gnu::always_inline]] inline Vec3 cardan_xyz(const M& R) {
-  return {fast_atan2(-R(1, 2), R(2, 2)), std::asin(std::clamp(R(0, 2), -1.0, 1.0)),
-          fast_atan2(-R(0, 1), R(0, 0))};
+  return cardan_angles(cardan_xyz_inputs(R));
 }
-// Angles (alpha, beta, gamma) with R = Ry(alpha) * Rx(beta) * Rz(gamma).
 template <class M>
 [[gnu::always_inline]] inline Vec3 cardan_yxz(const M& R) {
-  return {fast_atan2(R(0, 2), R(2, 2)), std::asin(std::clamp(-R(1, 2), -1.0, 1.0)),
-          fast_atan2(R(1, 0), R(1, 1))};
+  return cardan_angles(cardan_yxz_inputs(R));
 }
-// Angles (alpha, beta, gamma) with R = Rz(alpha) * Rx(beta) * Ry(gamma).
 template <class M>
 [[gnu::always_inline]] inline Vec3 cardan_zxy(const M& R) {
-  return {fast_atan2(-R(0, 1), R(1, 1)), std::asin(std::clamp(R(2, 1), -1.0, 1.0)),
-          fast_atan2(-R(2, 0), R(2, 2))};
+  return cardan_angles(cardan_zxy_inputs(R));
 }
 
 // R_a_b = R_lab_a^T * R_lab_b (frame b relative to frame a), element by element on demand.
