@@ -175,7 +175,9 @@ inline void set_joint(Kinematics& out, Joint j, const Vec3& p) {
 // finite), so only the origin can still be non-finite (an overflowing midpoint).
 inline bool finite_pose(const SegmentPose& s) { return finite(s.origin); }
 
-[[gnu::always_inline]] inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
+// One angle output from its Nexus components in radians: degrees wrapped to (-180, 180],
+// null unless finite.
+inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
   const Vec3 deg(wrap_deg(rad.x() * kDegPerRad), wrap_deg(rad.y() * kDegPerRad),
                  wrap_deg(rad.z() * kDegPerRad));
   if (!finite(deg)) return;
@@ -183,13 +185,58 @@ inline bool finite_pose(const SegmentPose& s) { return finite(s.origin); }
   out.angle_valid.set(idx(a));
 }
 
+// The frame's angle outputs in radians, converted together by finish(): the same values
+// as set_angle() one by one, 42 components two per SSE2 instruction when every one is
+// within one turn of (-180, 180] degrees (always, for atan2 and asin outputs; otherwise
+// set_angle() for each).
+struct AngleOutputs {
+  alignas(16) double rad[3 * kAngleCount];
+  std::bitset<kAngleCount> computed;
+
+  [[gnu::always_inline]] void set(Angle a, const Vec3& r) {
+    Eigen::Map<Vec3>(rad + 3 * idx(a)) = r;
+    computed.set(idx(a));
+  }
+  [[gnu::always_inline]] void finish(Kinematics& out) {
+    for (auto missing = ~computed.to_ulong() & ((1ul << kAngleCount) - 1); missing;
+         missing &= missing - 1) {
+      Eigen::Map<Vec3>(rad + 3 * static_cast<std::size_t>(__builtin_ctzl(missing))).setZero();
+    }
+#if defined(__SSE2__)
+    static_assert(sizeof(out.angles_deg) == sizeof(rad), "angles are 42 packed doubles");
+    const __m128d to_deg = _mm_set1_pd(kDegPerRad), half_turn = _mm_set1_pd(180.0),
+                  minus_half_turn = _mm_set1_pd(-180.0), turn = _mm_set1_pd(360.0),
+                  minus_turn = _mm_set1_pd(-360.0), three_halves = _mm_set1_pd(540.0),
+                  minus_three_halves = _mm_set1_pd(-540.0);
+    double* deg = out.angles_deg[0].data();  // rad is kept for the fallback below
+    __m128d in_range = _mm_castsi128_pd(_mm_set1_epi32(-1));
+    for (std::size_t i = 0; i < 3 * kAngleCount; i += 2) {
+      const __m128d d = _mm_mul_pd(_mm_load_pd(rad + i), to_deg);
+      // wrap_deg's one-turn cases: d - 360 on (180, 540], d + 360 on (-540, -180].
+      in_range = _mm_and_pd(in_range, _mm_and_pd(_mm_cmpgt_pd(d, minus_three_halves),
+                                                 _mm_cmple_pd(d, three_halves)));
+      const __m128d shift = _mm_or_pd(_mm_and_pd(_mm_cmpgt_pd(d, half_turn), turn),
+                                      _mm_and_pd(_mm_cmple_pd(d, minus_half_turn), minus_turn));
+      _mm_storeu_pd(deg + i, _mm_sub_pd(d, shift));
+    }
+    if (_mm_movemask_pd(in_range) == 3) {  // every component finite and wrapped
+      out.angle_valid = computed;
+      return;
+    }
+#endif
+    for (std::size_t i = 0; i < kAngleCount; ++i) {
+      if (computed.test(i)) set_angle(out, static_cast<Angle>(i), Eigen::Map<const Vec3>(rad + 3 * i));
+    }
+  }
+};
+
 // Left/right pair of Nexus angle outputs from one Cardan decomposition (radians), by the
 // side's convention in nexus.hpp.
 template <class Convention>
-[[gnu::always_inline]] inline void set_pair(Kinematics& out, Angle left, Angle right, const Vec3& c,
-                                            Convention convention) {
-  set_angle(out, left, convention(nexus::Side::Left, c));
-  set_angle(out, right, convention(nexus::Side::Right, c));
+[[gnu::always_inline]] inline void set_pair(AngleOutputs& angles, Angle left, Angle right,
+                                            const Vec3& c, Convention convention) {
+  angles.set(left, convention(nexus::Side::Left, c));
+  angles.set(right, convention(nexus::Side::Right, c));
 }
 
 // chord() inlined into the model: its arguments are fresh temporaries there, and passing
@@ -221,6 +268,45 @@ template <class Convention>
   if (!finite(J)) return std::nullopt;
   return J;
 }
+
+// Angles solved together: each decomposition's inputs (and lone arctangents) gathered
+// first, then every arctangent in one fast_atan2_batch (the same values as fast_atan2 one
+// after the other, with their latency chains side by side). Pairs are written with one
+// 16-byte store each so that the batch's loads are forwarded from them.
+template <int kSlots, int kLonePairs>
+struct AngleBatch {
+  static constexpr int kAtans = 2 * kSlots + 2 * kLonePairs;
+  CardanInputs inputs[kSlots];
+  bool ok[kSlots];
+  alignas(16) double y[kAtans], x[kAtans], angle[kAtans];
+
+  // Slot k: alpha and gamma in arctangents 2k and 2k + 1.
+  template <class InputsOf>
+  [[gnu::always_inline]] void gather(int k, bool slot_ok, InputsOf inputs_of) {
+    ok[k] = slot_ok;
+    inputs[k] = slot_ok ? inputs_of() : CardanInputs{0.0, 1.0, 0.0, 0.0, 1.0};
+    store_pair(2 * k, inputs[k].y_alpha, inputs[k].y_gamma, inputs[k].x_alpha, inputs[k].x_gamma);
+  }
+  // Lone arctangents atan2(y0, x0), atan2(y1, x1) as pair j.
+  [[gnu::always_inline]] void gather_lone(int j, double y0, double x0, double y1, double x1) {
+    store_pair(2 * kSlots + 2 * j, y0, y1, x0, x1);
+  }
+  [[gnu::always_inline]] void solve() { fast_atan2_batch(y, x, angle); }
+  Vec3 cardan(int k) const {
+    return {angle[2 * k], cardan_beta(inputs[k].s_beta), angle[2 * k + 1]};
+  }
+  double lone(int j, int lane) const { return angle[2 * kSlots + 2 * j + lane]; }
+
+ private:
+  [[gnu::always_inline]] void store_pair(int i, double y0, double y1, double x0, double x1) {
+#if defined(__SSE2__)
+    _mm_store_pd(y + i, _mm_set_pd(y1, y0));
+    _mm_store_pd(x + i, _mm_set_pd(x1, x0));
+#else
+    y[i] = y0, y[i + 1] = y1, x[i] = x0, x[i + 1] = x1;
+#endif
+  }
+};
 
 }  // namespace
 
@@ -417,6 +503,31 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
       out.segment_valid[idx(arm.clavicle)] = finite_pose(clavicle);
     }
   }
+  AngleOutputs angles;
+  // ---- angles of the trunk and head (Nexus conventions, nexus.hpp), here between the
+  // arm stages: independent work beside the arms' chains of square roots and divisions.
+  {
+    AngleBatch<4, 0> trunk;
+    const bool prog = params.progression.has_value();
+    const Mat3 R_lab_prog = R_lab_progression(prog ? *params.progression : Axis::PosX);
+    trunk.gather(0, prog && thorax_ok, [&] {
+      return cardan_yxz_inputs(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
+    });
+    trunk.gather(1, prog && head_ok, [&] {
+      return cardan_yxz_inputs(RelativeRotation{R_lab_prog, head.R_lab_segment});
+    });
+    trunk.gather(2, head_ok && thorax_ok, [&] {
+      return cardan_zxy_inputs(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment});
+    });
+    trunk.gather(3, pelvis_ok && thorax_ok, [&] {
+      return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
+    });
+    trunk.solve();
+    if (trunk.ok[0]) set_pair(angles, Angle::LThorax, Angle::RThorax, trunk.cardan(0), nexus::thorax_angles);
+    if (trunk.ok[1]) set_pair(angles, Angle::LHead, Angle::RHead, trunk.cardan(1), nexus::head_angles);
+    if (trunk.ok[2]) set_pair(angles, Angle::LNeck, Angle::RNeck, trunk.cardan(2), nexus::neck_spine_angles);
+    if (trunk.ok[3]) set_pair(angles, Angle::LSpine, Angle::RSpine, trunk.cardan(3), nexus::neck_spine_angles);
+  }
   // Elbow and wrist joint centres.
   for (int s = kL; s <= kR; ++s) {
     const Arm& arm = kArms[s];
@@ -473,85 +584,41 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     hand_ok[s] = finite_pose(*hand[s]);
     out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
-  // ---- angles (Nexus conventions, nexus.hpp)
-  // Each decomposition's inputs first, then every arctangent of the frame in one batch
-  // (fast_atan2_batch: the same values as fast_atan2 one after the other, with their
-  // latency chains side by side) and the arcsines, then the outputs.
-  enum Slot : int { kThoraxSlot, kHeadSlot, kNeckSlot, kSpineSlot, kShoulderSlot, kWristSlot = 6 };
-  constexpr int kSlots = 8;
-  constexpr int kElbowSlot = 2 * kSlots;  // + side: the elbows' single arctangent
-  constexpr CardanInputs kUnused{0.0, 1.0, 0.0, 0.0, 1.0};
-  CardanInputs inputs[kSlots];
-  bool slot_ok[kSlots];
-  const auto gather = [&](int slot, bool ok, auto inputs_of) {
-    slot_ok[slot] = ok;
-    inputs[slot] = ok ? inputs_of() : kUnused;
-  };
-  const bool prog = params.progression.has_value();
-  const Mat3 R_lab_prog = R_lab_progression(prog ? *params.progression : Axis::PosX);
-  gather(kThoraxSlot, prog && thorax_ok,
-         [&] { return cardan_yxz_inputs(RelativeRotation{R_lab_prog, thorax.R_lab_segment}); });
-  gather(kHeadSlot, prog && head_ok,
-         [&] { return cardan_yxz_inputs(RelativeRotation{R_lab_prog, head.R_lab_segment}); });
-  gather(kNeckSlot, head_ok && thorax_ok, [&] {
-    return cardan_zxy_inputs(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment});
-  });
-  gather(kSpineSlot, pelvis_ok && thorax_ok, [&] {
-    return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
-  });
-  double atan_y[kElbowSlot + 2], atan_x[kElbowSlot + 2], atan_out[kElbowSlot + 2];
+  // ---- angles of the arms
+  AngleBatch<4, 1> arm_angles;  // shoulders, wrists; the elbows' lone arctangents
   bool elbow_ok[2];
+  double elbow_y[2] = {0.0, 0.0}, elbow_x[2] = {1.0, 1.0};
   for (int s = kL; s <= kR; ++s) {
-    gather(kShoulderSlot + s, thorax_ok && humerus_ok[s], [&] {
+    arm_angles.gather(s, thorax_ok && humerus_ok[s], [&] {
       return cardan_xyz_inputs(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment});
     });
-    gather(kWristSlot + s, radius_ok[s] && hand_ok[s], [&] {
+    arm_angles.gather(2 + s, radius_ok[s] && hand_ok[s], [&] {
       return cardan_yxz_inputs(RelativeRotation{radius[s]->R_lab_segment, hand[s]->R_lab_segment});
     });
     // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
     // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
     elbow_ok[s] = humerus_ok[s] && radius_ok[s];
-    atan_y[kElbowSlot + s] = 0.0;
-    atan_x[kElbowSlot + s] = 1.0;
     if (elbow_ok[s]) {
       const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
-      atan_y[kElbowSlot + s] = R(0, 2);
-      atan_x[kElbowSlot + s] = R(2, 2);
+      elbow_y[s] = R(0, 2);
+      elbow_x[s] = R(2, 2);
     }
   }
-  for (int k = 0; k < kSlots; ++k) {
-    atan_y[2 * k] = inputs[k].y_alpha;
-    atan_x[2 * k] = inputs[k].x_alpha;
-    atan_y[2 * k + 1] = inputs[k].y_gamma;
-    atan_x[2 * k + 1] = inputs[k].x_gamma;
-  }
-  fast_atan2_batch(atan_y, atan_x, atan_out);
-  Vec3 c[kSlots];
-  for (int k = 0; k < kSlots; ++k) {
-    c[k] = Vec3(atan_out[2 * k], cardan_beta(inputs[k].s_beta), atan_out[2 * k + 1]);
-  }
-  if (slot_ok[kThoraxSlot]) {
-    set_pair(out, Angle::LThorax, Angle::RThorax, c[kThoraxSlot], nexus::thorax_angles);
-  }
-  if (slot_ok[kHeadSlot]) set_pair(out, Angle::LHead, Angle::RHead, c[kHeadSlot], nexus::head_angles);
-  if (slot_ok[kNeckSlot]) {
-    set_pair(out, Angle::LNeck, Angle::RNeck, c[kNeckSlot], nexus::neck_spine_angles);
-  }
-  if (slot_ok[kSpineSlot]) {
-    set_pair(out, Angle::LSpine, Angle::RSpine, c[kSpineSlot], nexus::neck_spine_angles);
-  }
+  arm_angles.gather_lone(0, elbow_y[kL], elbow_x[kL], elbow_y[kR], elbow_x[kR]);
+  arm_angles.solve();
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
   for (int s = kL; s <= kR; ++s) {
-    if (slot_ok[kShoulderSlot + s]) {
-      set_angle(out, kShoulder[s], nexus::shoulder_angles(kArms[s].side, c[kShoulderSlot + s]));
+    if (arm_angles.ok[s]) {
+      angles.set(kShoulder[s], nexus::shoulder_angles(kArms[s].side, arm_angles.cardan(s)));
     }
-    if (elbow_ok[s]) set_angle(out, kElbow[s], Vec3(atan_out[kElbowSlot + s], 0.0, 0.0));
-    if (slot_ok[kWristSlot + s]) {
-      set_angle(out, kWrist[s], nexus::wrist_angles(kArms[s].side, c[kWristSlot + s]));
+    if (elbow_ok[s]) angles.set(kElbow[s], Vec3(arm_angles.lone(0, s), 0.0, 0.0));
+    if (arm_angles.ok[2 + s]) {
+      angles.set(kWrist[s], nexus::wrist_angles(kArms[s].side, arm_angles.cardan(2 + s)));
     }
   }
+  angles.finish(out);
 }
 
 void to_lab_mm(const InputConvention& c, MarkerFrame& frame) {

@@ -538,8 +538,10 @@ struct Pipeline::Impl {
       // previous values (theirs is unspecified), then one vectorised pass unwraps all 42
       // components by 360 deg towards the previous ones; when none is then more than
       // 90 deg away, the unwrapped principal is the answer (continuous_angle_deg).
-      for (std::size_t i = 0; i < kAngleCount; ++i) {
-        if (!out.angle_valid.test(i)) out.angles_deg[i] = prev_angles[i];
+      for (auto missing = ~out.angle_valid.to_ulong() & ((1ul << kAngleCount) - 1); missing;
+           missing &= missing - 1) {
+        const auto i = static_cast<std::size_t>(__builtin_ctzl(missing));
+        out.angles_deg[i] = prev_angles[i];
       }
       // One turn at most here; larger steps take the full path, which unwraps again from
       // these (same rotation) values.
@@ -652,8 +654,9 @@ FrameOutcome Pipeline::process(const MarkerFrame& in, Kinematics& out) {
   if (s.state == State::Calibrating) s.collect(in);
   compute_kinematics(in, s.fixed, s.params(), out);
   ++s.counters.frames_processed;
-  if (!in.present.all()) {
-    for (std::size_t i = 0; i < kMarkerCount; ++i) s.counters.occlusions[i] += !in.present.test(i);
+  for (auto absent = ~in.present.to_ulong() & ((1ul << kMarkerCount) - 1); absent;
+       absent &= absent - 1) {
+    ++s.counters.occlusions[static_cast<std::size_t>(__builtin_ctzl(absent))];
   }
   o.processed = true;
   o.progression_changed = out.progression != s.last_progression;
