@@ -49,6 +49,15 @@ inline Two sqrt2(double a, double b) {
   return {std::sqrt(a), std::sqrt(b)};
 #endif
 }
+// 1 / sqrt(a), 1 / sqrt(b): each lane's square root, then its quotient, in the register.
+inline Two inv_sqrt2(double a, double b) {
+#if defined(__SSE2__)
+  const __m128d r = _mm_div_pd(_mm_set1_pd(1.0), _mm_sqrt_pd(_mm_set_pd(b, a)));
+  return {_mm_cvtsd_f64(r), _mm_cvtsd_f64(_mm_unpackhi_pd(r, r))};
+#else
+  return {1.0 / std::sqrt(a), 1.0 / std::sqrt(b)};
+#endif
+}
 inline Two div2(double na, double da, double nb, double db) {
 #if defined(__SSE2__)
   const __m128d r = _mm_div_pd(_mm_set_pd(nb, na), _mm_set_pd(db, da));
@@ -73,8 +82,7 @@ template <int ia, int ib>
       !(c2 > kMinLength * kMinLength * p2 * std::max(1.0, secondary.squaredNorm()))) {
     return false;
   }
-  const Two len = sqrt2(p2, c2);
-  const Two inv = div2(1.0, len.a, 1.0, len.b);
+  const Two inv = inv_sqrt2(p2, c2);
   const Vec3 ea = primary * inv.a;
   const Vec3 ec = c * inv.b;
   constexpr int ic = 3 - ia - ib;

@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <random>
+#include <limits>
+#include <cstring>
 
 namespace pigstream::core {
 namespace {
@@ -88,6 +90,43 @@ TEST(Rotation, FastAtan2AgreesWithLibmInEveryQuadrant) {
     }
   }
   EXPECT_TRUE(std::isnan(fast_atan2(std::nan(""), 1.0)));
+}
+
+// The model solves a frame's arctangents in one packed batch: every lane must be
+// fast_atan2's value bit for bit (same sign of zero, NaN for NaN), so that the outputs do
+// not depend on the batching.
+TEST(Rotation, FastAtan2BatchIsFastAtan2BitForBit) {
+  const auto same = [](double a, double b) {
+    return std::memcmp(&a, &b, sizeof a) == 0 || (std::isnan(a) && std::isnan(b));
+  };
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::uniform_real_distribution<double> e(-30, 30);
+  constexpr std::size_t kBatch = 10;
+  double y[kBatch], x[kBatch], out[kBatch];
+  long mismatches = 0;
+  for (int round = 0; round < 200000; ++round) {
+    for (std::size_t i = 0; i < kBatch; ++i) {
+      y[i] = u(rng) * std::pow(10.0, e(rng) / 10);
+      x[i] = u(rng) * std::pow(10.0, e(rng) / 10);
+    }
+    fast_atan2_batch(y, x, out);
+    for (std::size_t i = 0; i < kBatch; ++i) mismatches += !same(out[i], fast_atan2(y[i], x[i]));
+  }
+  EXPECT_EQ(mismatches, 0);
+  // Every pairing of the edge cases: signed zeros, both reductions' boundaries (|y| = |x|,
+  // |y| = 0.66 |x|), axes, infinities, NaN, subnormals.
+  const double inf = std::numeric_limits<double>::infinity(), nan = std::nan("");
+  const double special[] = {0.0,  -0.0, 1.0,  -1.0,  0.66, -0.66, 0.6600000000000001,
+                            1e-310, -1e-310, 1e300, -1e300, inf,  -inf, nan};
+  for (double a : special) {
+    for (double b : special) {
+      double py[2] = {a, b}, px[2] = {b, a}, po[2];
+      fast_atan2_batch(py, px, po);
+      EXPECT_TRUE(same(po[0], fast_atan2(a, b))) << a << " " << b;
+      EXPECT_TRUE(same(po[1], fast_atan2(b, a))) << b << " " << a;
+    }
+  }
 }
 
 TEST(Rotation, WrapDegMapsIntoHalfOpenInterval) {
