@@ -29,7 +29,7 @@ namespace {
 
 bool complete(const MarkerFrame& f, std::size_t cluster) {
   for (Marker m : kGapClusters[cluster]) {
-    if (!f.has(m)) return false;
+    if (!f.has(m) || !f.at(m).allFinite()) return false;
   }
   return true;
 }
@@ -63,41 +63,68 @@ void fit_rigid(const std::array<Vec3, GapFiller::kClusterSize>& ref,
 
 }  // namespace
 
-void GapFiller::start_static() {
-  for (auto& shape : static_sum_) {
+void ClusterShapeMean::clear() {
+  for (auto& shape : sum_) {
     for (auto& p : shape) p.setZero();
   }
-  static_count_ = {};
+  count_ = {};
 }
 
-void GapFiller::add_static_frame(const MarkerFrame& frame) {
-  for (std::size_t c = 0; c < kClusters; ++c) {
+void ClusterShapeMean::add(const MarkerFrame& frame) {
+  for (std::size_t c = 0; c < kRigidClusters; ++c) {
     if (!complete(frame, c)) continue;
-    for (std::size_t i = 0; i < kClusterSize; ++i)
-      static_sum_[c][i] += frame.at(kGapClusters[c][i]);
-    ++static_count_[c];
+    for (std::size_t i = 0; i < kRigidClusterSize; ++i) sum_[c][i] += frame.at(kGapClusters[c][i]);
+    ++count_[c];
   }
 }
 
-void GapFiller::lock_reference() {
-  for (std::size_t c = 0; c < kClusters; ++c) {
-    if (static_count_[c] == 0) continue;
-    Shape s;
-    for (std::size_t i = 0; i < kClusterSize; ++i) {
-      s[i] = static_sum_[c][i] / static_cast<double>(static_count_[c]);
+std::string cluster_shape_error(std::size_t cluster, const ClusterShape& s) {
+  const std::string name(kGapClusterNames[cluster]);
+  for (const Vec3& p : s) {
+    if (!p.allFinite() || p.cwiseAbs().maxCoeff() > kMaxClusterCoordinateMm) {
+      return "the " + name + " cluster shape has a coordinate that is not finite or beyond 1e6 mm";
     }
-    static_ref_[c] = s;
   }
+  for (std::size_t skip = 0; skip < kRigidClusterSize; ++skip) {
+    std::array<Vec3, 3> tri;
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < kRigidClusterSize; ++i) {
+      if (i != skip) tri[n++] = s[i];
+    }
+    if (0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).norm() < kMinClusterTriangleMm2) {
+      return "the " + name + " cluster shape is degenerate (three of its markers on one line)";
+    }
+  }
+  return {};
 }
 
-void GapFiller::clear_reference() { static_ref_ = {}; }
+std::string cluster_shapes_error(const ClusterShapes& shapes) {
+  for (std::size_t c = 0; c < kRigidClusters; ++c) {
+    if (!shapes[c]) continue;
+    if (auto e = cluster_shape_error(c, *shapes[c]); !e.empty()) return e;
+  }
+  return {};
+}
+
+ClusterShapes ClusterShapeMean::shapes() const {
+  ClusterShapes out{};
+  for (std::size_t c = 0; c < kRigidClusters; ++c) {
+    if (count_[c] == 0) continue;
+    ClusterShape s;
+    for (std::size_t i = 0; i < kRigidClusterSize; ++i) {
+      s[i] = sum_[c][i] / static_cast<double>(count_[c]);
+    }
+    if (cluster_shape_error(c, s).empty()) out[c] = s;
+  }
+  return out;
+}
 
 std::bitset<kMarkerCount> GapFiller::fill(MarkerFrame& frame, double t_s) {
   std::bitset<kMarkerCount> filled;
   for (std::size_t c = 0; c < kClusters; ++c) {
     const auto& cluster = kGapClusters[c];
     std::bitset<kClusterSize> present;
-    Shape cur;
+    ClusterShape cur;
     for (std::size_t i = 0; i < kClusterSize; ++i) {
       if (!frame.has(cluster[i])) continue;
       present.set(i);
@@ -108,7 +135,7 @@ std::bitset<kMarkerCount> GapFiller::fill(MarkerFrame& frame, double t_s) {
       running_ref_[c] = cur;
       continue;
     }
-    const std::optional<Shape>& ref = static_ref_[c] ? static_ref_[c] : running_ref_[c];
+    const std::optional<ClusterShape>& ref = static_ref_[c] ? static_ref_[c] : running_ref_[c];
     if (!config_.enabled || present.count() < 3 || !ref) continue;
     Mat3 R;
     Vec3 t;

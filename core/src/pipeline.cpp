@@ -2,6 +2,7 @@
 // sequencing (docs/model.md) around compute_kinematics().
 #include "pigstream/core/pipeline.hpp"
 
+#include "pigstream/core/gaps.hpp"
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/rotation.hpp"
 
@@ -267,6 +268,7 @@ struct Pipeline::Impl {
   ScalarScatter cal_head_angle;         // per-frame head offset angles
   std::uint64_t cal_thorax_frames = 0;  // frames with C7 T10 CLAV STRN
   std::optional<Vec3> cal_c7_first, cal_c7_last;
+  ClusterShapeMean cal_clusters;  // the gap filler's reference shapes
 
   // Sequencing and live progression.
   std::int64_t max_frame_jump = Pipeline::kDefaultMaxFrameJump;
@@ -295,6 +297,7 @@ struct Pipeline::Impl {
     cal_thorax_frames = 0;
     cal_c7_first.reset();
     cal_c7_last.reset();
+    cal_clusters.clear();
   }
 
   void refresh_fixed() {
@@ -371,6 +374,7 @@ struct Pipeline::Impl {
       s.valid = true;
     }
     cal_facing.push_back(s);  // capacity reserved by start_calibration()
+    cal_clusters.add(in);
   }
 
   // Sequencing of one frame; false when it is late and dropped. A jump of more than
@@ -467,6 +471,7 @@ struct Pipeline::Impl {
     computed_head_offset = head;
     c.frames_used = static_cast<std::int64_t>(cal_frames);
     c.quality = std::move(q);
+    c.cluster_shapes = cal_clusters.shapes();
     if (cal_c7_first && cal_c7_last) c.facing = travel_axis(*cal_c7_first, *cal_c7_last);
     if (!c.facing) {
       c.facing = middle_facing(cal_facing.size(), [&](std::size_t i) -> std::optional<Vec3> {
@@ -586,6 +591,9 @@ Status check_importable(const Calibration& c) {
     }
   }
   if (c.frames_used < 0) return Status::Error("calibration: negative frame count");
+  if (auto e = cluster_shapes_error(c.cluster_shapes); !e.empty()) {
+    return Status::Error("calibration: " + e);
+  }
   return Status::Ok();
 }
 

@@ -2,6 +2,7 @@
 // persisted calibration state and the control API's measurement updates.
 #include "pigstream/protocol/messages.hpp"
 #include "json_text.hpp"
+#include "pigstream/core/gaps.hpp"
 #include "pigstream/core/pipeline.hpp"
 
 #include <nlohmann/json.hpp>
@@ -148,6 +149,62 @@ std::optional<std::string> quality_from_json(const json& v, core::CalibrationQua
     q.warnings.push_back(core::CalibrationWarning{*c, message->get<std::string>()});
   }
   out = std::move(q);
+  return std::nullopt;
+}
+
+// {"head":{"LFHD":[x,y,z],..}|null,"thorax":{..}|null}: both clusters, each null or all
+// four of its markers (the value check is core::check_importable's).
+void append_cluster_shapes(const core::ClusterShapes& shapes, std::string& out) {
+  using namespace detail;
+  out.push_back('{');
+  for (std::size_t c = 0; c < core::kRigidClusters; ++c) {
+    if (c) out.push_back(',');
+    append_string(core::kGapClusterNames[c], out);
+    out.push_back(':');
+    if (!shapes[c]) {
+      out.append("null");
+      continue;
+    }
+    out.push_back('{');
+    for (std::size_t i = 0; i < core::kRigidClusterSize; ++i) {
+      if (i) out.push_back(',');
+      append_string(core::name(core::kGapClusters[c][i]), out);
+      out.push_back(':');
+      append_vec3((*shapes[c])[i], out);
+    }
+    out.push_back('}');
+  }
+  out.push_back('}');
+}
+
+std::optional<std::string> cluster_shapes_from_json(const json& v, core::ClusterShapes& out) {
+  if (!v.is_object() || v.size() != core::kRigidClusters) {
+    return "must be an object with \"head\" and \"thorax\"";
+  }
+  core::ClusterShapes shapes{};
+  for (std::size_t c = 0; c < core::kRigidClusters; ++c) {
+    const std::string cluster(core::kGapClusterNames[c]);
+    auto it = v.find(cluster);
+    if (it == v.end()) return "missing \"" + cluster + "\"";
+    if (it->is_null()) continue;
+    if (!it->is_object() || it->size() != core::kRigidClusterSize) {
+      return "\"" + cluster + "\" must be null or an object of its four markers";
+    }
+    core::ClusterShape shape;
+    for (std::size_t i = 0; i < core::kRigidClusterSize; ++i) {
+      const std::string marker(core::name(core::kGapClusters[c][i]));
+      auto p = it->find(marker);
+      if (p == it->end() || !p->is_array() || p->size() != 3) {
+        return "\"" + cluster + "\" needs \"" + marker + "\" as [x,y,z]";
+      }
+      for (int k = 0; k < 3; ++k) {
+        if (!(*p)[k].is_number()) return "\"" + marker + "\" has a coordinate that is not a number";
+        shape[i][k] = (*p)[k].get<double>();
+      }
+    }
+    shapes[c] = shape;
+  }
+  out = shapes;
   return std::nullopt;
 }
 
@@ -326,6 +383,8 @@ std::string encode_calibration_state(std::string_view subject, const core::Calib
   append_limits(c.config.limits, out);
   out.append(",\"quality\":");
   append_quality(c.quality, out);
+  out.append(",\"cluster_shapes\":");
+  append_cluster_shapes(c.cluster_shapes, out);
   if (input) {
     out.append(",\"input\":{\"up_axis\":");
     append_string(input->up == core::UpAxis::Y ? "Y" : "Z", out);
@@ -400,6 +459,13 @@ core::Result<core::Calibration> decode_calibration_state(
     if (auto e = quality_from_json(*q, c.quality)) return fail("bad \"quality\": " + *e);
   } else {
     c.quality.frames_used = c.frames_used;
+  }
+  // Absent in state files written before the gap filler's shapes were kept (the filler
+  // then uses the last complete frame until the next lock).
+  if (auto cs = j.find("cluster_shapes"); cs != j.end()) {
+    if (auto e = cluster_shapes_from_json(*cs, c.cluster_shapes)) {
+      return fail("bad \"cluster_shapes\": " + *e);
+    }
   }
   std::optional<core::InputConvention> conv;
   if (auto in = j.find("input"); in != j.end()) {

@@ -265,10 +265,9 @@ void encode_gaps(std::string_view subject, const core::GapConfig& c, std::string
   out.append(",\"max_gap_ms\":");
   append_double(c.max_gap_s * 1e3, out);
   out.append(",\"clusters\":{");
-  const char* kNames[] = {"head", "thorax"};
   for (std::size_t i = 0; i < core::GapFiller::kClusters; ++i) {
     if (i) out.push_back(',');
-    append_string(kNames[i], out);
+    append_string(core::kGapClusterNames[i], out);
     out.append(":[");
     for (std::size_t m = 0; m < core::GapFiller::kClusterSize; ++m) {
       if (m) out.push_back(',');

@@ -161,7 +161,6 @@ core::Status Subject::configure(const protocol::SubjectUpdate& u) {
 core::Status Subject::start_calibration() {
   configured_.store(true);
   pipeline_.start_calibration();
-  gaps_.start_static();
   sync_raw_pipeline();
   mirror_state();
   announce();
@@ -180,7 +179,7 @@ core::Status Subject::lock(bool force) {
     spdlog::warn("subject {}: lock refused: {}", name_, why);
     return core::Status::FailedPrecondition("lock refused: " + why);
   }
-  gaps_.lock_reference();
+  gaps_.set_reference(locked->cluster_shapes);
   sync_raw_pipeline();
   mirror_state();
   spdlog::info("subject {}: calibration locked ({} frames{}), progression {}", name_,
@@ -193,7 +192,7 @@ core::Status Subject::lock(bool force) {
 
 core::Status Subject::reset() {
   pipeline_.reset();
-  gaps_.clear_reference();
+  gaps_.set_reference({});
   sync_raw_pipeline();
   mirror_state();
   const core::Status removed_file = save();
@@ -210,6 +209,7 @@ core::Status Subject::restore(const core::Calibration& calibration,
   if (auto st = pipeline_.import_calibration(calibration); !st.ok()) {
     return core::Status::InvalidArgument(st.message());
   }
+  gaps_.set_reference(calibration.cluster_shapes);  // none in an older state file
   sync_raw_pipeline();
   mirror_state();
   announce();

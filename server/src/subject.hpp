@@ -139,9 +139,9 @@ class Subject {
   // Saves the lock (or removes the saved one when there is none).
   core::Status save();
   void fan_out(Clock::time_point received);
-  // Biofeedback per frame (subject_feedback.cpp): gap filling, the static for the gap
-  // reference, smoothing (keeping the raw frame for the raw pipeline), and after the
-  // pipeline the raw pipeline and the targets' verdicts.
+  // Biofeedback per frame (subject_feedback.cpp): gap filling (its reference shapes are
+  // the calibration's: set at lock, restore and reset), smoothing (keeping the raw frame
+  // for the raw pipeline), and after the pipeline the raw pipeline and the targets' verdicts.
   void prepare_frame(core::MarkerFrame& frame, double t_s);
   void finish_frame(const core::FrameOutcome& outcome, double t_s);
   protocol::FrameNotes frame_notes(bool raw) const;

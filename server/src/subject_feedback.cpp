@@ -12,7 +12,6 @@ namespace pigstream::server {
 // ------------------------------------------------------------------ per frame
 
 void Subject::prepare_frame(core::MarkerFrame& frame, double t_s) {
-  if (pipeline_.state() == core::State::Calibrating) gaps_.add_static_frame(frame);
   filled_ = gaps_.fill(frame, t_s);
   if (!raw_pipeline_) return;
   raw_frame_ = frame;

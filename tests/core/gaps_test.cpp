@@ -12,6 +12,7 @@
 
 #include <Eigen/Geometry>
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -44,9 +45,9 @@ TEST(GapFiller, OffByDefaultFillsNothing) {
 TEST(GapFiller, ReconstructsAMovedRigidClusterFromTheStaticShape) {
   GapFiller g;
   g.configure({true, 0.1});
-  g.start_static();
-  for (int i = 0; i < 10; ++i) g.add_static_frame(thorax_frame(Mat3::Identity(), Vec3::Zero()));
-  g.lock_reference();
+  ClusterShapeMean mean;
+  for (int i = 0; i < 10; ++i) mean.add(thorax_frame(Mat3::Identity(), Vec3::Zero()));
+  g.set_reference(mean.shapes());
   const Mat3 R = Eigen::AngleAxisd(0.7, Vec3(0.2, 0.3, 1).normalized()).toRotationMatrix();
   const Vec3 t(1000, -200, 30);
   MarkerFrame full = thorax_frame(R, t);
@@ -58,6 +59,62 @@ TEST(GapFiller, ReconstructsAMovedRigidClusterFromTheStaticShape) {
   EXPECT_EQ(filled.count(), 1u);
   ASSERT_TRUE(f.has(Marker::STRN));
   EXPECT_LT((f.at(Marker::STRN) - full.at(Marker::STRN)).norm(), 1e-9);
+}
+
+TEST(GapFiller, TheLockedShapeFillsAMarkerBeforeAnyCompleteFrame) {
+  // Right after a restart: no complete frame yet, so only the calibration's shape can fill.
+  ClusterShapeMean mean;
+  mean.add(thorax_frame(Mat3::Identity(), Vec3::Zero()));
+  const Mat3 R = Eigen::AngleAxisd(-0.4, Vec3::UnitZ()).toRotationMatrix();
+  const Vec3 t(300, 40, 0);
+  const MarkerFrame full = thorax_frame(R, t);
+  auto run = [&](GapFiller& g) {
+    g.configure({true, 0.1});
+    MarkerFrame first = full;
+    first.clear(Marker::T10);  // C7 seen, the cluster incomplete
+    g.fill(first, 0.0);
+    MarkerFrame f = full;
+    f.clear(Marker::C7);
+    const auto filled = g.fill(f, 0.01);
+    return f.has(Marker::C7) && filled.count() == 1 ? std::optional<Vec3>(f.at(Marker::C7))
+                                                    : std::nullopt;
+  };
+  GapFiller without;
+  EXPECT_FALSE(run(without)) << "no complete frame, no calibration shape: nothing to fill from";
+  GapFiller with;
+  with.set_reference(mean.shapes());
+  const auto c7 = run(with);
+  ASSERT_TRUE(c7);
+  EXPECT_LT((*c7 - full.at(Marker::C7)).norm(), 1e-9);
+}
+
+TEST(ClusterShapeMean, MeanOfCompleteFramesOnlyAndDegenerateShapesDropped) {
+  ClusterShapeMean mean;
+  EXPECT_FALSE(mean.shapes()[1]);
+  mean.add(thorax_frame(Mat3::Identity(), Vec3::Zero()));
+  mean.add(thorax_frame(Mat3::Identity(), Vec3(0, 0, 10)));
+  MarkerFrame partial = thorax_frame(Mat3::Identity(), Vec3(0, 0, 1000));
+  partial.clear(Marker::CLAV);
+  mean.add(partial);  // not a complete cluster: ignored
+  const auto shapes = mean.shapes();
+  EXPECT_FALSE(shapes[0]) << "no head marker seen";
+  ASSERT_TRUE(shapes[1]);
+  EXPECT_LT(((*shapes[1])[0] - Vec3(0, 0, 505)).norm(), 1e-12);  // C7
+  EXPECT_TRUE(cluster_shapes_error(shapes).empty());
+
+  ClusterShapes bad{};
+  bad[0] = ClusterShape{Vec3(0, 0, 0), Vec3(100, 0, 0), Vec3(200, 0, 0), Vec3(0, 100, 0)};
+  EXPECT_NE(cluster_shapes_error(bad).find("head"), std::string::npos) << "three on a line";
+  bad[0] = ClusterShape{Vec3(0, 0, 0), Vec3(100, 0, 0), Vec3(0, 100, 0), Vec3(0, 0, 2e6)};
+  EXPECT_FALSE(cluster_shapes_error(bad).empty()) << "beyond 1e6 mm";
+  bad[0]->at(3) = Vec3(0, 0, std::nan(""));
+  EXPECT_FALSE(cluster_shapes_error(bad).empty()) << "not finite";
+
+  ClusterShapeMean collinear;
+  MarkerFrame line;
+  for (std::size_t i = 0; i < 4; ++i) line.set(kGapClusters[1][i], Vec3(10.0 * i, 0, 0));
+  collinear.add(line);
+  EXPECT_FALSE(collinear.shapes()[1]) << "a shape import would refuse is not produced";
 }
 
 TEST(GapFiller, NeverFillsBeyondTheLimitNorWithTwoMarkersMissing) {
@@ -122,13 +179,11 @@ TEST(GapFillerGolden, WalkingTrialBlankedMarkersGiveJointCentresNearNexus) {
   g.configure({true, max_gap_s});
   Kinematics k;
   p.start_calibration();
-  g.start_static();
-  for (const auto& f : protocol::marker_frames(*stat)) {
-    g.add_static_frame(f);
-    p.process(f, k);
-  }
-  g.lock_reference();
-  ASSERT_TRUE(p.lock().ok());
+  for (const auto& f : protocol::marker_frames(*stat)) p.process(f, k);
+  auto locked = p.lock();
+  ASSERT_TRUE(locked.ok());
+  ASSERT_TRUE(locked->cluster_shapes[0] && locked->cluster_shapes[1]);
+  g.set_reference(locked->cluster_shapes);  // the locked calibration's shapes
   const auto frames = protocol::marker_frames(*trial);
   p.set_offline_progression(progression_from_trial(frames));
   const double rate = trial->rate_hz;

@@ -1,6 +1,7 @@
 // The per-subject pipeline: states, calibration lock checks, head offset and progression
 // policies (live switching), frame sequencing, import/export, no allocation per frame.
 #include "pigstream/core/pipeline.hpp"
+#include "pigstream/core/gaps.hpp"
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/rotation.hpp"
 #include "pose.hpp"
@@ -553,6 +554,22 @@ TEST(Pipeline, ImportedCalibrationReproducesTheExportedOneBitForBit) {
   bad = c;
   bad.config.measurements.set(Measure::LElbowWidth, -3);
   EXPECT_FALSE(b.import_calibration(bad).ok());
+  bad = c;
+  ASSERT_TRUE(bad.cluster_shapes[1]);
+  bad.cluster_shapes[1]->at(1) = bad.cluster_shapes[1]->at(0);  // two markers at one point
+  EXPECT_FALSE(b.import_calibration(bad).ok());
+}
+
+TEST(Pipeline, LockKeepsTheStaticsClusterShapesForTheGapFiller) {
+  Pipeline p(config());
+  const Calibration c = calibrate(p);
+  const MarkerFrame f = testpose::frame(1);  // the static's pose
+  for (std::size_t k = 0; k < kRigidClusters; ++k) {
+    ASSERT_TRUE(c.cluster_shapes[k]) << k;
+    for (std::size_t i = 0; i < kRigidClusterSize; ++i) {
+      EXPECT_LT(((*c.cluster_shapes[k])[i] - f.at(kGapClusters[k][i])).norm(), 1e-9);
+    }
+  }
 }
 
 TEST(Pipeline, ConfigureAfterLockKeepsTheCalibrationsMeasurements) {

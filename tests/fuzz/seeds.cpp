@@ -128,6 +128,15 @@ void stream_seeds(const protocol::C3dFile& file, const fs::path& vsk, const fs::
              protocol::encode_calibration_state(subject, *cal, &input));
   write_seed(out / "state", stem + "_old.calibration.json",
              protocol::encode_calibration_state(subject, *cal));
+  // As written before the gap filler's cluster shapes were kept (no "cluster_shapes").
+  core::Calibration no_shapes = *cal;
+  no_shapes.cluster_shapes = {};
+  std::string pre_shapes = protocol::encode_calibration_state(subject, no_shapes);
+  const std::string field = ",\"cluster_shapes\":{\"head\":null,\"thorax\":null}";
+  if (const auto at = pre_shapes.find(field); at != std::string::npos) {
+    pre_shapes.erase(at, field.size());
+    write_seed(out / "state", stem + "_noshapes.calibration.json", pre_shapes);
+  }
   std::string line;
   protocol::encode_calibration(subject, *cal, pipeline.progression(), line);
   recording += line + "\n";

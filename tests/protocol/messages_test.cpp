@@ -926,6 +926,14 @@ TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
     c.head_offset_applied = rng() % 2;
     if (rng() % 4) c.facing = static_cast<core::Axis>(rng() % 4);
     c.frames_used = static_cast<std::int64_t>(rng() % 120000);
+    for (auto& shape : c.cluster_shapes) {
+      if (rng() % 3 == 0) continue;  // a cluster never complete in the static: null
+      // Corners of a box about a random centre (no three on a line), awkward decimals.
+      const core::Vec3 centre(u(rng) * 3.0 - 150, u(rng) * 7.1, u(rng) * 13.3 + 1e-3);
+      shape = core::ClusterShape{centre, centre + core::Vec3(u(rng) / 3 + 20, 0.1, 0),
+                                 centre + core::Vec3(0, u(rng) / 7 + 20, 0.2),
+                                 centre + core::Vec3(0.3, 0, u(rng) / 9 + 20)};
+    }
 
     const std::string text = encode_calibration_state("S-01", c);
     std::string subject;
@@ -942,6 +950,58 @@ TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
     EXPECT_EQ(back->frames_used, c.frames_used);
     EXPECT_EQ(back->config.limits, c.config.limits);
     EXPECT_EQ(back->quality, c.quality);
+    for (std::size_t k = 0; k < core::kRigidClusters; ++k) {
+      ASSERT_EQ(back->cluster_shapes[k].has_value(), c.cluster_shapes[k].has_value());
+      if (c.cluster_shapes[k]) EXPECT_EQ(*back->cluster_shapes[k], *c.cluster_shapes[k]) << text;
+    }
+  }
+}
+
+// The gap filler's reference shapes (core/gaps.hpp) in the state file: written with every
+// lock, absent from older files (which load without them), refused when damaged or when
+// the pipeline would refuse them.
+TEST(CalibrationState, ClusterShapesOptionalInOldFilesAndRefusedWhenDamaged) {
+  core::Calibration c;
+  c.cluster_shapes[0] = core::ClusterShape{core::Vec3(100, 50, 1600), core::Vec3(100, -50, 1600),
+                                           core::Vec3(-80, 60, 1590), core::Vec3(-80, -60, 1590)};
+  const std::string good = encode_calibration_state("S01", c);
+  EXPECT_NE(good.find(R"("cluster_shapes":{"head":{"LFHD":[100,50,1600],"RFHD":[100,-50,1600],)"
+                      R"("LBHD":[-80,60,1590],"RBHD":[-80,-60,1590]},"thorax":null})"),
+            std::string::npos)
+      << good;
+  ASSERT_TRUE(decode_calibration_state(good).ok());
+
+  // A file written before the shapes were kept.
+  std::string old = good;
+  const auto at = old.find(",\"cluster_shapes\":");
+  ASSERT_NE(at, std::string::npos);
+  old.erase(at, old.find("\"thorax\":null}", at) + std::string("\"thorax\":null}").size() - at);
+  ASSERT_EQ(old.find("cluster_shapes"), std::string::npos) << old;
+  auto back = decode_calibration_state(old);
+  ASSERT_TRUE(back.ok()) << back.status().message() << " in " << old;
+  EXPECT_FALSE(back->cluster_shapes[0] || back->cluster_shapes[1]);
+  EXPECT_TRUE(core::Pipeline().import_calibration(*back).ok());
+
+  auto replace = [&](const std::string& from, const std::string& to) {
+    std::string s = good;
+    s.replace(s.find(from), from.size(), to);
+    return decode_calibration_state(s);
+  };
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"\"thorax\":null", "\"trunk\":null"},                     // unknown cluster
+           {",\"thorax\":null", ""},                                  // missing cluster
+           {",\"thorax\":null", ",\"thorax\":null,\"arm\":null"},     // extra key
+           {"\"LFHD\":[100,50,1600]", "\"LFHD\":[100,50]"},           // not [x,y,z]
+           {"\"LFHD\":[100,50,1600]", "\"C7\":[100,50,1600]"},        // another cluster's marker
+           {"\"LFHD\":[100,50,1600]", "\"LFHD\":[100,\"50\",1600]"},  // not a number
+           {"\"LFHD\":[100,50,1600]", "\"LFHD\":[100,50,1e400]"},     // not finite
+           {"\"LFHD\":[100,50,1600]", "\"LFHD\":[100,50,2e6]"},       // beyond 1e6 mm
+           {"\"LFHD\":[100,50,1600]", "\"LFHD\":[100,-50,1600]"},     // two markers at one point
+           {"\"thorax\":null", "\"thorax\":[1,2]"},                   // not an object
+       }) {
+    auto r = replace(from, to);
+    EXPECT_FALSE(r.ok()) << from << " -> " << to;
+    if (!r.ok()) EXPECT_EQ(r.status().code(), core::StatusCode::Corruption) << to;
   }
 }
 

@@ -10,7 +10,11 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <iterator>
+#include <map>
 #include <optional>
 
 namespace {
@@ -312,6 +316,106 @@ TEST(BiofeedbackState, TargetsSmoothingAndGapsSurviveARestartAndDeleteRemovesThe
     EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(state) / "S01.biofeedback.json"));
   }
   std::filesystem::remove_all(dir);
+}
+
+// Every number of `a` within `tol` of `b`'s, same shape otherwise.
+bool near(const json& a, const json& b, double tol) {
+  if (a.is_number() && b.is_number()) return std::abs(a.get<double>() - b.get<double>()) <= tol;
+  if (a.type() != b.type() || a.size() != b.size()) return false;
+  if (a.is_array()) {
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      if (!near(a[i], b[i], tol)) return false;
+    }
+    return true;
+  }
+  if (a.is_object()) {
+    for (auto it = a.begin(); it != a.end(); ++it) {
+      if (!b.contains(it.key()) || !near(*it, b[it.key()], tol)) return false;
+    }
+    return true;
+  }
+  return a == b;
+}
+
+// The gap filler's reference shapes are the locked calibration's and are saved with it: right
+// after a restart, before any frame with a whole cluster, a blanked head and thorax marker is
+// filled exactly as by the server that locked (the shapes are written as exact decimals).
+TEST(BiofeedbackState, GapShapesComeFromTheLockedCalibrationAndSurviveARestart) {
+  constexpr double kToleranceMm = 1e-6;
+  std::string dir_template =
+      (std::filesystem::temp_directory_path() / "pigstream-biofeedback-XXXXXX").string();
+  ASSERT_TRUE(::mkdtemp(dir_template.data()));
+  const std::filesystem::path dir = dir_template;
+  const std::string state = (dir / "state").string();
+  // Frame 1: C7 and LFHD seen, but T10 and RBHD not (no complete cluster, so nothing for a
+  // last-complete-frame reference); frames 2..5: C7 and LFHD missing, the others back.
+  const auto& syn = synthetic();
+  constexpr std::int64_t kFrames = 5;
+  std::string batch;
+  for (std::int64_t i = 0; i < kFrames; ++i) {
+    core::MarkerFrame f = syn.markers(syn.trial_pose(static_cast<std::size_t>(i)));
+    if (i == 0) {
+      f.clear(core::Marker::T10);
+      f.clear(core::Marker::RBHD);
+    } else {
+      f.clear(core::Marker::C7);
+      f.clear(core::Marker::LFHD);
+    }
+    batch += line_of(f);
+  }
+  auto run = [&](const ServerProcess& server, LineClient& ingest) {
+    std::map<std::int64_t, json> out;
+    auto sub = subscriber(server, R"({"type":"subscribe","subjects":["S01"]})");
+    if (!sub || !ingest.send(batch)) return out;
+    for (const auto& j : read_until_frame(*sub, kFrames)) {
+      if (j["type"] == "kinematics") out[j["frame"].get<std::int64_t>()] = j;
+    }
+    return out;
+  };
+  std::map<std::int64_t, json> locked, restarted;
+  {
+    auto server = start_server({"--state-dir", state}, dir / "first");
+    ASSERT_TRUE(server);
+    auto ingest = LineClient::connect(server->ports().ingest_tcp);
+    ASSERT_TRUE(ingest);
+    ASSERT_EQ(
+        http_request(server->ports().http, "PUT", "/api/subjects/S01/gaps", R"({"enabled":true})")
+            .status,
+        200);
+    calibrate(*server, *ingest);
+    locked = run(*server, *ingest);
+  }
+  const std::string saved = [&] {
+    std::ifstream in(std::filesystem::path(state) / "S01.calibration.json");
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }();
+  EXPECT_NE(saved.find("\"cluster_shapes\":{\"head\":{\"LFHD\":["), std::string::npos) << saved;
+  {
+    auto server = start_server({"--state-dir", state}, dir / "second");
+    ASSERT_TRUE(server);
+    auto ingest = LineClient::connect(server->ports().ingest_tcp);
+    ASSERT_TRUE(ingest);
+    restarted = run(*server, *ingest);
+  }
+  std::filesystem::remove_all(dir);
+  ASSERT_EQ(locked.size(), static_cast<std::size_t>(kFrames));
+  ASSERT_EQ(restarted.size(), static_cast<std::size_t>(kFrames));
+  for (std::int64_t fr = 2; fr <= kFrames; ++fr) {
+    const json& a = locked[fr];
+    const json& b = restarted[fr];
+    ASSERT_TRUE(a.contains("filled")) << "frame " << fr << ": " << a.dump();
+    ASSERT_TRUE(b.contains("filled")) << "frame " << fr << " after the restart: " << b.dump();
+    EXPECT_EQ(a["filled"]["markers"], json::array({"LFHD", "C7"}));
+    EXPECT_EQ(b["filled"], a["filled"]);
+    for (const char* j : {"LSJC", "RSJC", "LEJC", "REJC", "LWJC", "RWJC"}) {
+      ASSERT_FALSE(a["joints"][j].is_null()) << j;
+      EXPECT_TRUE(near(b["joints"][j], a["joints"][j], kToleranceMm))
+          << "frame " << fr << " " << j << ": " << b["joints"][j] << " vs " << a["joints"][j];
+    }
+    ASSERT_FALSE(a["segments"]["Head"].is_null());
+    EXPECT_TRUE(near(b["segments"], a["segments"], kToleranceMm)) << "frame " << fr;
+    EXPECT_TRUE(near(b["angles"], a["angles"], kToleranceMm)) << "frame " << fr;
+  }
 }
 
 TEST(BiofeedbackFrames, SmoothedAndRawFramesSideBySideAndShortGapsFilledAndListed) {

@@ -60,10 +60,14 @@ def pose_at(t, amplitude_deg=35.0, hz=0.5):
 
 
 class Streamer:
-    """Sends frames of S01 over TCP ingest at rate_hz (in 10 ms batches) on a thread."""
+    """Sends frames of S01 over TCP ingest at rate_hz (in 10 ms batches) on a thread:
+    pose(t, n) of frame n (the n-th sent) at time t, without the markers drop(n) names."""
 
-    def __init__(self, port, rate_hz, first_frame):
+    def __init__(self, port, rate_hz, first_frame, pose=lambda t, n: pose_at(t),
+                 drop=lambda n: ()):
         self.sock = socket.create_connection(("127.0.0.1", port))
+        self.pose = pose
+        self.drop = drop
         self.rate_hz = rate_hz
         self.frame = first_frame
         self.stop_flag = False
@@ -79,9 +83,12 @@ class Streamer:
             lines = []
             while self.sent < due:
                 t = t0 + self.sent / self.rate_hz
+                markers = self.pose(t, self.sent)
+                for m in self.drop(self.sent):
+                    markers.pop(m, None)
                 lines.append(json.dumps({"type": "markers", "subject": "S01",
                                          "frame": self.frame, "time": t,
-                                         "markers": pose_at(t)}, separators=(",", ":")))
+                                         "markers": markers}, separators=(",", ":")))
                 self.frame += 1
                 self.sent += 1
             if lines:
@@ -95,8 +102,20 @@ class Streamer:
         return self.frame
 
 
+def elbow_now(port):
+    """S01's LElbowAngles.x in the next kinematics frame the server sends (a subscriber)."""
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(b'{"type":"subscribe","subjects":["S01"]}\n')
+        for line in s.makefile("r"):
+            m = json.loads(line)
+            if m.get("type") == "kinematics" and m["angles"].get("LElbowAngles"):
+                return m["angles"]["LElbowAngles"][0]
+    raise Failure("no kinematics frame from the subscriber port")
+
+
 def chromium_cpu_s(root_pid):
-    """User+system CPU seconds of Chromium and all its descendants so far."""
+    """User+system CPU seconds of Chromium and all its descendants so far, by process type
+    ("browser", "renderer", "gpu-process", "utility", ...) and in total ("all")."""
     tick = os.sysconf("SC_CLK_TCK")
     children = {}
     for d in os.listdir("/proc"):
@@ -108,31 +127,96 @@ def chromium_cpu_s(root_pid):
             children.setdefault(int(fields[1]), []).append((int(d), fields))
         except OSError:
             continue
-    total = 0.0
-    todo = [root_pid]
+
+    def kind(pid):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                args = f.read().split(b"\0")
+        except OSError:
+            return "gone"
+        for a in args:
+            if a.startswith(b"--type="):
+                return a[len(b"--type="):].decode()
+        return "browser"
+
+    out = {"all": 0.0}
+
+    def add(pid, fields):
+        cpu = (int(fields[11]) + int(fields[12])) / tick
+        out["all"] += cpu
+        k = kind(pid)
+        out[k] = out.get(k, 0.0) + cpu
+
     with open(f"/proc/{root_pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    total += (int(fields[11]) + int(fields[12])) / tick
+        add(root_pid, f.read().rsplit(")", 1)[1].split())
+    todo = [root_pid]
     while todo:
         pid = todo.pop()
         for child, fields in children.get(pid, []):
-            total += (int(fields[11]) + int(fields[12])) / tick
+            add(child, fields)
             todo.append(child)
-    return total
+    return out
+
+
+def page_metrics(browser):
+    """The page's own main-thread time so far (s): CDP Performance.getMetrics."""
+    m = {x["name"]: x["value"] for x in browser.send("Performance.getMetrics")["metrics"]}
+    return {k: m.get(k, 0.0) for k in ("TaskDuration", "ScriptDuration", "LayoutDuration",
+                                        "RecalcStyleDuration")}
 
 
 def measure(browser, seconds):
     a = status(browser)
+    m0 = page_metrics(browser)
     c0, t0 = chromium_cpu_s(browser.proc.pid), time.monotonic()
     time.sleep(seconds)
     b = status(browser)
     c1, t1 = chromium_cpu_s(browser.proc.pid), time.monotonic()
-    return {"fps": (b["displayFrames"] - a["displayFrames"]) / (t1 - t0),
-            "cpu_cores": (c1 - c0) / (t1 - t0),
-            "frames_per_s": (b["frames"] - a["frames"]) / (t1 - t0),
+    m1 = page_metrics(browser)
+    dt = t1 - t0
+    return {"fps": (b["displayFrames"] - a["displayFrames"]) / dt,
+            "cpu_cores": (c1["all"] - c0["all"]) / dt,
+            "cpu_by_process": {k: round((c1[k] - c0.get(k, 0.0)) / dt, 3) for k in c1
+                               if k != "all"},
+            "page_main_thread": {k: round((m1[k] - m0[k]) / dt, 3) for k in m1},
+            "pages": browser.pages(),
+            "frames_per_s": (b["frames"] - a["frames"]) / dt,
             "vertices": b["plot"]["vertices"], "samples": b["plot"]["samples"],
             "capacity": b["plot"]["capacity"], "span_s": round(b["plot"]["spanS"], 2),
-            "draw_ms": round(b["drawMs"] or 0, 2), "display_rate_hz": b.get("displayRateHz")}
+            "draw_ms": round(b["drawMs"] or 0, 2), "display_rate_hz": b.get("displayRateHz"),
+            "load": os.getloadavg()[0]}
+
+
+def spikes_reach_the_page(browser, http, ports, streamer, spikes=8, every=250):
+    """On a page at its display rate (1 kHz stream, most frames never sent to it): single
+    1 ms frames out of the band are each counted once by the page (the server's `left`)."""
+    check(status(browser)["displayRateHz"] == 120, "the page is at its display rate")
+    frame = streamer.stop()
+    still = Streamer(ports["ingest_tcp"], 1000, frame + 1, pose=lambda t, n: pose_at(0))
+    time.sleep(0.3)
+    x0 = elbow_now(ports["subscribe_tcp"])
+    api(http, "PUT", "/api/subjects/S01/targets",
+        {"targets": [{"name": "elbow", "output": "LElbowAngles.x", "low": x0 - 10,
+                      "high": x0 + 10}]})
+    browser.wait_for(f"{STATUS}.cues.elbow === 'in'", timeout=10)
+    leaves0 = status(browser)["cueLeaves"]
+    frame = still.stop()
+    # pose_at(t) at the sine's peak turns the forearm 35 degrees: out of the +-10 band.
+    spiky = Streamer(ports["ingest_tcp"], 1000, frame + 1,
+                     pose=lambda t, n: pose_at(0.5 if n % every == every // 2 and
+                                               n < spikes * every else 0))
+    deadline = time.monotonic() + 30
+    while spiky.sent < (spikes + 1) * every and time.monotonic() < deadline:
+        time.sleep(0.05)
+    browser.wait_for(f"{STATUS}.cueLeaves - {leaves0} >= {spikes}", timeout=10)
+    time.sleep(0.5)
+    got = status(browser)["cueLeaves"] - leaves0
+    drawn = status(browser)["frames"]
+    check(got == spikes, f"{spikes} one-frame leaves at 1 kHz, each counted once by the page "
+          f"at 120 Hz ({got} counted, {drawn} frames received in all)")
+    api(http, "PUT", "/api/subjects/S01/targets",
+        {"targets": [{"name": "elbow", "output": "LElbowAngles.x", "low": 80, "high": 100}]})
+    return spiky
 
 
 def run(args):
@@ -208,6 +292,23 @@ def run(args):
         browser.wait_for(f"{STATUS}.targets.length === 0", timeout=10)
         check(api(http, "GET", "/api/subjects/S01/targets")[1]["targets"] == [],
               "the target removed in the page is gone from the API")
+
+        # A cue whose value the server computed from a gap-filled marker says so: C7 missing
+        # in 90 of every 100 frames, filled (a limit of 1 s) from the locked thorax shape.
+        api(http, "PUT", "/api/subjects/S01/targets",
+            {"targets": [{"name": "elbow", "output": "LElbowAngles.x", "low": 80, "high": 100}]})
+        check(api(http, "PUT", "/api/subjects/S01/gaps", {"enabled": True, "max_gap_ms": 1000})[0]
+              == 200, "gap filling on")
+        frame = streamer.stop()
+        streamer = Streamer(ports["ingest_tcp"], 100, frame + 1,
+                            drop=lambda n: ("C7",) if n % 100 >= 10 else ())
+        browser.wait_for(f"{STATUS}.filled.includes('C7') && {STATUS}.cueFilled.includes('elbow')",
+                         timeout=20)
+        check(True, "a cue whose value used a filled marker says so (filled.outputs)")
+        check(api(http, "PUT", "/api/subjects/S01/gaps", {"enabled": False})[0] == 200,
+              "gap filling off")
+        frame = streamer.stop()
+        streamer = Streamer(ports["ingest_tcp"], 100, frame + 1)
         errors = browser.console_errors()
         check(not errors, f"no page errors ({errors[:3]})")
 
@@ -218,16 +319,24 @@ def run(args):
         figures = {}
         # Default: every frame, until a stream is faster than 180 Hz, then a 120 Hz display
         # rate; "full": every frame.
+        rounds = []
         for label, rate, url_rate in (("100Hz", 100, None), ("1000Hz", 1000, None),
-                                      ("1000Hz_full", 1000, "full")):
+                                      ("1000Hz_full", 1000, "full")) * args.rounds:
             frame = streamer.stop()
             browser.open_page(f"http://127.0.0.1:{http}/?subject=S01&window=10"
                               + (f"&rate={url_rate}" if url_rate else ""))
             browser.wait_for(f"{STATUS} && {STATUS}.connected", timeout=20)
+            browser.send("Performance.enable")
             streamer = Streamer(ports["ingest_tcp"], rate, frame + 1)
             time.sleep(args.fill_s)
             figures[label] = measure(browser, args.measure_s)
+            rounds.append({"label": label, **figures[label]})
             print(f"figure {label}: {json.dumps(figures[label])}", flush=True)
+            check(figures[label]["pages"] <= 2,
+                  f"{label}: measured with one page open besides about:blank "
+                  f"({figures[label]['pages']} tabs)")
+            if label == "1000Hz" and len(rounds) == 2:
+                streamer = spikes_reach_the_page(browser, http, ports, streamer)
         for label in ("1000Hz", "1000Hz_full"):
             check(figures[label]["span_s"] >= 9.5,
                   f"{label}: the 10 s window fills ({figures[label]['span_s']} s held, "
@@ -241,7 +350,7 @@ def run(args):
               f"?rate=full: every frame ({figures['1000Hz_full']['frames_per_s']:.0f} frames/s)")
         with open(os.path.join(args.out, "biofeedback-figures.json"), "w") as f:
             json.dump({"date": time.strftime("%Y-%m-%d %H:%M"), "load": os.getloadavg(),
-                       "figures": figures}, f, indent=1)
+                       "figures": figures, "rounds": rounds}, f, indent=1)
         return 0
     except (Failure, cdp.CdpError, RuntimeError) as e:
         print(f"FAIL: {e}", flush=True)
@@ -268,6 +377,8 @@ def main():
     parser.add_argument("--chromium", default=os.environ.get("PIGSTREAM_CHROMIUM", "/usr/bin/chromium"))
     parser.add_argument("--fill-s", type=float, default=10.5, help="streaming before a measurement")
     parser.add_argument("--measure-s", type=float, default=3.0, help="length of a measurement")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="measure the three cases this many times, alternating (A/B)")
     args = parser.parse_args()
     if not os.access(args.chromium, os.X_OK):
         live_stack.skip_or_fail(f"{args.chromium} not found (Debian package chromium)")

@@ -55,6 +55,7 @@ class Browser:
         self._next_id = 0
         self._events = []
         self.session = None
+        self.target_id = None  # the tab open_page opened last
 
     # -- transport -------------------------------------------------------------------
     def _read_message(self, deadline):
@@ -91,10 +92,15 @@ class Browser:
 
     # -- page helpers ----------------------------------------------------------------
     def open_page(self, url, timeout=30.0):
-        """Opens url in a new tab and attaches to it; later page commands go to that tab."""
+        """Opens url in a new tab and attaches to it; later page commands go to that tab.
+        The tab opened before is closed (a page left open keeps its WebSocket and its
+        drawing loop, and would count in every later measurement of Chromium's CPU)."""
         target = self.send("Target.createTarget", {"url": "about:blank"}, session=False)
         attached = self.send("Target.attachToTarget",
                              {"targetId": target["targetId"], "flatten": True}, session=False)
+        if self.target_id:
+            self.send("Target.closeTarget", {"targetId": self.target_id}, session=False)
+        self.target_id = target["targetId"]
         self.session = attached["sessionId"]
         self.send("Page.enable")
         self.send("Runtime.enable")
@@ -135,6 +141,11 @@ class Browser:
         self.send("Page.reload", {"ignoreCache": True})
         self.wait_for("!window.__cdpBeforeReload && document.readyState === 'complete'",
                       timeout=timeout)
+
+    def pages(self):
+        """The number of open tabs (page targets)."""
+        infos = self.send("Target.getTargets", session=False)["targetInfos"]
+        return sum(1 for t in infos if t.get("type") == "page")
 
     def console_errors(self):
         """Exceptions and console errors the page reported so far (texts)."""

@@ -360,6 +360,7 @@ function publishStatus(subject, plotPoints) {
     targets: subject ? subject.targets.map((t) => t.name) : [],
     cues: cues.states(),
     cueLeaves: cues.leaves,
+    cueFilled: cues.filledNames(),
     beeps: beeper.beeps,
     cuesOnly: document.body.classList.contains('cues-only'),
     smoothed: subject?.smoothed ?? null,
@@ -392,7 +393,7 @@ function frame(nowMs) {
       .map((b) => ({ low: b.low, high: b.high, side })));
     return p.draw(subject ? subject.ring : null, windowS, dpr, bands);
   });
-  cues.update(targets, subject ? subject.feedback : new Map());
+  cues.update(targets, subject ? subject.feedback : new Map(), subject?.filledOutputs);
   targetPanel.show(targets);
   if (nowMs - view.lastStatusText > 200) {
     view.lastStatusText = nowMs;

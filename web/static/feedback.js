@@ -79,8 +79,13 @@ export class Beeper {
   }
 }
 
+// The output a target's value comes from, as `filled.outputs` names it: LElbowAngles, LWJC.
+const outputOf = (target) => target.output.split('.')[0];
+
 // One tile per target: name, value (large), band, and what to do. Colour: in band (green),
-// out of band (amber, with the signed distance), no value (grey).
+// out of band (amber, with the signed distance), no value (grey). A value the server
+// computed from a gap-filled marker (the frame's `filled.outputs`) is marked "filled".
+
 export class CueBoard {
   constructor(container, beeper) {
     this.root = container;
@@ -92,8 +97,9 @@ export class CueBoard {
     this.key = '';
   }
 
-  // targets: parseTargets(); feedback: parseFeedback() of the newest frame.
-  update(targets, feedback) {
+  // targets: parseTargets(); feedback: parseFeedback() of the newest frame; filledOutputs:
+  // the Set of output names its `filled.outputs` lists.
+  update(targets, feedback, filledOutputs = new Set()) {
     const key = targets.map((t) => `${t.name}|${t.output}|${t.low}|${t.high}|${t.holdS}`).join(',');
     if (key !== this.key) {
       this.key = key;
@@ -123,7 +129,8 @@ export class CueBoard {
     for (const [name, { tile, value, hint, target }] of this.tiles) {
       const v = feedback.get(name);
       const state = !v || v.inBand === null ? 'none' : v.inBand ? 'in' : 'out';
-      const cls = `cue ${state}${v?.holdMet ? ' held' : ''}`;
+      const filled = state !== 'none' && filledOutputs.has(outputOf(target));
+      const cls = `cue ${state}${v?.holdMet ? ' held' : ''}${filled ? ' filled' : ''}`;
       if (tile.className !== cls) tile.className = cls;
       const u = unitOf(target.output);
       const valueText = v && v.value !== null ? `${fmt(v.value)}${u}` : '—';
@@ -135,6 +142,7 @@ export class CueBoard {
       } else if (state === 'out') {
         hintText = v.distance > 0 ? `${fmt(v.distance)}${u} above` : `${fmt(-v.distance)}${u} below`;
       }
+      if (filled) hintText += ' · from a filled marker';
       if (hint.textContent !== hintText) hint.textContent = hintText;
       // A leave is the server's: its `left` count went up since the last frame drawn (even
       // when the frames between, never drawn or never sent, went out and back in). A server
@@ -152,6 +160,11 @@ export class CueBoard {
       if (count !== null) this.lastLeft.set(name, count);
       if (state !== 'none') this.lastInBand.set(name, state === 'in');
     }
+  }
+
+  // For the page's status object: the targets whose drawn value used a filled marker.
+  filledNames() {
+    return [...this.tiles].filter(([, { tile }]) => tile.classList.contains('filled')).map(([n]) => n);
   }
 
   // For the page's status object: name -> 'in' | 'out' | 'none'.

@@ -167,6 +167,8 @@ class RateMeter {
   }
 }
 
+const NO_OUTPUTS = new Set();
+
 export class Subject {
   constructor(name) {
     this.name = name;
@@ -182,6 +184,7 @@ export class Subject {
     this.feedback = new Map(); // the newest frame's verdicts (feedback.js parseFeedback)
     this.smoothed = null; // the newest frame's "smoothed" flag (null: smoothing off)
     this.filled = []; // markers the server filled in the newest frame
+    this.filledOutputs = NO_OUTPUTS; // the outputs computed from them (Set of names)
   }
 
   addKinematics(msg, nowMs) {
@@ -205,6 +208,8 @@ export class Subject {
     this.feedback = parseFeedback(msg.feedback);
     this.smoothed = typeof msg.smoothed === 'boolean' ? msg.smoothed : null;
     this.filled = Array.isArray(msg.filled?.markers) ? msg.filled.markers : [];
+    const outputs = msg.filled?.outputs;
+    this.filledOutputs = Array.isArray(outputs) && outputs.length ? new Set(outputs) : NO_OUTPUTS;
   }
 }
 

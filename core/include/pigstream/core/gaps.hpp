@@ -1,13 +1,14 @@
 // Short-gap filling: a marker of a rigid cluster (head: LFHD RFHD LBHD RBHD; thorax: C7 T10
 // CLAV STRN) that is missing for at most `max_gap_s` is reconstructed from the cluster's
 // other markers (at least three present), by the rigid transform (least squares, Kabsch)
-// that carries the cluster's reference shape onto them. The reference shape is the mean
-// of the static frames seen while calibrating (add_static_frame, then lock_reference);
-// without one (e.g. a calibration restored at start-up) the last frame with the whole
-// cluster present is used. Beyond max_gap_s since the marker was last seen nothing is
-// filled (docs/biofeedback.md, "Short gaps").
+// that carries the cluster's reference shape onto them. The reference shape is the locked
+// calibration's (Calibration::cluster_shapes: the mean of the static frames, computed by
+// the pipeline with ClusterShapeMean and saved with the calibration); without one (no
+// calibration, or a state file written before the shapes were kept) the last frame with
+// the whole cluster present is used. Beyond max_gap_s since the marker was last seen
+// nothing is filled (docs/biofeedback.md, "Short gaps").
 //
-// Ownership: one GapFiller per subject, owning its reference and per-marker state.
+// Ownership: one GapFiller per subject, owning a copy of its reference and per-marker state.
 // Thread safety: none (the server runs it on the subject's strand). No allocation.
 #pragma once
 
@@ -16,6 +17,7 @@
 #include <array>
 #include <bitset>
 #include <optional>
+#include <string>
 #include <string_view>
 
 namespace pigstream::core {
@@ -30,40 +32,55 @@ struct GapConfig {
 
 class GapFiller {
  public:
-  static constexpr std::size_t kClusterSize = 4;
-  static constexpr std::size_t kClusters = 2;  // head, thorax
+  static constexpr std::size_t kClusterSize = kRigidClusterSize;
+  static constexpr std::size_t kClusters = kRigidClusters;  // head, thorax
 
   void configure(const GapConfig& config) { config_ = config; }
   const GapConfig& config() const { return config_; }
-  // Calibration: accumulates the static's marker positions (frames with whole clusters).
-  void start_static();
-  void add_static_frame(const MarkerFrame& frame);
-  // The mean of the static frames becomes the reference shape of each cluster that had
-  // a complete frame.
-  void lock_reference();
-  void clear_reference();  // reset: back to the running (last complete frame) reference
+  // The locked calibration's shapes (a cluster without one, or all after a reset: the
+  // running reference, the last complete frame). Takes effect from the next frame.
+  void set_reference(const ClusterShapes& shapes) { static_ref_ = shapes; }
+  const ClusterShapes& reference() const { return static_ref_; }
   // Fills what it may in `frame` (when enabled) at time `t_s` (seconds, any origin);
   // returns the markers filled. Always tracks when each marker was last seen.
   std::bitset<kMarkerCount> fill(MarkerFrame& frame, double t_s);
 
  private:
-  using Shape = std::array<Vec3, kClusterSize>;
-  static std::array<Shape, kClusters> zero_shapes() {
-    std::array<Shape, kClusters> z;
-    for (auto& s : z) s.fill(Vec3::Zero());
-    return z;
-  }
   GapConfig config_;
-  std::array<std::optional<Shape>, kClusters> static_ref_{};   // from the locked static
-  std::array<std::optional<Shape>, kClusters> running_ref_{};  // last complete frame
-  std::array<Shape, kClusters> static_sum_ = zero_shapes();
-  std::array<std::int64_t, kClusters> static_count_{};
+  ClusterShapes static_ref_{};                                        // from the locked static
+  std::array<std::optional<ClusterShape>, kClusters> running_ref_{};  // last complete frame
   std::array<std::optional<double>, kMarkerCount> last_seen_s_{};
 };
 
-// The markers of the two clusters, in cluster order.
+// The static's cluster shapes: the mean position of each cluster marker over the frames
+// that have the whole cluster (present and finite). The pipeline feeds it its static
+// frames and puts shapes() in the calibration it locks. No allocation; not thread-safe.
+class ClusterShapeMean {
+ public:
+  ClusterShapeMean() { clear(); }
+  void add(const MarkerFrame& frame);
+  // nullopt for a cluster never complete, or whose mean breaks cluster_shapes_error's rule.
+  ClusterShapes shapes() const;
+  void clear();
+
+ private:
+  std::array<ClusterShape, kRigidClusters> sum_;  // zeroed by clear()
+  std::array<std::int64_t, kRigidClusters> count_{};
+};
+
+// Coordinates accepted in a cluster shape (mm): finite, |x| at most this.
+inline constexpr double kMaxClusterCoordinateMm = 1e6;
+// Every three markers of an accepted shape span a triangle of at least this area (mm^2),
+// so that any three of them orient the cluster.
+inline constexpr double kMinClusterTriangleMm2 = 1.0;
+// Empty when every shape is usable (the rule above), else one line naming the cluster.
+std::string cluster_shapes_error(const ClusterShapes& shapes);
+std::string cluster_shape_error(std::size_t cluster, const ClusterShape& shape);  // one of them
+
+// The markers of the two clusters, in cluster order, and the clusters' names.
 extern const std::array<std::array<Marker, GapFiller::kClusterSize>, GapFiller::kClusters>
     kGapClusters;
+inline constexpr std::array<std::string_view, kRigidClusters> kGapClusterNames{"head", "thorax"};
 
 // Calls fn(name) for every output (joint, segment, angle name) computed from any of
 // `markers` (the model's dependencies, conservatively: a thorax marker reaches every

@@ -104,7 +104,7 @@ inline bool head_offset_in_range(double rad) {
 
 // What import_calibration() accepts, the one rule (the state file decoder refuses the rest,
 // so that a file it reads is a calibration a restart restores): a head offset in range,
-// measurements finite and >= 0, frames_used >= 0.
+// measurements finite and >= 0, frames_used >= 0, cluster shapes usable (cluster_shapes_error).
 Status check_importable(const Calibration& calibration);
 
 // C7 travel (horizontal, mm) beyond which the subject is progressing along the axis of

@@ -272,6 +272,15 @@ struct CalibrationQuality {
   friend bool operator==(const CalibrationQuality&, const CalibrationQuality&) = default;
 };
 
+// The rigid clusters' reference shapes the short-gap filler places a missing marker with
+// (core/gaps.hpp): per cluster (head: LFHD RFHD LBHD RBHD; thorax: C7 T10 CLAV STRN, in
+// that order), each marker's mean lab position (mm, Z up) over the static frames with the
+// whole cluster present; nullopt: no such frame.
+inline constexpr std::size_t kRigidClusters = 2;
+inline constexpr std::size_t kRigidClusterSize = 4;
+using ClusterShape = std::array<Vec3, kRigidClusterSize>;
+using ClusterShapes = std::array<std::optional<ClusterShape>, kRigidClusters>;
+
 // A locked calibration, exported and imported as a value (the server persists it).
 struct Calibration {
   SubjectConfig config;  // measurements and policies in force at lock
@@ -282,6 +291,7 @@ struct Calibration {
   std::optional<Axis> facing;        // progression from the calibration's facing direction
   std::int64_t frames_used = 0;      // static frames that entered the calibration
   CalibrationQuality quality;        // of the static (empty for an imported old state file)
+  ClusterShapes cluster_shapes;      // of the static (none for a state file older than them)
 };
 
 }  // namespace pigstream::core
