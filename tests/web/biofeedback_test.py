@@ -287,6 +287,27 @@ def run(args):
         check(os.path.getsize(shot) > 5000, f"cues-only screenshot saved to {shot}")
         browser.evaluate("document.body.classList.remove('cues-only')")
 
+        # Edit through the page: the form takes the target, a changed band replaces it.
+        form = browser.evaluate("""(() => {
+          document.querySelector('[data-edit="elbow"]').click();
+          const f = document.getElementById('target-form').elements;
+          const was = {name: f.name.value, output: f.output.value, low: f.low.value,
+                       high: f.high.value, hold: f.hold.value};
+          f.high.value = '110';
+          document.getElementById('target-form').requestSubmit();
+          return was;
+        })()""")
+        check(form == {"name": "elbow", "output": "LElbowAngles.x", "low": "80", "high": "100",
+                       "hold": "0.5"}, f"edit fills the form with the target ({form})")
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            t = api(http, "GET", "/api/subjects/S01/targets")[1]["targets"]
+            if t and t[0]["high"] == 110:
+                break
+            time.sleep(0.1)
+        check(t == [{"name": "elbow", "output": "LElbowAngles.x", "low": 80, "high": 110,
+                     "hold_s": 0.5}], f"the target edited in the page is the API's ({t})")
+
         # Remove through the page.
         browser.evaluate("document.querySelector('[data-remove=\"elbow\"]').click()")
         browser.wait_for(f"{STATUS}.targets.length === 0", timeout=10)

@@ -268,6 +268,7 @@ export class TargetPanel {
       const edit = document.createElement('button');
       edit.type = 'button';
       edit.textContent = 'edit';
+      edit.dataset.edit = t.name;
       edit.addEventListener('click', () => this.edit(t));
       const remove = document.createElement('button');
       remove.type = 'button';
