@@ -129,14 +129,15 @@ def chromium_cpu_s(root_pid):
             continue
 
     def kind(pid):
+        # Chromium rewrites its children's command lines (one string, spaces between).
         try:
             with open(f"/proc/{pid}/cmdline", "rb") as f:
-                args = f.read().split(b"\0")
+                args = f.read().replace(b"\0", b" ").split()
         except OSError:
             return "gone"
         for a in args:
             if a.startswith(b"--type="):
-                return a[len(b"--type="):].decode()
+                return a[len(b"--type="):].decode(errors="replace")
         return "browser"
 
     out = {"all": 0.0}
