@@ -1,5 +1,6 @@
 #include "pigstream/core/gaps.hpp"
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
