@@ -952,7 +952,9 @@ TEST(CalibrationState, RoundTripsRandomCalibrationsExactly) {
     EXPECT_EQ(back->quality, c.quality);
     for (std::size_t k = 0; k < core::kRigidClusters; ++k) {
       ASSERT_EQ(back->cluster_shapes[k].has_value(), c.cluster_shapes[k].has_value());
-      if (c.cluster_shapes[k]) EXPECT_EQ(*back->cluster_shapes[k], *c.cluster_shapes[k]) << text;
+      if (c.cluster_shapes[k]) {
+        EXPECT_TRUE(*back->cluster_shapes[k] == *c.cluster_shapes[k]) << text;
+      }
     }
   }
 }
@@ -1001,7 +1003,9 @@ TEST(CalibrationState, ClusterShapesOptionalInOldFilesAndRefusedWhenDamaged) {
        }) {
     auto r = replace(from, to);
     EXPECT_FALSE(r.ok()) << from << " -> " << to;
-    if (!r.ok()) EXPECT_EQ(r.status().code(), core::StatusCode::Corruption) << to;
+    if (!r.ok()) {
+      EXPECT_EQ(r.status().code(), core::StatusCode::Corruption) << to;
+    }
   }
 }
 
