@@ -259,6 +259,11 @@ def run(args):
                                                 "low": 80, "high": 100, "hold_s": 0.5}],
               f"the target set in the page is the API's ({t})")
 
+        # The band is shaded on the elbow flexion plot only (the target's component).
+        browser.wait_for(f"{STATUS}.plot.bands[0] === 1 && {STATUS}.plot.bands[1] === 0",
+                         timeout=10)
+        check(True, "the band is shaded on the Elbow.0 panel, not on Shoulder.0")
+
         # Frames in and out of the band flip the cue (the server's verdicts).
         seen = set()
         deadline = time.monotonic() + 8

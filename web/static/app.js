@@ -353,6 +353,7 @@ function publishStatus(subject, plotPoints) {
       capacity: subject ? subject.ring.capacity : 0,
       points: plotPoints,
       vertices: panels.map((p) => p.vertices ?? 0),
+      bands: panels.map((p) => p.bands ?? 0),
       spanS: subject && subject.ring.length
         ? subject.ring.lastTime() - subject.ring.t[subject.ring.slot(0)] : 0,
       panels: panels.map((p) => p.select.value),

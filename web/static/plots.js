@@ -230,6 +230,7 @@ export class PlotPanel {
       const y0 = yOf(b.high);
       ctx.fillRect(left, y0, right - left, Math.max(1, yOf(b.low) - y0));
     }
+    this.bands = bands.length; // shaded in this drawing (the page's status object)
 
     const latest = [];
     let vertices = 0;
