@@ -66,8 +66,7 @@ class Pipeline {
   // auto, no frame with C7 T10 CLAV STRN for the facing), and, unless `force`, a static
   // that breaks the limits of config().limits. On success the state is tracking, a new
   // sequence starts, and the head offset is the angle of the head frame built from each
-  // head marker's mean position over the frames where it is present. The calibration
-  // carries the static's rigid cluster shapes for the gap filler (ClusterShapeMean, gaps.hpp).
+  // head marker's mean position over the frames where it is present.
   Result<Calibration> lock(bool force = false);
   // Back to uncalibrated, calibration dropped, new sequence.
   void reset();
