@@ -1,6 +1,9 @@
 // pigstream-process: the pipeline offline (docs/clients.md). Calibrates on a static C3D,
 // then writes one kinematics line per frame of a trial C3D, after a first calibration
-// line. Offline, the progression policy "auto" is decided from the whole trial.
+// line. Offline, the progression policy "auto" is decided from the whole trial. Both files
+// are read a chunk of frames at a time (clients::C3dFrameReader), so memory does not grow
+// with the trial's length; "auto" takes a first pass over the trial for its first and last
+// C7 (and reads the whole trial only when those give no travel axis: see below).
 #include "pigstream/clients/c3d_file.hpp"
 #include "pigstream/clients/cli.hpp"
 #include "pigstream/clients/take.hpp"
@@ -38,16 +41,56 @@ int fail(const std::string& message, int code) { return clients::fail(kProgram, 
 // Exit codes: 2 for bad arguments and bad input, 1 for a file that cannot be read or written.
 constexpr int kBadInput = 2, kIoError = 1;
 
-// A C3D file; *code says which kind of failure an error is.
-core::Result<protocol::C3dFile> read_c3d(const std::filesystem::path& path, int* code) {
+// The exit code of a reader's error: an unreadable file or bad content.
+int code_of(const core::Status& st) {
+  return st.code() == core::StatusCode::IOError ? kIoError : kBadInput;
+}
+
+// Calls `each(frame, chunk, index_in_chunk)` for every frame of the file, in order.
+template <class Each>
+core::Status for_each_frame(clients::C3dFrameReader& reader, Each&& each) {
+  reader.rewind();
+  for (;;) {
+    auto more = reader.next();
+    if (!more) return more.status();
+    if (!*more) return core::Status::Ok();
+    const auto& frames = reader.frames();
+    for (std::size_t i = 0; i < frames.size(); ++i) {
+      if (core::Status st = each(frames[i], reader.chunk(), i); !st.ok()) return st;
+    }
+  }
+}
+
+// progression_from_trial over the whole trial, streamed. Its travel rule needs only the
+// first and last frames with a usable C7: given just those two (C7 alone, so that its
+// facing fallback finds nothing in them) it answers exactly when the travel rule does.
+// Otherwise (no C7 travel: the facing of the middle 10% of the trial, or of every frame)
+// the whole trial is read once, as before streaming; that case is a standing trial.
+core::Result<std::optional<core::Axis>> trial_progression(clients::C3dFrameReader& reader,
+                                                          const std::string& path) {
+  std::optional<core::MarkerFrame> first, last;
+  core::Status st = for_each_frame(reader, [&](const core::MarkerFrame& f, const auto&, auto) {
+    const core::Vec3& c7 = f.at(core::Marker::C7);
+    if (f.has(core::Marker::C7) && c7.allFinite()) {
+      core::MarkerFrame only_c7;
+      only_c7.frame = f.frame;
+      only_c7.set(core::Marker::C7, c7);
+      if (!first) first = only_c7;
+      last = only_c7;
+    }
+    return core::Status::Ok();
+  });
+  if (!st.ok()) return st;
+  if (first) {
+    const core::MarkerFrame ends[2] = {*first, *last};
+    if (auto axis = core::progression_from_trial(ends)) return axis;
+  }
   auto bytes = clients::read_file(path);
-  *code = kIoError;
-  if (!bytes) return bytes.status();
-  *code = kBadInput;
+  if (!bytes) return core::Status::IOError(bytes.status().message());
   auto file = protocol::parse_c3d(
       std::span(reinterpret_cast<const std::uint8_t*>(bytes->data()), bytes->size()));
-  if (!file) return core::Status::Error(path.string() + ": " + file.status().message());
-  return file;
+  if (!file) return core::Status::Error(path + ": " + file.status().message());
+  return core::progression_from_trial(protocol::marker_frames(*file));
 }
 
 struct Options {
@@ -138,11 +181,12 @@ int main(int argc, char** argv) {
   if (opt.marker_diameter) {
     measures.set(core::Measure::MarkerDiameter, *opt.marker_diameter);
   }
-  int code = 0;
-  auto static_file = read_c3d(opt.static_path, &code);
-  if (!static_file) return fail(static_file.status().message(), code);
-  auto trial_file = read_c3d(opt.trial_path, &code);
-  if (!trial_file) return fail(trial_file.status().message(), code);
+  auto static_reader = clients::C3dFrameReader::open(opt.static_path);
+  if (!static_reader) return fail(static_reader.status().message(), code_of(static_reader.status()));
+  auto trial_reader = clients::C3dFrameReader::open(opt.trial_path);
+  if (!trial_reader) return fail(trial_reader.status().message(), code_of(trial_reader.status()));
+  const protocol::C3dFile* static_file = &(*static_reader)->head();
+  const protocol::C3dFile* trial_file = &(*trial_reader)->head();
   std::vector<clients::MeasurementSource> sources{{"--measure", measures}};
   if (!opt.vsk_path.empty()) {
     auto text = clients::read_file(opt.vsk_path);
@@ -162,10 +206,8 @@ int main(int argc, char** argv) {
                 kBadInput);
   }
 
-  const auto static_frames = protocol::marker_frames(*static_file);
-  const auto trial_frames = protocol::marker_frames(*trial_file);
-  if (static_frames.empty()) return fail(opt.static_path + ": no frames", kBadInput);
-  if (trial_frames.empty()) return fail(opt.trial_path + ": no frames", kBadInput);
+  if (static_file->frame_count == 0) return fail(opt.static_path + ": no frames", kBadInput);
+  if (trial_file->frame_count == 0) return fail(opt.trial_path + ": no frames", kBadInput);
   std::string subject;
   if (!trial_file->subjects.empty()) subject = trial_file->subjects.front();
   if (subject.empty() || !protocol::valid_subject_name(subject)) {
@@ -181,7 +223,15 @@ int main(int argc, char** argv) {
   core::Pipeline pipeline(config);
   core::Kinematics k;
   pipeline.start_calibration();
-  for (const auto& f : static_frames) pipeline.process(f, k);
+  if (core::Status st =
+          for_each_frame(**static_reader,
+                         [&](const core::MarkerFrame& f, const auto&, auto) {
+                           pipeline.process(f, k);
+                           return core::Status::Ok();
+                         });
+      !st.ok()) {
+    return fail(st.message(), code_of(st));
+  }
   auto calibration = pipeline.lock(opt.force_lock);
   if (!calibration) {
     return fail(opt.static_path + ": lock refused: " + calibration.status().message() +
@@ -190,7 +240,9 @@ int main(int argc, char** argv) {
   }
   clients::log_calibration_warnings(opt.static_path, calibration->quality);
   if (opt.progression == core::ProgressionPolicy::Auto) {
-    const auto axis = core::progression_from_trial(trial_frames);
+    const auto found = trial_progression(**trial_reader, opt.trial_path);
+    if (!found) return fail(found.status().message(), code_of(found.status()));
+    const auto axis = *found;
     if (axis) {
       pipeline.set_offline_progression(*axis);
     } else {
@@ -245,15 +297,17 @@ int main(int argc, char** argv) {
     c3d.emplace(std::move(*w));
   }
   std::vector<protocol::C3dPoint> c3d_marker_row, c3d_row;
-  const auto add_c3d_frame = [&](std::size_t index, const core::Kinematics* kin) {
-    const std::size_t np = trial_file->point_count();
+  // `index`: the frame's index in `chunk` (the reader's chunk of the trial's points).
+  const auto add_c3d_frame = [&](const protocol::C3dFile& chunk, std::size_t index,
+                                 const core::Kinematics* kin) {
+    const std::size_t np = chunk.point_count();
     c3d_marker_row.clear();
     for (std::size_t i : c3d_markers) {
       const std::size_t idx = index * np + i;
-      c3d_marker_row.push_back({static_cast<float>(trial_file->xyz[idx * 3]),
-                                static_cast<float>(trial_file->xyz[idx * 3 + 1]),
-                                static_cast<float>(trial_file->xyz[idx * 3 + 2]),
-                                trial_file->valid[idx] != 0});
+      c3d_marker_row.push_back({static_cast<float>(chunk.xyz[idx * 3]),
+                                static_cast<float>(chunk.xyz[idx * 3 + 1]),
+                                static_cast<float>(chunk.xyz[idx * 3 + 2]),
+                                chunk.valid[idx] != 0});
     }
     protocol::results_points(c3d_marker_row, kin, c3d_row);
     return c3d->add_frame(c3d_row);
@@ -266,20 +320,27 @@ int main(int argc, char** argv) {
   line.push_back('\n');
   out << line;
   std::size_t written = 0;
-  for (std::size_t index = 0; index < trial_frames.size(); ++index) {
-    const bool processed = pipeline.process(trial_frames[index], k).processed;
-    if (c3d) {
-      if (auto st = add_c3d_frame(index, processed ? &k : nullptr); !st.ok()) {
-        return fail(opt.out_c3d_path + ": " + st.message(), 1);
-      }
-    }
-    if (!processed) continue;
-    line.clear();
-    protocol::encode_kinematics(subject, k, std::nullopt, parts, line);
-    line.push_back('\n');
-    out << line;
-    ++written;
-  }
+  bool c3d_failed = false;
+  const core::Status read = for_each_frame(
+      **trial_reader,
+      [&](const core::MarkerFrame& f, const protocol::C3dFile& chunk, std::size_t index) {
+        const bool processed = pipeline.process(f, k).processed;
+        if (c3d) {
+          if (auto st = add_c3d_frame(chunk, index, processed ? &k : nullptr); !st.ok()) {
+            c3d_failed = true;
+            return st;
+          }
+        }
+        if (!processed) return core::Status::Ok();
+        line.clear();
+        protocol::encode_kinematics(subject, k, std::nullopt, parts, line);
+        line.push_back('\n');
+        out << line;
+        ++written;
+        return core::Status::Ok();
+      });
+  if (c3d_failed) return fail(opt.out_c3d_path + ": " + read.message(), 1);
+  if (!read.ok()) return fail(read.message(), code_of(read));
   out.flush();
   if (!out)
     return fail("write failed" + (opt.out_path.empty() ? std::string() : " on " + opt.out_path),

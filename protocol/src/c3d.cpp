@@ -205,11 +205,19 @@ const C3dParameter* C3dFile::parameter(std::string_view group, std::string_view 
   return p == g->second.end() ? nullptr : &p->second;
 }
 
-core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
-  const std::size_t size = bytes.size();
-  if (size > kMaxC3dBytes) {
-    return Status::Error("C3D file too large (" + std::to_string(size) + " bytes, limit " +
+core::Result<C3dFile> parse_c3d_head(std::span<const std::uint8_t> bytes,
+                                     std::uint64_t file_size) {
+  if (bytes.size() > file_size) bytes = bytes.first(static_cast<std::size_t>(file_size));
+  if (file_size > kMaxC3dBytes) {
+    return Status::Error("C3D file too large (" + std::to_string(file_size) + " bytes, limit " +
                          std::to_string(kMaxC3dBytes) + ")");
+  }
+  const std::size_t size = static_cast<std::size_t>(file_size);
+  // Every byte read below lies within the first kC3dHeadBytes (header block at most 255
+  // blocks before a parameter section of at most 255 blocks), or within the file.
+  if (bytes.size() < std::min<std::size_t>(size, kC3dHeadBytes)) {
+    return Status::Error("C3D head: " + std::to_string(bytes.size()) + " bytes given, " +
+                         std::to_string(std::min<std::size_t>(size, kC3dHeadBytes)) + " needed");
   }
   if (size < 2 * kBlock) {
     return Status::Error("file too short for a C3D file (" + std::to_string(size) + " bytes)");
@@ -288,6 +296,10 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
   const std::size_t frame_words = 4 * npoints + analog_words;
   const std::size_t frame_bytes = frame_words * wbytes;
   const std::size_t dpos = (dstart - 1) * kBlock;
+  file.data_offset = dpos;
+  file.frame_bytes = frame_bytes;
+  file.point_scale = scale;
+  file.processor = static_cast<std::uint8_t>(proc);
   if (frame_bytes > 0) {
     const std::uint64_t avail = dpos <= size ? (size - dpos) / frame_bytes : 0;
     if (avail < nframes) {
@@ -326,11 +338,21 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
     }
   }
 
-  // Points: x, y, z, residual per point; analog words skipped.
-  const std::size_t nf = file.frame_count;
-  file.xyz.resize(nf * npoints * 3);
-  file.valid.resize(nf * npoints);
-  const std::uint8_t* data = bytes.data() + dpos;
+  return file;
+}
+
+void decode_c3d_frames(const C3dFile& head, std::span<const std::uint8_t> rows,
+                       std::vector<double>& xyz, std::vector<std::uint8_t>& valid) {
+  const Codec codec{static_cast<Proc>(head.processor)};
+  const double scale = head.point_scale;
+  const bool is_float = scale < 0;
+  const std::size_t wbytes = is_float ? 4 : 2;
+  const std::size_t npoints = head.point_count();
+  const std::size_t frame_bytes = head.frame_bytes;
+  const std::size_t nf = frame_bytes > 0 ? rows.size() / frame_bytes : 0;
+  xyz.resize(nf * npoints * 3);
+  valid.resize(nf * npoints);
+  const std::uint8_t* data = rows.data();
   for (std::size_t f = 0; f < nf; ++f) {
     const std::uint8_t* row = data + f * frame_bytes;
     for (std::size_t i = 0; i < npoints; ++i) {
@@ -348,9 +370,19 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
       const bool zero = v[0] == 0.0 && v[1] == 0.0 && v[2] == 0.0;
       const bool ok = !(resid < 0) && !zero && finite;
       const std::size_t idx = f * npoints + i;
-      file.valid[idx] = ok ? 1 : 0;
-      for (int k = 0; k < 3; ++k) file.xyz[idx * 3 + k] = ok ? v[k] : std::nan("");
+      valid[idx] = ok ? 1 : 0;
+      for (int k = 0; k < 3; ++k) xyz[idx * 3 + k] = ok ? v[k] : std::nan("");
     }
+  }
+}
+
+core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
+  auto file = parse_c3d_head(bytes, bytes.size());
+  if (!file) return file;
+  if (file->frame_bytes > 0 && file->frame_count > 0) {
+    decode_c3d_frames(
+        *file, bytes.subspan(file->data_offset, file->frame_count * file->frame_bytes), file->xyz,
+        file->valid);
   }
   return file;
 }

@@ -5,6 +5,7 @@ pigstream_test(take_test SOURCES take_test.cpp LIBS pigstream::clients)
 pigstream_test(pacing_test SOURCES pacing_test.cpp LIBS pigstream::clients)
 pigstream_test(synthetic_test SOURCES synthetic_test.cpp LIBS pigstream::clients)
 pigstream_test(c3d_recorder_test SOURCES c3d_recorder_test.cpp LIBS pigstream::clients)
+pigstream_test(c3d_file_test SOURCES c3d_file_test.cpp LIBS pigstream::clients)
 
 # Loopback tests with the real server and programs (the server harness of tests/server,
 # configured before this folder).
@@ -25,7 +26,7 @@ add_dependencies(cli_test pigstream-server pigstream-replay pigstream-record pig
 endif()
 
 # pigstream-process (core engineer's block).
-pigstream_test(process_test SOURCES process_test.cpp LIBS pigstream::protocol nlohmann_json::nlohmann_json)
+pigstream_test(process_test SOURCES process_test.cpp LIBS pigstream::clients nlohmann_json::nlohmann_json)
 add_dependencies(process_test pigstream-process)
 
 # scripts/run.sh, bounded (--seconds 8) and interrupted, on this build (python3 sends the

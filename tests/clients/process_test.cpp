@@ -1,5 +1,6 @@
 // pigstream-process, the real program: arguments, errors, measurement precedence and
 // the shape of its output (the Nexus comparison itself is tests/core's NexusAcceptance).
+#include "pigstream/clients/synthetic.hpp"
 #include "pigstream/protocol/c3d.hpp"
 #include "pigstream/protocol/jsonl.hpp"
 #include "pigstream/protocol/messages.hpp"
@@ -7,6 +8,9 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -317,6 +321,67 @@ TEST(Process, AZeroMeasurementIsUsedAsZero) {
   EXPECT_NE(out.front().find("\"LWristWidth\":0,\"RWristWidth\":0"), std::string::npos);
   EXPECT_EQ(out[1].find("\"LWJC\":null"), std::string::npos) << out[1].substr(0, 300);
   EXPECT_EQ(out[1].find("\"LSJC\":null"), std::string::npos);
+}
+
+// Runs pigstream-process with `args` (stdout and stderr to /dev/null); its exit code and
+// peak resident memory (KiB, the child's ru_maxrss), or -1 when it did not run.
+std::pair<int, long> run_process_rss(const std::vector<std::string>& args) {
+  const std::string exe = (pigstream::testing::bin_dir() / "pigstream-process").string();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    std::vector<char*> argv{const_cast<char*>(exe.c_str())};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    std::freopen("/dev/null", "w", stdout);
+    std::freopen("/dev/null", "w", stderr);
+    ::execv(exe.c_str(), argv.data());
+    ::_exit(127);
+  }
+  if (pid < 0) return {-1, -1};
+  int status = 0;
+  rusage ru{};
+  if (::wait4(pid, &status, 0, &ru) != pid) return {-1, -1};
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, ru.ru_maxrss};
+}
+
+TEST(Process, PeakMemoryDoesNotGrowWithTheTrialsLength) {
+  // The trial is read a chunk at a time: 100,000 frames (~38 MB of C3D; ~160 MB when the
+  // whole trial was held as points and marker frames) take about the memory of 10,000.
+  const fs::path dir = fs::temp_directory_path() / ("pigstream-rss-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const pigstream::clients::SyntheticSubject subject;
+  const fs::path stat = dir / "static.c3d", short_trial = dir / "t10k.c3d",
+                 long_trial = dir / "t100k.c3d";
+  using pigstream::clients::SyntheticTake;
+  ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(stat.string(), subject,
+                                                      SyntheticTake::Static,
+                                                      subject.static_frame_count())
+                  .ok());
+  ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(short_trial.string(), subject,
+                                                      SyntheticTake::Trial, 10000)
+                  .ok());
+  ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(long_trial.string(), subject,
+                                                      SyntheticTake::Trial, 100000)
+                  .ok());
+  const auto args = [&](const fs::path& trial) {
+    return std::vector<std::string>{"--static", stat.string(), "--trial", trial.string(),
+                                    "--out", (dir / "out.jsonl").string()};
+  };
+  const auto [code10, rss10] = run_process_rss(args(short_trial));
+  const auto [code100, rss100] = run_process_rss(args(long_trial));
+  // Every frame was written (the calibration line first).
+  std::size_t lines_out = 0;
+  {
+    std::ifstream in(dir / "out.jsonl");
+    for (std::string l; std::getline(in, l);) ++lines_out;
+  }
+  fs::remove_all(dir);
+  ASSERT_EQ(code10, 0);
+  ASSERT_EQ(code100, 0);
+  EXPECT_EQ(lines_out, 1u + 100000u);
+  ASSERT_GT(rss10, 0);
+  EXPECT_LT(rss100, 2 * rss10) << "peak RSS " << rss10 << " KiB at 10,000 frames, " << rss100
+                               << " KiB at 100,000";
 }
 
 }  // namespace

@@ -12,12 +12,14 @@
 // A SyntheticSubject is an immutable value: every method is const and thread-safe.
 #pragma once
 
+#include "pigstream/core/status.hpp"
 #include "pigstream/core/types.hpp"
 
 #include <array>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <string>
 
 namespace pigstream::clients {
 
@@ -95,5 +97,13 @@ class SyntheticSubject {
                         std::optional<double> static_motion = std::nullopt) const;
   SyntheticOptions options_;
 };
+
+// Writes a take of `subject` as a C3D file (the 24 markers, its measurements in PROCESSING,
+// rate options().rate_hz), streamed frame by frame: `frames` frames of the static take (the
+// standing pose repeated past its length) or of the trial (the walk along -X continued for
+// as long as asked). For offline tests and benchmarks of long trials.
+enum class SyntheticTake : std::uint8_t { Static, Trial };
+core::Status write_synthetic_c3d(const std::string& path, const SyntheticSubject& subject,
+                                 SyntheticTake take, std::size_t frames);
 
 }  // namespace pigstream::clients

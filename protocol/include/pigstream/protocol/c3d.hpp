@@ -41,6 +41,13 @@ struct C3dFile {
   std::vector<std::uint8_t> valid;
   // parameters[GROUP][NAME], upper-case names.
   std::map<std::string, std::map<std::string, C3dParameter>> parameters;
+  // Where and how the frames are stored (for decode_c3d_frames): the data section's byte
+  // offset, bytes per frame (points and analog words), POINT:SCALE (< 0: float storage) and
+  // the processor type (84 Intel, 85 DEC, 86 MIPS).
+  std::uint64_t data_offset = 0;
+  std::size_t frame_bytes = 0;
+  double point_scale = -1;
+  std::uint8_t processor = 84;
 
   std::size_t point_count() const { return labels.size(); }
   std::optional<std::size_t> point_index(std::string_view name) const;  // by stripped name
@@ -48,6 +55,18 @@ struct C3dFile {
 };
 
 core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes);
+
+// Reading a file in pieces (bounded memory): parse_c3d_head takes the file's first
+// min(file_size, kC3dHeadBytes) bytes and its size and returns everything but the points
+// (xyz and valid empty; frame_count checked against file_size, with parse_c3d's errors);
+// decode_c3d_frames then decodes whole frames of the data section (`rows`: bytes from
+// data_offset + i * frame_bytes, a multiple of frame_bytes) into `xyz` and `valid`, laid
+// out as C3dFile's for those frames. parse_c3d is the two over the whole file.
+inline constexpr std::size_t kC3dHeadBytes = 256 * 1024;  // header + the largest parameters
+core::Result<C3dFile> parse_c3d_head(std::span<const std::uint8_t> bytes,
+                                     std::uint64_t file_size);
+void decode_c3d_frames(const C3dFile& head, std::span<const std::uint8_t> rows,
+                       std::vector<double>& xyz, std::vector<std::uint8_t>& valid);
 
 // The frames of the file as model input, each point mapped by labels.hpp's rule (an
 // exact name is preferred to a case-folded one when a file holds both); C3D frame
