@@ -2,10 +2,12 @@
 //   pigstream-bench [--json [--no-e2e]] [Google Benchmark flags, e.g. --benchmark_filter=Locked]
 //   pigstream-bench e2e [options]     end to end against the do-nothing relay (e2e.hpp)
 //   pigstream-bench relay --ports-file F   the relay itself
+//   pigstream-bench capacity [options] highest sustained ingest, cost, offline (capacity.hpp)
 // --json prints one JSON object on stdout instead of the console table: the named figures
 // (core_ns_per_frame, encode_ns_per_frame, decode_ns_per_frame, core_instructions_per_frame,
 // e2e_..._us ...) and {"benchmarks":{NAME:{"real_ns":..,"cpu_ns":..,"iterations":..,
 // "per_second":..}}}.
+#include "capacity.hpp"
 #include "e2e.hpp"
 #include "pigstream/core/model.hpp"
 #include "pigstream/core/pipeline.hpp"
@@ -211,6 +213,7 @@ class JsonReporter : public benchmark::BenchmarkReporter {
   }
   // Named figures printed before "benchmarks" (key -> value, units in the key).
   std::vector<bench::Figure> figures;
+  std::vector<std::string> errors;  // figures that could not be measured
   const std::map<std::string, double>& cpu_ns() const { return cpu_ns_; }
   void Finalize() override {}
   void print() const {
@@ -223,7 +226,16 @@ class JsonReporter : public benchmark::BenchmarkReporter {
     out += "\"unit\":\"ns\",\"benchmarks\":{";
     for (std::size_t i = 0; i < entries_.size(); ++i) out += (i ? "," : "") + entries_[i];
     out += "},\"errors\":[";
-    for (std::size_t i = 0; i < errors_.size(); ++i) out += (i ? ",\"" : "\"") + errors_[i] + "\"";
+    std::vector<std::string> all = errors_;
+    all.insert(all.end(), errors.begin(), errors.end());
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      std::string e;
+      for (char c : all[i]) {
+        if (c == '"' || c == '\\') e += '\\';
+        if (static_cast<unsigned char>(c) >= 0x20) e += c;
+      }
+      out += (i ? ",\"" : "\"") + e + "\"";
+    }
     out += "]}\n";
     std::fputs(out.c_str(), stdout);
   }
@@ -240,13 +252,16 @@ constexpr const char* kUsage =
     "Usage: pigstream-bench [--json [--no-e2e]] [Google Benchmark flags]\n"
     "       pigstream-bench e2e [options]   (pigstream-bench e2e --help)\n"
     "       pigstream-bench relay --ports-file FILE\n"
+    "       pigstream-bench capacity [options]   (pigstream-bench capacity --help)\n"
     "The model's hot paths, one figure each (docs/benchmarks.md); e2e: the server end to\n"
     "end against a do-nothing relay.\n\n"
     "Options:\n"
     "  --json       print every figure as one JSON object on stdout instead of the table:\n"
     "               the benchmarks, callgrind instructions per frame (with valgrind) and\n"
-    "               the e2e matrix (about 2 minutes)\n"
-    "  --no-e2e     with --json: leave out the e2e matrix and the instruction count\n"
+    "               the e2e matrix, the capacity search, the cost table and the offline\n"
+    "               figures (about 5 minutes)\n"
+    "  --no-e2e     with --json: leave out the e2e matrix, the instruction count, capacity,\n"
+    "               cost and offline\n"
     "  --server P   with --json: the pigstream-server for e2e (default: beside this program)\n"
     "  --version    print the version and exit\n"
     "  -h, --help   this help, then Google Benchmark's own flags\n\n"
@@ -263,6 +278,8 @@ int main(int argc, char** argv) {
   if (argc >= 2 && std::strcmp(argv[1], "e2e") == 0)
     return bench::e2e_main(argc - 2, argv + 2, self);
   if (argc >= 2 && std::strcmp(argv[1], "relay") == 0) return bench::relay_main(argc - 2, argv + 2);
+  if (argc >= 2 && std::strcmp(argv[1], "capacity") == 0)
+    return bench::capacity_main(argc - 2, argv + 2, self);
   if (argc >= 3 && std::strcmp(argv[1], "core-frames") == 0) return core_frames(std::atol(argv[2]));
   bool json = false, e2e = true;
   std::string server;
@@ -309,6 +326,11 @@ int main(int argc, char** argv) {
       if (instructions > 0)
         reporter.figures.push_back({"core_instructions_per_frame", instructions});
       for (auto& f : bench::e2e_figures(self, server)) reporter.figures.push_back(f);
+      for (auto& f : bench::capacity_figures(self, server, reporter.errors))
+        reporter.figures.push_back(f);
+      for (auto& f : bench::cost_figures(self, server, reporter.errors))
+        reporter.figures.push_back(f);
+      for (auto& f : bench::offline_figures(self, reporter.errors)) reporter.figures.push_back(f);
     }
     reporter.print();
   } else {

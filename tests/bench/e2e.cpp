@@ -3,6 +3,7 @@
 // a bridge and subscribers do (UDP or TCP marker frames in, TCP or WebSocket lines out).
 #include "e2e.hpp"
 
+#include "harness.hpp"
 #include "pigstream/core/rotation.hpp"
 #include "pigstream/core/types.hpp"
 #include "pigstream/protocol/messages.hpp"
@@ -37,13 +38,25 @@
 #include <vector>
 
 namespace pigstream::bench {
-namespace {
 
 std::int64_t now_ns() {
   timespec ts{};
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
+
+void pace_until(std::int64_t deadline) {
+  const std::int64_t sleep_until = deadline - 50'000;
+  if (now_ns() < sleep_until) {
+    timespec ts{static_cast<time_t>(sleep_until / 1'000'000'000),
+                static_cast<long>(sleep_until % 1'000'000'000)};
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+  }
+  while (now_ns() < deadline) {
+  }
+}
+
+namespace {
 
 // Where the value of `"key":` starts in `s` (npos when absent).
 std::size_t value_at(std::string_view s, std::string_view key) {
@@ -55,7 +68,8 @@ std::size_t value_at(std::string_view s, std::string_view key) {
   return std::string_view::npos;
 }
 
-// The unsigned integer after `"key":` in `s`, if any.
+}  // namespace
+
 std::optional<std::int64_t> int_field(std::string_view s, std::string_view key) {
   std::size_t i = value_at(s, key);
   if (i == std::string_view::npos) return std::nullopt;
@@ -65,7 +79,6 @@ std::optional<std::int64_t> int_field(std::string_view s, std::string_view key) 
   return v;
 }
 
-// The string after `"key":"` in `s` (no escapes: subject names of this tool are plain).
 std::string_view string_field(std::string_view s, std::string_view key) {
   const std::size_t at = value_at(s, key);
   if (at == std::string_view::npos || at >= s.size() || s[at] != '"') return {};
@@ -74,6 +87,8 @@ std::string_view string_field(std::string_view s, std::string_view key) {
   if (end == std::string_view::npos) return {};
   return s.substr(from, end - from);
 }
+
+namespace {
 
 int listen_on_loopback(int type, std::uint16_t& port) {
   const int fd = socket(AF_INET, type | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
@@ -94,6 +109,8 @@ int listen_on_loopback(int type, std::uint16_t& port) {
   return fd;
 }
 
+}  // namespace
+
 int connect_loopback(int type, std::uint16_t port) {
   const int fd = socket(AF_INET, type | SOCK_CLOEXEC, 0);
   if (fd < 0) return -1;
@@ -111,6 +128,8 @@ int connect_loopback(int type, std::uint16_t port) {
   }
   return fd;
 }
+
+namespace {
 
 bool write_file_atomically(const std::string& path, const std::string& text) {
   const std::string tmp = path + ".tmp";
@@ -276,53 +295,37 @@ struct Outcome {
   double target_cpu_pct = 0;  // the relay's or server's CPU while frames were sent
 };
 
-struct Target {
-  std::string label;              // "relay" or "server"
-  std::vector<std::string> argv;  // --ports-file FILE is appended
-};
+}  // namespace
 
-struct Ports {
-  std::uint16_t ingest_udp = 0, ingest_tcp = 0, subscribe_tcp = 0, http = 0;
-};
-
-// A started program; killed (SIGTERM, then SIGKILL) by the destructor.
-class Child {
- public:
-  Child(const Target& t, const std::string& ports_file) {
-    std::vector<std::string> args = t.argv;
-    args.push_back("--ports-file");
-    args.push_back(ports_file);
-    pid_ = fork();
-    if (pid_ == 0) {
-      std::vector<char*> cargs;
-      for (auto& a : args) cargs.push_back(a.data());
-      cargs.push_back(nullptr);
-      execv(cargs[0], cargs.data());
-      std::_Exit(127);
-    }
+Child::Child(const Target& t, const std::string& ports_file) {
+  std::vector<std::string> args = t.argv;
+  args.push_back("--ports-file");
+  args.push_back(ports_file);
+  pid_ = fork();
+  if (pid_ == 0) {
+    std::vector<char*> cargs;
+    for (auto& a : args) cargs.push_back(a.data());
+    cargs.push_back(nullptr);
+    execv(cargs[0], cargs.data());
+    std::_Exit(127);
   }
-  ~Child() {
-    if (pid_ <= 0) return;
-    // The run is over: no graceful shutdown is waited for (a WebSocket close handshake
-    // the driver does not answer would take seconds).
-    kill(pid_, SIGTERM);
-    for (int i = 0; i < 50; ++i) {
-      if (waitpid(pid_, nullptr, WNOHANG) == pid_) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
+}
+
+Child::~Child() {
+  if (pid_ <= 0) return;
+  // The run is over: no graceful shutdown is waited for (a WebSocket close handshake
+  // the driver does not answer would take seconds).
+  kill(pid_, SIGTERM);
+  for (int i = 0; i < 50; ++i) {
+    if (waitpid(pid_, nullptr, WNOHANG) == pid_) return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-  pid_t pid() const { return pid_; }
-  bool alive() const { return pid_ > 0 && waitpid(pid_, nullptr, WNOHANG) == 0; }
+  kill(pid_, SIGKILL);
+  waitpid(pid_, nullptr, 0);
+}
 
- private:
-  pid_t pid_ = -1;
-};
+bool Child::alive() const { return pid_ > 0 && waitpid(pid_, nullptr, WNOHANG) == 0; }
 
-// utime + stime of `pid` in seconds.
 double cpu_seconds(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
   std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -337,6 +340,22 @@ double cpu_seconds(pid_t pid) {
   }
   return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
+
+namespace {
+
+// The value in kB of `field` ("VmRSS:") in /proc/PID/status, 0 when absent.
+long status_kib(pid_t pid, const std::string& field) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind(field, 0) == 0) return std::atol(line.c_str() + field.size());
+  }
+  return 0;
+}
+
+}  // namespace
+
+long rss_kib(pid_t pid) { return status_kib(pid, "VmRSS:"); }
+long peak_rss_kib(pid_t pid) { return status_kib(pid, "VmHWM:"); }
 
 std::optional<Ports> wait_for_ports(const std::string& file, const Child& child) {
   for (int i = 0; i < 1000; ++i) {
@@ -355,6 +374,8 @@ std::optional<Ports> wait_for_ports(const std::string& file, const Child& child)
   }
   return std::nullopt;
 }
+
+namespace {
 
 // A WebSocket client connection to /ws: true once the server answered 101.
 bool websocket_handshake(int fd, std::uint16_t port, std::string& rest) {
@@ -429,7 +450,8 @@ double percentile_us(const std::vector<std::int64_t>& sorted, double q) {
   return static_cast<double>(sorted[i]) / 1000.0;
 }
 
-// The marker frames sent: the synthetic subject walking (tests/core/pose.hpp), 1024 poses.
+}  // namespace
+
 std::vector<core::MarkerFrame> poses() {
   std::vector<core::MarkerFrame> frames;
   for (int i = 0; i < 1024; ++i) {
@@ -439,6 +461,8 @@ std::vector<core::MarkerFrame> poses() {
   }
   return frames;
 }
+
+namespace {
 
 Outcome run_one(const Target& target, const Config& cfg, double seconds, std::int64_t frames,
                 double warmup_s) {
@@ -555,15 +579,7 @@ Outcome run_one(const Target& target, const Config& cfg, double seconds, std::in
       msg.clear();
       protocol::encode_markers(subject, f, msg);
       if (cfg.ingest == Ingest::Tcp) msg += '\n';
-      const std::int64_t deadline = start + i * period;
-      const std::int64_t sleep_until = deadline - 50'000;
-      if (now_ns() < sleep_until) {
-        timespec ts{static_cast<time_t>(sleep_until / 1'000'000'000),
-                    static_cast<long>(sleep_until % 1'000'000'000)};
-        clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
-      }
-      while (now_ns() < deadline) {
-      }
+      pace_until(start + i * period);
       sent_at[static_cast<std::size_t>(i)].store(now_ns(), std::memory_order_release);
       const ssize_t w = send(in_fd, msg.data(), msg.size(), MSG_NOSIGNAL);
       if (w == static_cast<ssize_t>(msg.size())) ++out.sent;
@@ -607,11 +623,25 @@ std::vector<int> int_list(const char* s) {
   return v;
 }
 
+}  // namespace
+
 std::string default_server(const std::string& self_path) {
   const auto slash = self_path.rfind('/');
   return (slash == std::string::npos ? std::string(".") : self_path.substr(0, slash)) +
          "/pigstream-server";
 }
+
+Target relay_target(const std::string& self_path) { return {"relay", {self_path, "relay"}}; }
+
+Target server_target(const std::string& server, const std::vector<std::string>& extra) {
+  Target t{"server",
+           {server, "--bind", "127.0.0.1", "--ingest-udp", "0", "--ingest-tcp", "0",
+            "--subscribe-tcp", "0", "--http", "0", "--log-level", "warn"}};
+  t.argv.insert(t.argv.end(), extra.begin(), extra.end());
+  return t;
+}
+
+namespace {
 
 struct Pair {
   Config config;
@@ -623,10 +653,8 @@ struct Pair {
 std::vector<Pair> run_matrix(const std::string& self_path, const std::string& server,
                              const std::vector<Config>& configs, double seconds,
                              std::int64_t frames, double warmup_s, bool print) {
-  const Target relay{"relay", {self_path, "relay"}};
-  const Target srv{"server",
-                   {server, "--bind", "127.0.0.1", "--ingest-udp", "0", "--ingest-tcp", "0",
-                    "--subscribe-tcp", "0", "--http", "0", "--log-level", "warn"}};
+  const Target relay = relay_target(self_path);
+  const Target srv = server_target(server);
   std::vector<Pair> pairs;
   for (const Config& c : configs) {
     Pair p{c, {}, {}};
