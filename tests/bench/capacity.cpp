@@ -27,6 +27,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <map>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -479,10 +481,13 @@ Target capacity_server(const std::string& self_path, const std::string& server) 
 
 // ------------------------------------------------------------------ offline
 
-// Runs `argv` (stdout and stderr to /dev/null); wall seconds and peak RSS (KiB) of the
-// child, or a negative time when it failed.
+// Runs `argv` (stdout and stderr to /dev/null); wall seconds, CPU seconds and peak RSS
+// (KiB) of the child, or a negative time when it failed. The peak is the program's own
+// VmHWM, read every 2 ms while it runs: wait4's ru_maxrss would also count this process's
+// memory, which a forked child inherits until its exec.
 struct ChildRun {
   double seconds = -1;
+  double cpu_s = 0;
   long peak_rss_kib = 0;
 };
 ChildRun run_child(const std::vector<std::string>& argv) {
@@ -502,10 +507,17 @@ ChildRun run_child(const std::vector<std::string>& argv) {
   if (pid < 0) return out;
   int status = 0;
   rusage ru{};
-  if (wait4(pid, &status, 0, &ru) != pid) return out;
+  for (;;) {
+    const pid_t w = wait4(pid, &status, WNOHANG, &ru);
+    if (w == pid) break;
+    if (w < 0) return out;
+    out.peak_rss_kib = std::max(out.peak_rss_kib, peak_rss_kib(pid));
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0)
     out.seconds = static_cast<double>(now_ns() - t0) / 1e9;
-  out.peak_rss_kib = ru.ru_maxrss;
+  out.cpu_s = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+              static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec) / 1e6;
   return out;
 }
 
@@ -581,13 +593,6 @@ constexpr const char* kCapacityUsage =
     "  --cap FPS       highest rate tried (default 256000)\n"
     "  --cost          also print the cost table (CPU per frame, RSS)\n"
     "  --offline       also print pigstream-process's offline figures\n";
-
-std::vector<int> int_list(const char* s) {
-  std::vector<int> v;
-  std::stringstream in(s);
-  for (std::string item; std::getline(in, item, ',');) v.push_back(std::atoi(item.c_str()));
-  return v;
-}
 
 }  // namespace
 
@@ -667,6 +672,7 @@ std::vector<Figure> offline_figures(const std::string& self_path,
     }
     if (best.seconds > 0) {
       figs.push_back({"process_walking_fps", frames / best.seconds});
+      figs.push_back({"process_walking_cpu_us_per_frame", best.cpu_s * 1e6 / frames});
       figs.push_back({"process_walking_peak_rss_kib", static_cast<double>(best.peak_rss_kib)});
     } else {
       errors.push_back("offline: pigstream-process failed on the walking trial");
@@ -708,6 +714,8 @@ std::vector<Figure> offline_figures(const std::string& self_path,
     }
     const std::string k = frames == 10000 ? "10k" : "100k";
     figs.push_back({"process_synthetic_" + k + "_fps", static_cast<double>(frames) / r.seconds});
+    figs.push_back({"process_synthetic_" + k + "_cpu_us_per_frame",
+                    r.cpu_s * 1e6 / static_cast<double>(frames)});
     figs.push_back({"process_synthetic_" + k + "_peak_rss_kib",
                     static_cast<double>(r.peak_rss_kib)});
   }
@@ -719,37 +727,31 @@ int capacity_main(int argc, char** argv, const std::string& self_path) {
   std::string server;
   std::vector<int> subjects{1, 8}, subs{0, 16};
   SearchOptions o;
-  bool cost = false, offline = false;
+  bool cost = false, offline = false, help = false;
+  const std::map<std::string, bool*> flags{
+      {"--cost", &cost}, {"--offline", &offline}, {"--help", &help}, {"-h", &help}};
+  const std::map<std::string, std::function<void(const char*)>> values{
+      {"--server", [&](const char* v) { server = v; }},
+      {"--subjects", [&](const char* v) { subjects = int_list(v); }},
+      {"--subs", [&](const char* v) { subs = int_list(v); }},
+      {"--seconds", [&](const char* v) { o.step.seconds = std::atof(v); }},
+      {"--drain-ms", [&](const char* v) { o.step.drain_ms = std::atof(v); }},
+      {"--cap", [&](const char* v) { o.cap_fps = std::atof(v); }}};
   for (int i = 0; i < argc; ++i) {
     const std::string a = argv[i];
-    const char* v = i + 1 < argc ? argv[i + 1] : nullptr;
-    if (a == "-h" || a == "--help") {
-      std::fputs(kCapacityUsage, stdout);
-      return 0;
-    } else if (a == "--cost") {
-      cost = true;
-    } else if (a == "--offline") {
-      offline = true;
-    } else if (!v) {
-      std::fprintf(stderr, "pigstream-bench capacity: error: %s needs a value or is unknown\n",
+    if (auto f = flags.find(a); f != flags.end()) {
+      *f->second = true;
+    } else if (auto h = values.find(a); h != values.end() && i + 1 < argc) {
+      h->second(argv[++i]);
+    } else {
+      std::fprintf(stderr, "pigstream-bench capacity: error: %s is unknown or needs a value\n",
                    a.c_str());
       return 2;
-    } else if (a == "--server") {
-      server = v, ++i;
-    } else if (a == "--subjects") {
-      subjects = int_list(v), ++i;
-    } else if (a == "--subs") {
-      subs = int_list(v), ++i;
-    } else if (a == "--seconds") {
-      o.step.seconds = std::atof(v), ++i;
-    } else if (a == "--drain-ms") {
-      o.step.drain_ms = std::atof(v), ++i;
-    } else if (a == "--cap") {
-      o.cap_fps = std::atof(v), ++i;
-    } else {
-      std::fprintf(stderr, "pigstream-bench capacity: error: unknown option %s\n", a.c_str());
-      return 2;
     }
+  }
+  if (help) {
+    std::fputs(kCapacityUsage, stdout);
+    return 0;
   }
   if (o.step.seconds <= 0 || o.step.seconds > 60 || o.cap_fps < 1000 || o.cap_fps > 1e6) {
     std::fprintf(stderr, "pigstream-bench capacity: error: --seconds or --cap out of range\n");

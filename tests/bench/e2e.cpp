@@ -616,19 +616,19 @@ std::string config_key(const Config& c) {
          "hz_" + std::to_string(c.subscribers) + "subs";
 }
 
-std::vector<int> int_list(const char* s) {
-  std::vector<int> v;
-  std::stringstream in(s);
-  for (std::string item; std::getline(in, item, ',');) v.push_back(std::atoi(item.c_str()));
-  return v;
-}
-
 }  // namespace
 
 std::string default_server(const std::string& self_path) {
   const auto slash = self_path.rfind('/');
   return (slash == std::string::npos ? std::string(".") : self_path.substr(0, slash)) +
          "/pigstream-server";
+}
+
+std::vector<int> int_list(const char* s) {
+  std::vector<int> v;
+  std::stringstream in(s);
+  for (std::string item; std::getline(in, item, ',');) v.push_back(std::atoi(item.c_str()));
+  return v;
 }
 
 Target relay_target(const std::string& self_path) { return {"relay", {self_path, "relay"}}; }

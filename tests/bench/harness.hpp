@@ -24,6 +24,9 @@ void pace_until(std::int64_t deadline_ns);
 std::optional<std::int64_t> int_field(std::string_view s, std::string_view key);
 std::string_view string_field(std::string_view s, std::string_view key);
 
+// "1,16,64" -> {1, 16, 64}.
+std::vector<int> int_list(const char* s);
+
 // A blocking socket connected to 127.0.0.1:port (TCP_NODELAY for TCP), or -1.
 int connect_loopback(int type, std::uint16_t port);
 

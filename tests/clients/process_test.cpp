@@ -324,7 +324,8 @@ TEST(Process, AZeroMeasurementIsUsedAsZero) {
 }
 
 // Runs pigstream-process with `args` (stdout and stderr to /dev/null); its exit code and
-// peak resident memory (KiB, the child's ru_maxrss), or -1 when it did not run.
+// peak resident memory (KiB, the child's ru_maxrss, which also counts this test's own
+// memory at the fork: a few MiB, below the program's), or -1 when it did not run.
 std::pair<int, long> run_process_rss(const std::vector<std::string>& args) {
   const std::string exe = (pigstream::testing::bin_dir() / "pigstream-process").string();
   const pid_t pid = ::fork();
