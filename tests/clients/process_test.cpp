@@ -346,7 +346,7 @@ std::pair<int, long> run_process_rss(const std::vector<std::string>& args) {
 }
 
 TEST(Process, PeakMemoryDoesNotGrowWithTheTrialsLength) {
-  // The trial is read a chunk at a time: 100,000 frames (~38 MB of C3D; ~160 MB when the
+  // The trial is read a chunk at a time: 100,000 frames (~38 MB of C3D; 124 MB when the
   // whole trial was held as points and marker frames) take about the memory of 10,000.
   const fs::path dir = fs::temp_directory_path() / ("pigstream-rss-" + std::to_string(::getpid()));
   fs::create_directories(dir);
