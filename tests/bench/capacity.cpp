@@ -421,10 +421,10 @@ Knee search(const Target& target, int subscribers, int subjects, const SearchOpt
     knee.error = s.error();
     return knee;
   }
-  const auto run = [&](double rate) {
+  const auto run = [&](double rate, const StepOptions& step) {
     StepResult r;
     for (int attempt = 0; attempt <= o.retries; ++attempt) {
-      r = s.step(rate, o.step);
+      r = s.step(rate, step);
       char line[240];
       std::snprintf(line, sizeof line, "%8.0f fps: %s (sent at %.0f fps, CPU %.1f%%) %s", rate,
                     r.pass ? "pass" : "FAIL", r.achieved_fps, r.cpu_pct, r.why.c_str());
@@ -435,24 +435,22 @@ Knee search(const Target& target, int subscribers, int subjects, const SearchOpt
     }
     return r;
   };
-  // CPU at 1000 Hz over a step of 1 s (the first step of the search).
+  // The CPU at 1000 Hz over a step of 1 s (the first step of the search, tried again like
+  // the others when it fails).
   StepOptions one_second = o.step;
   one_second.seconds = 1.0;
-  const StepResult at_1000 = s.step(1000, one_second);
+  const StepResult at_1000 = run(1000, one_second);
   knee.cpu_pct_1000hz = at_1000.cpu_pct;
-  knee.log.push_back("    1000 fps (1 s): " + std::string(at_1000.pass ? "pass" : "FAIL ") +
-                     at_1000.why);
   double lo = 0, hi = 0;
   if (at_1000.pass) {
     lo = 1000;
   } else {
-    s.restart();
     hi = 1000;
   }
   while (hi == 0) {
     const double rate = std::min(lo * 2, o.cap_fps);
     if (rate <= lo) break;  // at the cap
-    if (run(rate).pass) {
+    if (run(rate, o.step).pass) {
       lo = rate;
     } else {
       hi = rate;
@@ -460,7 +458,7 @@ Knee search(const Target& target, int subscribers, int subjects, const SearchOpt
   }
   while (hi > 0 && (lo == 0 ? hi > 100 : hi / lo > o.precision)) {
     const double rate = lo == 0 ? hi / 2 : std::round(std::sqrt(lo * hi) / 10) * 10;
-    if (run(rate).pass) {
+    if (run(rate, o.step).pass) {
       lo = rate;
     } else {
       hi = rate;
