@@ -335,6 +335,13 @@ std::pair<int, long> run_process_rss(const std::vector<std::string>& args) {
     argv.push_back(nullptr);
     std::freopen("/dev/null", "w", stdout);
     std::freopen("/dev/null", "w", stderr);
+#if defined(__SANITIZE_ADDRESS__)
+    // Under ASan freed memory waits in a quarantine (up to 256 MB) before reuse, so RSS
+    // would grow with the number of frees, not with what the program holds.
+    const char* asan = std::getenv("ASAN_OPTIONS");
+    const std::string options = std::string(asan ? asan : "") + ":quarantine_size_mb=0";
+    ::setenv("ASAN_OPTIONS", options.c_str(), 1);
+#endif
     ::execv(exe.c_str(), argv.data());
     ::_exit(127);
   }
