@@ -7,7 +7,7 @@
 namespace pigstream::server {
 
 void Ingest::message(std::string_view bytes, Transport transport, Clock::time_point received,
-                     std::string_view expected_subject) {
+                     std::string_view expected_subject, Handoff handoff) {
   thread_local protocol::MarkerMessage msg;
   // decode_markers enforces the size limit (TooLarge) with the other decode errors.
   msg.subject.clear();
@@ -43,10 +43,20 @@ void Ingest::message(std::string_view bytes, Transport transport, Clock::time_po
   Message raw;
   if (s->wants_raw_markers()) raw = std::make_shared<const std::string>(bytes);
   s->count_posted();
-  asio::post(s->strand(), [s, frame = msg.frame, received, raw = std::move(raw)]() mutable {
+  // The strand keeps one owner per subject and the frames in order either way: dispatch
+  // runs the frame here only when no other thread runs the strand and nothing is queued on
+  // it (then the strand is held for the call), else it queues the frame like post.
+  auto run = [s, frame = msg.frame, received, raw = std::move(raw)]() mutable {
     s->ingest(frame, received, raw);
-  });
+  };
+  // Told before the frame runs, as when it is only posted: the site gets the markers
+  // ahead of the kinematics made from them.
   if (site) site->accepted(msg.subject, bytes);
+  if (handoff == Handoff::Dispatch && run_inline_) {
+    asio::dispatch(s->strand(), std::move(run));
+  } else {
+    asio::post(s->strand(), std::move(run));
+  }
 }
 
 void Ingest::reject(protocol::ErrorKind kind, std::string_view source, std::string_view message) {

@@ -9,6 +9,8 @@
 #include <spdlog/spdlog.h>
 
 #include <array>
+#include <cerrno>
+#include <cstring>
 #include <mutex>
 #include <vector>
 
@@ -46,13 +48,20 @@ namespace {
 
 // ------------------------------------------------------------------ UDP ingest
 
+// Readiness, then one recvmmsg for everything queued (up to kBatch datagrams): one wake-up
+// and one receive per burst, and no receive that finds nothing ahead of a frame. Each
+// datagram's frame runs in this handler when the frame context has one thread
+// (Ingest::Handoff::Dispatch), so its lines are written before the next system call; the
+// wait is re-armed afterwards (Asio re-checks readiness then: what is still queued is seen
+// at once).
 class UdpIngest final : public Listener, public std::enable_shared_from_this<UdpIngest> {
  public:
   UdpIngest(asio::io_context& ioc, Ingest& ingest, ListenerLimits limits)
       : socket_(asio::make_strand(ioc)),
         ingest_(ingest),
         limits_(limits),
-        buffer_(limits.max_message_bytes + 1) {}
+        slot_bytes_(limits.max_message_bytes + 1),
+        buffer_(kBatch * slot_bytes_) {}
 
   core::Status open(const udp::endpoint& at) {
     boost::system::error_code ec;
@@ -64,10 +73,11 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
     }
     // Room for bursts while a thread is busy (best effort).
     socket_.set_option(asio::socket_base::receive_buffer_size(4 << 20), ec);
+    socket_.non_blocking(true, ec);
     port_ = socket_.local_endpoint().port();
     return core::Status::Ok();
   }
-  void start() { receive(); }
+  void start() { wait(); }
   std::uint16_t port() const override { return port_; }
   void close() override {
     asio::post(socket_.get_executor(), [self = shared_from_this()] {
@@ -77,36 +87,64 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
   }
 
  private:
-  void receive() {
-    socket_.async_receive_from(
-        asio::buffer(buffer_), from_,
-        [self = shared_from_this()](const boost::system::error_code& ec, std::size_t n) {
-          self->on_receive(ec, n);
-        });
+  static constexpr std::size_t kBatch = 8;  // datagrams per recvmmsg
+
+  void wait() {
+    socket_.async_wait(udp::socket::wait_read,
+                       [self = shared_from_this()](const boost::system::error_code& ec) {
+                         self->on_readable(ec);
+                       });
   }
-  void on_receive(const boost::system::error_code& ec, std::size_t n) {
+  void on_readable(const boost::system::error_code& ec) {
     if (ec == asio::error::operation_aborted || !socket_.is_open()) return;
+    if (ec) {
+      spdlog::warn("udp ingest: wait error: {}", ec.message());
+    } else {
+      receive_batch();
+    }
+    wait();
+  }
+  void receive_batch() {
+    for (std::size_t i = 0; i < kBatch; ++i) {
+      iov_[i] = {buffer_.data() + i * slot_bytes_, slot_bytes_};
+      msgs_[i] = {};
+      msgs_[i].msg_hdr.msg_name = from_[i].data();
+      msgs_[i].msg_hdr.msg_namelen = static_cast<socklen_t>(from_[i].capacity());
+      msgs_[i].msg_hdr.msg_iov = &iov_[i];
+      msgs_[i].msg_hdr.msg_iovlen = 1;
+    }
+    const int n = ::recvmmsg(socket_.native_handle(), msgs_.data(), kBatch, MSG_DONTWAIT, nullptr);
+    if (n < 0) {
+      const int err = errno;
+      if (err != EAGAIN && err != EWOULDBLOCK && err != EINTR)
+        spdlog::warn("udp ingest: receive error: {}", std::strerror(err));
+      return;
+    }
+    // One time for the batch: a datagram's wait behind the ones before it is its latency.
     const auto received = Clock::now();
-    if (!ec) {
-      if (n > limits_.max_message_bytes) {
+    for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
+      const std::size_t len = msgs_[i].msg_len;
+      if (len > limits_.max_message_bytes) {
         limits_.counters->count(Limit::MessageBytes);
+        from_[i].resize(msgs_[i].msg_hdr.msg_namelen);
         ingest_.reject(protocol::ErrorKind::TooLarge, "udp",
-                       "datagram from " + from_.address().to_string() + " over " +
+                       "datagram from " + from_[i].address().to_string() + " over " +
                            std::to_string(limits_.max_message_bytes) + " bytes");
       } else {
-        ingest_.message(std::string_view(buffer_.data(), n), Transport::Udp, received);
+        ingest_.message(std::string_view(buffer_.data() + i * slot_bytes_, len), Transport::Udp,
+                        received, {}, Ingest::Handoff::Dispatch);
       }
-    } else {
-      spdlog::warn("udp ingest: receive error: {}", ec.message());
     }
-    receive();
   }
 
   StrandUdpSocket socket_;
   Ingest& ingest_;
   ListenerLimits limits_;
-  std::vector<char> buffer_;
-  udp::endpoint from_;
+  const std::size_t slot_bytes_;  // one datagram: the limit plus one byte to see it broken
+  std::vector<char> buffer_;      // kBatch slots
+  std::array<mmsghdr, kBatch> msgs_{};
+  std::array<iovec, kBatch> iov_{};
+  std::array<udp::endpoint, kBatch> from_{};
   std::uint16_t port_ = 0;
 };
 
@@ -159,7 +197,7 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
         std::string_view(chunk_.data(), n),
         [&](std::string_view line) {
           ++lines_seen_;
-          ingest_.message(line, Transport::Tcp, received);
+          ingest_.message(line, Transport::Tcp, received, {}, Ingest::Handoff::Dispatch);
         },
         [&] {
           ++lines_seen_;

@@ -169,6 +169,8 @@ core::Status Server::start() {
   limits.set(Limit::BodyBytes, static_cast<std::int64_t>(m.options.max_body_bytes));
   m.metrics.metrics_max_subjects = m.options.metrics_max_subjects;
   m.hub.load_state();
+  // One frame thread: a frame runs in the handler that read it (Ingest::set_run_inline).
+  m.ingest.set_run_inline(m.options.threads == 1);
 
   const ListenerLimits listener{max_connections, m.options.max_message_bytes, &limits};
   SubscriberOptions sub;

@@ -760,6 +760,57 @@ TEST(ServerLoad, KeepsUpAt1kHzWith64SubscribersWithoutDrops) {
       all.empty() ? 0.0 : all[all.size() * 99 / 100] / 1e3);
 }
 
+// A burst of datagrams, sent faster than one read takes them (several per receive, or one
+// at a time: the test holds either way), mixing two subjects and datagrams over the limit:
+// every frame reaches the subscriber, in order per subject, and each oversize datagram is
+// counted once. With --threads 1 the frames run in the handler that read them, with 2 they
+// are posted to the subjects' strands.
+void burst_arrives_whole_and_in_order(const std::string& threads) {
+  auto server = start_server({"--max-message-bytes", "4096", "--threads", threads});
+  ASSERT_TRUE(server);
+  const auto& ports = server->ports();
+  auto sub = tcp_collector(ports.subscribe_tcp);
+  ASSERT_TRUE(sub);
+  ASSERT_TRUE(eventually(
+      [&] { return metric(ports.http, "pigstream_subscribers{transport=\"tcp\"}") == 1.0; }));
+  // 51 datagrams, about 100 KB: far below the socket's receive buffer, so none is lost
+  // however late the server reads them.
+  constexpr int kFrames = 24;
+  std::vector<std::string> burst;
+  for (int n = 1; n <= kFrames; ++n) {
+    burst.push_back(marker_message("S01", n));
+    burst.push_back(marker_message("S02", n));
+    if (n % 8 == 0) burst.push_back(std::string(5000, ' '));
+  }
+  UdpSender udp(ports.ingest_udp);
+  for (const auto& d : burst) ASSERT_TRUE(udp.send(d));
+  const auto frames_of = [&](std::string_view subject) {
+    std::vector<std::int64_t> frames;
+    for (const auto& l : sub->of_type("kinematics", "\"subject\":\"" + std::string(subject) + "\""))
+      frames.push_back(json::parse(l)["frame"].get<std::int64_t>());
+    return frames;
+  };
+  EXPECT_TRUE(eventually([&] {
+    return frames_of("S01").size() == kFrames && frames_of("S02").size() == kFrames;
+  }));
+  std::vector<std::int64_t> expected(kFrames);
+  for (int n = 1; n <= kFrames; ++n) expected[n - 1] = n;
+  EXPECT_EQ(frames_of("S01"), expected);
+  EXPECT_EQ(frames_of("S02"), expected);
+  EXPECT_TRUE(eventually([&] {
+    return metric(ports.http, "pigstream_parse_errors_total{kind=\"too_large\"}") == 3.0;
+  }));
+  EXPECT_EQ(metric(ports.http, "pigstream_limit_hits_total{limit=\"message_bytes\"}"), 3.0);
+}
+
+TEST(ServerIngest, ABurstOfDatagramsArrivesWholeInOrderPerSubjectWithOversizeOnesCounted) {
+  burst_arrives_whole_and_in_order("1");
+}
+
+TEST(ServerIngest, ABurstOfDatagramsArrivesWholeInOrderWithTwoFrameThreads) {
+  burst_arrives_whole_and_in_order("2");
+}
+
 // ------------------------------------------------------------------ bad input
 
 class ServerBadInput : public ::testing::Test {
