@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <atomic>
 #include <cmath>
 #include <string_view>
 
@@ -106,11 +107,10 @@ void Subject::fan_out(Clock::time_point received) {
     const protocol::FrameNotes* n = notes[raw].any() ? &notes[raw] : nullptr;
     if (sub.default_parts) {
       if (!main_msg[raw]) {
-        auto encoded = std::make_shared<std::string>();
-        encoded->reserve(last_encoded_size_ + 256);
-        protocol::encode_kinematics(name_, k, latency_us, kAllParts, *encoded, n);
-        last_encoded_size_ = encoded->size();
-        main_msg[raw] = std::move(encoded);
+        std::string& encoded = encoded_buffer(encoded_[raw]);
+        protocol::encode_kinematics(name_, k, latency_us, kAllParts, encoded, n);
+        last_encoded_size_ = encoded.size();
+        main_msg[raw] = encoded_[raw];
       }
       sub.session->enqueue(main_msg[raw], received);
       continue;
@@ -133,6 +133,18 @@ void Subject::fan_out(Clock::time_point received) {
   variants_.clear();
   frames_out_.fetch_add(1, std::memory_order_relaxed);
   env_.metrics.latency.observe(Clock::now() - received);
+}
+
+std::string& Subject::encoded_buffer(std::shared_ptr<std::string>& slot) {
+  if (slot && slot.use_count() == 1) {
+    // Every session that held it has let go; their releases happen before this reuse.
+    std::atomic_thread_fence(std::memory_order_acquire);
+    slot->clear();
+  } else {
+    slot = std::make_shared<std::string>();
+    slot->reserve(last_encoded_size_ + 256);
+  }
+  return *slot;
 }
 
 // ------------------------------------------------------------------ commands

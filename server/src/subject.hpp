@@ -139,6 +139,9 @@ class Subject {
   // Saves the lock (or removes the saved one when there is none).
   core::Status save();
   void fan_out(Clock::time_point received);
+  // `slot`'s string, emptied, when this subject is its only owner, else a fresh one put
+  // there: a frame whose lines were all written directly allocates nothing.
+  std::string& encoded_buffer(std::shared_ptr<std::string>& slot);
   // Biofeedback per frame (subject_feedback.cpp): gap filling, the static for the gap
   // reference, smoothing (keeping the raw frame for the raw pipeline), and after the
   // pipeline the raw pipeline and the targets' verdicts.
@@ -168,6 +171,9 @@ class Subject {
   };
   std::vector<Variant> variants_;  // per frame
   std::size_t last_encoded_size_ = 2048;
+  // The default-parts encodings ([1]: raw) of the last frame, reused by the next once no
+  // session holds them any more (encoded_buffer).
+  std::shared_ptr<std::string> encoded_[2];
   std::string announced_;  // the calibration message last sent to subscribers
   // biofeedback (subject_feedback.cpp)
   core::TargetEvaluator evaluator_;
