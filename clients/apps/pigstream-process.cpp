@@ -182,7 +182,8 @@ int main(int argc, char** argv) {
     measures.set(core::Measure::MarkerDiameter, *opt.marker_diameter);
   }
   auto static_reader = clients::C3dFrameReader::open(opt.static_path);
-  if (!static_reader) return fail(static_reader.status().message(), code_of(static_reader.status()));
+  if (!static_reader)
+    return fail(static_reader.status().message(), code_of(static_reader.status()));
   auto trial_reader = clients::C3dFrameReader::open(opt.trial_path);
   if (!trial_reader) return fail(trial_reader.status().message(), code_of(trial_reader.status()));
   const protocol::C3dFile* static_file = &(*static_reader)->head();
@@ -223,12 +224,11 @@ int main(int argc, char** argv) {
   core::Pipeline pipeline(config);
   core::Kinematics k;
   pipeline.start_calibration();
-  if (core::Status st =
-          for_each_frame(**static_reader,
-                         [&](const core::MarkerFrame& f, const auto&, auto) {
-                           pipeline.process(f, k);
-                           return core::Status::Ok();
-                         });
+  if (core::Status st = for_each_frame(**static_reader,
+                                       [&](const core::MarkerFrame& f, const auto&, auto) {
+                                         pipeline.process(f, k);
+                                         return core::Status::Ok();
+                                       });
       !st.ok()) {
     return fail(st.message(), code_of(st));
   }
@@ -306,8 +306,7 @@ int main(int argc, char** argv) {
       const std::size_t idx = index * np + i;
       c3d_marker_row.push_back({static_cast<float>(chunk.xyz[idx * 3]),
                                 static_cast<float>(chunk.xyz[idx * 3 + 1]),
-                                static_cast<float>(chunk.xyz[idx * 3 + 2]),
-                                chunk.valid[idx] != 0});
+                                static_cast<float>(chunk.xyz[idx * 3 + 2]), chunk.valid[idx] != 0});
     }
     protocol::results_points(c3d_marker_row, kin, c3d_row);
     return c3d->add_frame(c3d_row);

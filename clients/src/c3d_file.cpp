@@ -75,12 +75,16 @@ core::Result<std::unique_ptr<C3dFrameReader>> C3dFrameReader::open(
   const std::string name = path.string();
   const int fd = ::open(name.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return Status::IOError("cannot open '" + name + "': " + std::strerror(errno));
-  std::unique_ptr<C3dFrameReader> r(new C3dFrameReader(fd, name, std::max<std::size_t>(1, chunk_frames)));
+  std::unique_ptr<C3dFrameReader> r(
+      new C3dFrameReader(fd, name, std::max<std::size_t>(1, chunk_frames)));
   struct stat st {};
-  if (::fstat(fd, &st) != 0) return Status::IOError("cannot read '" + name + "': " + std::strerror(errno));
-  if (S_ISDIR(st.st_mode)) return Status::IOError("cannot open '" + name + "': " + std::strerror(EISDIR));
+  if (::fstat(fd, &st) != 0)
+    return Status::IOError("cannot read '" + name + "': " + std::strerror(errno));
+  if (S_ISDIR(st.st_mode))
+    return Status::IOError("cannot open '" + name + "': " + std::strerror(EISDIR));
   const auto size = static_cast<std::uint64_t>(st.st_size);
-  r->bytes_.resize(static_cast<std::size_t>(std::min<std::uint64_t>(size, protocol::kC3dHeadBytes)));
+  r->bytes_.resize(
+      static_cast<std::size_t>(std::min<std::uint64_t>(size, protocol::kC3dHeadBytes)));
   auto got = read_at(fd, 0, r->bytes_);
   if (!got) return Status::IOError("cannot read '" + name + "': " + got.status().message());
   r->bytes_.resize(*got);

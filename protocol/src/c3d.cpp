@@ -205,8 +205,7 @@ const C3dParameter* C3dFile::parameter(std::string_view group, std::string_view 
   return p == g->second.end() ? nullptr : &p->second;
 }
 
-core::Result<C3dFile> parse_c3d_head(std::span<const std::uint8_t> bytes,
-                                     std::uint64_t file_size) {
+core::Result<C3dFile> parse_c3d_head(std::span<const std::uint8_t> bytes, std::uint64_t file_size) {
   if (bytes.size() > file_size) bytes = bytes.first(static_cast<std::size_t>(file_size));
   if (file_size > kMaxC3dBytes) {
     return Status::Error("C3D file too large (" + std::to_string(file_size) + " bytes, limit " +
@@ -380,9 +379,9 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes) {
   auto file = parse_c3d_head(bytes, bytes.size());
   if (!file) return file;
   if (file->frame_bytes > 0 && file->frame_count > 0) {
-    decode_c3d_frames(
-        *file, bytes.subspan(file->data_offset, file->frame_count * file->frame_bytes), file->xyz,
-        file->valid);
+    decode_c3d_frames(*file,
+                      bytes.subspan(file->data_offset, file->frame_count * file->frame_bytes),
+                      file->xyz, file->valid);
   }
   return file;
 }

@@ -92,8 +92,7 @@ UdpState udp_state(std::uint16_t port) {
 long server_frames_out(std::uint16_t http_port) {
   const int fd = connect_loopback(SOCK_STREAM, http_port);
   if (fd < 0) return -1;
-  const std::string req =
-      "GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n";
+  const std::string req = "GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n";
   if (send(fd, req.data(), req.size(), MSG_NOSIGNAL) != static_cast<ssize_t>(req.size())) {
     close(fd);
     return -1;
@@ -153,8 +152,8 @@ class Session {
       return r;
     }
     const std::size_t s_count = subjects_;
-    const auto n = std::max<std::int64_t>(static_cast<std::int64_t>(s_count),
-                                          std::llround(rate * o.seconds));
+    const auto n =
+        std::max<std::int64_t>(static_cast<std::int64_t>(s_count), std::llround(rate * o.seconds));
     std::vector<std::int64_t> per(s_count, 0);
     for (std::int64_t i = 0; i < n; ++i) ++per[static_cast<std::size_t>(i) % s_count];
     for (std::size_t k = 0; k < s_count; ++k) {
@@ -187,8 +186,8 @@ class Session {
       }
       pace_until(start + static_cast<std::int64_t>(static_cast<double>(i + count - 1) * period));
       for (std::int64_t done = 0; done < count;) {
-        const int w = sendmmsg(udp_, hdrs_.data() + done, static_cast<unsigned>(count - done),
-                               MSG_NOSIGNAL);
+        const int w =
+            sendmmsg(udp_, hdrs_.data() + done, static_cast<unsigned>(count - done), MSG_NOSIGNAL);
         if (w <= 0) break;
         done += w;
         r.sent += w;
@@ -208,8 +207,8 @@ class Session {
         for (auto& c : counts_) m += std::max<std::int64_t>(0, n - c->load());
         return m;
       }
-      if (ports_.http) return std::max<long>(0, out0 + static_cast<long>(n) -
-                                                    server_frames_out(ports_.http));
+      if (ports_.http)
+        return std::max<long>(0, out0 + static_cast<long>(n) - server_frames_out(ports_.http));
       return udp_state(ports_.ingest_udp).queued > 0 ? 1 : 0;
     };
     const std::int64_t give_up = sent_end + 1'000'000'000;
@@ -361,7 +360,8 @@ class Session {
         std::size_t used = 0;
         std::int64_t got = 0;
         for (std::size_t nl; (nl = b.find('\n', used)) != std::string::npos; used = nl + 1) {
-          const std::string_view m = std::string_view(b).substr(used, std::min<std::size_t>(nl - used, 200));
+          const std::string_view m =
+              std::string_view(b).substr(used, std::min<std::size_t>(nl - used, 200));
           if (string_field(m, "type") != "kinematics") continue;
           const std::string_view subject = string_field(m, "subject");
           if (subject.substr(0, subject_prefix.size()) != subject_prefix) continue;
@@ -659,9 +659,9 @@ std::vector<Figure> offline_figures(const std::string& self_path,
     const auto frames = static_cast<double>((*walking)->head().frame_count);
     ChildRun best;
     for (int i = 0; i < 5; ++i) {
-      const ChildRun r = run_child({process, "--static", (ref / "Static_trial.c3d").string(),
-                                    "--trial", (ref / "Movement_trial.c3d").string(), "--out",
-                                    "/dev/null"});
+      const ChildRun r =
+          run_child({process, "--static", (ref / "Static_trial.c3d").string(), "--trial",
+                     (ref / "Movement_trial.c3d").string(), "--out", "/dev/null"});
       if (r.seconds < 0) {
         best = r;
         break;
@@ -691,9 +691,8 @@ std::vector<Figure> offline_figures(const std::string& self_path,
   const fs::path dir = d;
   const clients::SyntheticSubject subject;
   const fs::path stat = dir / "static.c3d";
-  core::Status st = clients::write_synthetic_c3d(stat.string(), subject,
-                                                 clients::SyntheticTake::Static,
-                                                 subject.static_frame_count());
+  core::Status st = clients::write_synthetic_c3d(
+      stat.string(), subject, clients::SyntheticTake::Static, subject.static_frame_count());
   for (std::size_t frames : {std::size_t{10000}, std::size_t{100000}}) {
     const fs::path trial = dir / ("trial" + std::to_string(frames) + ".c3d");
     if (st.ok())
@@ -714,8 +713,8 @@ std::vector<Figure> offline_figures(const std::string& self_path,
     figs.push_back({"process_synthetic_" + k + "_fps", static_cast<double>(frames) / r.seconds});
     figs.push_back({"process_synthetic_" + k + "_cpu_us_per_frame",
                     r.cpu_s * 1e6 / static_cast<double>(frames)});
-    figs.push_back({"process_synthetic_" + k + "_peak_rss_kib",
-                    static_cast<double>(r.peak_rss_kib)});
+    figs.push_back(
+        {"process_synthetic_" + k + "_peak_rss_kib", static_cast<double>(r.peak_rss_kib)});
   }
   fs::remove_all(dir);
   return figs;
@@ -773,8 +772,8 @@ int capacity_main(int argc, char** argv, const std::string& self_path) {
           ok = false;
           continue;
         }
-        std::printf("%-16s %-6s max %.0f fps (failed at %.0f), CPU at 1000 Hz %.1f%%\n",
-                    k.c_str(), label, knee->max_fps, knee->failed_fps, knee->cpu_pct_1000hz);
+        std::printf("%-16s %-6s max %.0f fps (failed at %.0f), CPU at 1000 Hz %.1f%%\n", k.c_str(),
+                    label, knee->max_fps, knee->failed_fps, knee->cpu_pct_1000hz);
       }
       if (r.max_fps > 0) std::printf("%-16s ratio  %.2f\n", k.c_str(), p.max_fps / r.max_fps);
       std::fflush(stdout);

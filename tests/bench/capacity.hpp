@@ -26,7 +26,6 @@ std::vector<Figure> capacity_figures(const std::string& self_path, const std::st
                                      std::vector<std::string>& errors);
 std::vector<Figure> cost_figures(const std::string& self_path, const std::string& server,
                                  std::vector<std::string>& errors);
-std::vector<Figure> offline_figures(const std::string& self_path,
-                                    std::vector<std::string>& errors);
+std::vector<Figure> offline_figures(const std::string& self_path, std::vector<std::string>& errors);
 
 }  // namespace pigstream::bench

@@ -7,10 +7,10 @@
 #include "refdata.hpp"
 
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <cstdlib>
@@ -361,8 +361,7 @@ TEST(Process, PeakMemoryDoesNotGrowWithTheTrialsLength) {
   const fs::path stat = dir / "static.c3d", short_trial = dir / "t10k.c3d",
                  long_trial = dir / "t100k.c3d";
   using pigstream::clients::SyntheticTake;
-  ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(stat.string(), subject,
-                                                      SyntheticTake::Static,
+  ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(stat.string(), subject, SyntheticTake::Static,
                                                       subject.static_frame_count())
                   .ok());
   ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(short_trial.string(), subject,
@@ -372,8 +371,8 @@ TEST(Process, PeakMemoryDoesNotGrowWithTheTrialsLength) {
                                                       SyntheticTake::Trial, 100000)
                   .ok());
   const auto args = [&](const fs::path& trial) {
-    return std::vector<std::string>{"--static", stat.string(), "--trial", trial.string(),
-                                    "--out", (dir / "out.jsonl").string()};
+    return std::vector<std::string>{"--static",     stat.string(), "--trial",
+                                    trial.string(), "--out",       (dir / "out.jsonl").string()};
   };
   const auto [code10, rss10] = run_process_rss(args(short_trial));
   const auto [code100, rss100] = run_process_rss(args(long_trial));

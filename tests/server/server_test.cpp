@@ -790,9 +790,8 @@ void burst_arrives_whole_and_in_order(const std::string& threads) {
       frames.push_back(json::parse(l)["frame"].get<std::int64_t>());
     return frames;
   };
-  EXPECT_TRUE(eventually([&] {
-    return frames_of("S01").size() == kFrames && frames_of("S02").size() == kFrames;
-  }));
+  EXPECT_TRUE(eventually(
+      [&] { return frames_of("S01").size() == kFrames && frames_of("S02").size() == kFrames; }));
   std::vector<std::int64_t> expected(kFrames);
   for (int n = 1; n <= kFrames; ++n) expected[n - 1] = n;
   EXPECT_EQ(frames_of("S01"), expected);

@@ -183,6 +183,9 @@ read -r n_samples warm rss_warm rss_end cpu_warm cpu_end < <(awk -F'\t' -v d="$s
       if (t[i] >= warm && t[i] <= warm + quarter) { if (!a0) a0 = i; a1 = i }
       if (t[i] >= d - quarter) { if (!b0) b0 = i; b1 = i }
     }
+    # A window needs two samples: under heavy load the sampler may see only one in it.
+    if (a0 && a1 == a0 && a0 < n) a1 = a0 + 1
+    if (b1 && b0 == b1 && b0 > 1) b0 = b1 - 1
     cw = (fi[a1] > fi[a0]) ? (ticks[a1] - ticks[a0]) / tck / (fi[a1] - fi[a0]) * 1e6 : -1
     ce = (fi[b1] > fi[b0]) ? (ticks[b1] - ticks[b0]) / tck / (fi[b1] - fi[b0]) * 1e6 : -1
     printf "%d %.1f %d %d %.2f %.2f\n", n, warm, nw ? median(w, nw) : 0, ne ? median(e, ne) : 0, cw, ce

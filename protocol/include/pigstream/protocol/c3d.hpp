@@ -63,8 +63,7 @@ core::Result<C3dFile> parse_c3d(std::span<const std::uint8_t> bytes);
 // data_offset + i * frame_bytes, a multiple of frame_bytes) into `xyz` and `valid`, laid
 // out as C3dFile's for those frames. parse_c3d is the two over the whole file.
 inline constexpr std::size_t kC3dHeadBytes = 256 * 1024;  // header + the largest parameters
-core::Result<C3dFile> parse_c3d_head(std::span<const std::uint8_t> bytes,
-                                     std::uint64_t file_size);
+core::Result<C3dFile> parse_c3d_head(std::span<const std::uint8_t> bytes, std::uint64_t file_size);
 void decode_c3d_frames(const C3dFile& head, std::span<const std::uint8_t> rows,
                        std::vector<double>& xyz, std::vector<std::uint8_t>& valid);
 
