@@ -316,6 +316,120 @@ struct AngleBatch {
   }
 };
 
+#if defined(__SSE2__)
+// Both arms in the two lanes of SSE2 registers: lane 0 the left side, lane 1 the right.
+// Every lane runs the scalar code's IEEE operations in the scalar code's order (the right
+// side's swapped cross products swap their operands in lane 1 only), so each lane's result
+// is bit for bit the scalar one. A packed stage writes its outputs only when every check
+// passes in both lanes; otherwise the scalar stage below it runs (occlusion, degeneracy).
+struct V2 {
+  __m128d x, y, z;
+};
+[[gnu::always_inline]] inline V2 operator+(const V2& a, const V2& b) {
+  return {_mm_add_pd(a.x, b.x), _mm_add_pd(a.y, b.y), _mm_add_pd(a.z, b.z)};
+}
+[[gnu::always_inline]] inline V2 operator-(const V2& a, const V2& b) {
+  return {_mm_sub_pd(a.x, b.x), _mm_sub_pd(a.y, b.y), _mm_sub_pd(a.z, b.z)};
+}
+[[gnu::always_inline]] inline V2 operator*(const V2& a, __m128d k) {
+  return {_mm_mul_pd(a.x, k), _mm_mul_pd(a.y, k), _mm_mul_pd(a.z, k)};
+}
+[[gnu::always_inline]] inline V2 load2(const Vec3& l, const Vec3& r) {
+  return {_mm_set_pd(r.x(), l.x()), _mm_set_pd(r.y(), l.y()), _mm_set_pd(r.z(), l.z())};
+}
+[[gnu::always_inline]] inline V2 broadcast(const Vec3& v) {
+  return {_mm_set1_pd(v.x()), _mm_set1_pd(v.y()), _mm_set1_pd(v.z())};
+}
+// Lane 0 of `lane0`, lane 1 of `lane1`.
+[[gnu::always_inline]] inline V2 pick(const V2& lane0, const V2& lane1) {
+  return {_mm_move_sd(lane1.x, lane0.x), _mm_move_sd(lane1.y, lane0.y),
+          _mm_move_sd(lane1.z, lane0.z)};
+}
+// a x b as Eigen's cross() computes it.
+[[gnu::always_inline]] inline V2 cross(const V2& a, const V2& b) {
+  return {_mm_sub_pd(_mm_mul_pd(a.y, b.z), _mm_mul_pd(a.z, b.y)),
+          _mm_sub_pd(_mm_mul_pd(a.z, b.x), _mm_mul_pd(a.x, b.z)),
+          _mm_sub_pd(_mm_mul_pd(a.x, b.y), _mm_mul_pd(a.y, b.x))};
+}
+// (x^2 + y^2) + z^2, as squaredNorm() and the chord's sums.
+[[gnu::always_inline]] inline __m128d squared_norm(const V2& a) {
+  return _mm_add_pd(_mm_add_pd(_mm_mul_pd(a.x, a.x), _mm_mul_pd(a.y, a.y)), _mm_mul_pd(a.z, a.z));
+}
+// All ones in the lanes where std::isfinite(v).
+[[gnu::always_inline]] inline __m128d finite_lanes(__m128d v) {
+  return _mm_cmpeq_pd(_mm_sub_pd(v, v), _mm_setzero_pd());
+}
+// finite() per lane: the sum (x + y) + z finite.
+[[gnu::always_inline]] inline __m128d finite_lanes(const V2& v) {
+  return finite_lanes(_mm_add_pd(_mm_add_pd(v.x, v.y), v.z));
+}
+// Lanes where a > kMinLength^2 and a is finite.
+[[gnu::always_inline]] inline __m128d long_enough(__m128d a) {
+  return _mm_and_pd(_mm_cmpgt_pd(a, _mm_set1_pd(kMinLength * kMinLength)), finite_lanes(a));
+}
+[[gnu::always_inline]] inline bool both(__m128d ok) { return _mm_movemask_pd(ok) == 3; }
+// Lane 0 to l[0..2], lane 1 to r[0..2].
+[[gnu::always_inline]] inline void store2(const V2& v, double* l, double* r) {
+  _mm_storeu_pd(l, _mm_unpacklo_pd(v.x, v.y));
+  _mm_store_sd(l + 2, v.z);
+  _mm_storeu_pd(r, _mm_unpackhi_pd(v.x, v.y));
+  _mm_storeh_pd(r + 2, v.z);
+}
+[[gnu::always_inline]] inline void store2(const V2& v, Vec3& l, Vec3& r) {
+  store2(v, l.data(), r.data());
+}
+
+// normalized() per lane.
+[[gnu::always_inline]] inline V2 normalized2(const V2& v, __m128d& ok) {
+  const __m128d n2 = squared_norm(v);
+  ok = _mm_and_pd(ok, long_enough(n2));
+  return v * _mm_div_pd(_mm_set1_pd(1.0), _mm_sqrt_pd(n2));
+}
+
+// chord_inline() per lane.
+[[gnu::always_inline]] inline V2 chord2(const V2& M, const V2& P, const V2& R, __m128d d,
+                                        __m128d& ok) {
+  const V2 v = P - M;
+  const __m128d L2 = squared_norm(v);
+  const __m128d h2 = _mm_sub_pd(L2, _mm_mul_pd(d, d));
+  const V2 c = cross(R - M, v);
+  const __m128d c2 = squared_norm(c);
+  ok = _mm_and_pd(ok, _mm_and_pd(_mm_and_pd(long_enough(L2), finite_lanes(d)),
+                                 _mm_and_pd(_mm_cmpnlt_pd(h2, _mm_setzero_pd()), long_enough(c2))));
+  const V2 e = cross(c, v);
+  const __m128d k = _mm_div_pd(d, L2);
+  const __m128d h_over_c = _mm_div_pd(_mm_sqrt_pd(h2), _mm_sqrt_pd(c2));
+  const V2 J = M + (v * d + e * h_over_c) * k;
+  ok = _mm_and_pd(ok, finite_lanes(J));
+  return J;
+}
+
+// frame_from<ia, ib>() per lane: the columns of both sides' R_lab.
+template <int ia, int ib>
+[[gnu::always_inline]] inline void frame2(const V2& primary, const V2& secondary, V2 (&col)[3],
+                                          __m128d& ok) {
+  constexpr bool cyclic = ib == (ia + 1) % 3;
+  const V2 c = cyclic ? cross(primary, secondary) : cross(secondary, primary);
+  const __m128d p2 = squared_norm(primary), c2 = squared_norm(c);
+  const __m128d floor = _mm_mul_pd(_mm_mul_pd(_mm_set1_pd(kMinLength * kMinLength), p2),
+                                   _mm_max_pd(squared_norm(secondary), _mm_set1_pd(1.0)));
+  ok = _mm_and_pd(ok, _mm_and_pd(long_enough(p2),
+                                 _mm_and_pd(finite_lanes(c2), _mm_cmpgt_pd(c2, floor))));
+  const __m128d one = _mm_set1_pd(1.0);
+  const V2 ea = primary * _mm_div_pd(one, _mm_sqrt_pd(p2));
+  const V2 ec = c * _mm_div_pd(one, _mm_sqrt_pd(c2));
+  constexpr int ic = 3 - ia - ib;
+  col[ia] = ea;
+  col[ic] = ec;
+  col[ib] = cyclic ? cross(ec, ea) : cross(ea, ec);
+}
+[[gnu::always_inline]] inline void store_frame(const V2 (&col)[3], Mat3& l, Mat3& r) {
+  static_assert(!Mat3::IsRowMajor, "columns are contiguous");
+  for (int k = 0; k < 3; ++k) store2(col[k], l.data() + 3 * k, r.data() + 3 * k);
+}
+[[gnu::always_inline]] inline __m128d lanes(double l, double r) { return _mm_set_pd(r, l); }
+#endif
+
 }  // namespace
 
 std::optional<Vec3> chord(const Vec3& M, const Vec3& P, const Vec3& R, double d) {
@@ -490,7 +604,41 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   bool humerus_ok[2] = {false, false}, radius_ok[2] = {false, false}, hand_ok[2] = {false, false};
   bool sjc_ok[2] = {false, false}, wjc_ok[2] = {false, false};
   Vec3 sjc[2], ejc[2], wjc[2], wri[2];
-  for (int s = kL; s <= kR; ++s) {
+  // Each stage first in the two SSE2 lanes when both sides have their inputs (see V2);
+  // when a lane fails a check the packed stage writes nothing and the scalar one runs.
+  bool packed = false;
+#if defined(__SSE2__)
+  const __m128d all_lanes = _mm_castsi128_pd(_mm_set1_epi32(-1));
+  if (thorax_ok && fixed.shoulder_ok[kL] && fixed.shoulder_ok[kR] &&
+      u.all(Marker::LSHO, Marker::RSHO)) {
+    __m128d ok = all_lanes;
+    const V2 O = broadcast(thorax.origin);
+    const V2 X_thorax = broadcast(thorax.R_lab_segment.col(X));
+    const V2 sho = load2(in.at(Marker::LSHO), in.at(Marker::RSHO));
+    const V2 to_sho = sho - O;
+    // Left X_thorax x (SHO - O), right (SHO - O) x X_thorax.
+    const V2 wand_dir = normalized2(cross(pick(X_thorax, to_sho), pick(to_sho, X_thorax)), ok);
+    const V2 j = chord2(sho, O, O + wand_dir,
+                        lanes(fixed.shoulder_offset[kL], fixed.shoulder_offset[kR]), ok);
+    V2 clavicle[3];
+    frame2<Z, Y>(O - j, wand_dir * lanes(kArms[kL].sign.clavicle_wand, kArms[kR].sign.clavicle_wand),
+                 clavicle, ok);
+    if (both(ok)) {
+      packed = true;
+      store2(j, sjc[kL], sjc[kR]);
+      store_frame(clavicle, out.segments[idx(Segment::LClavicle)].R_lab_segment,
+                  out.segments[idx(Segment::RClavicle)].R_lab_segment);
+      for (int s = kL; s <= kR; ++s) {
+        sjc_ok[s] = true;
+        out.joints[idx(kArms[s].sjc)] = sjc[s];
+        out.joint_valid.set(idx(kArms[s].sjc));
+        out.segments[idx(kArms[s].clavicle)].origin = sjc[s];
+        out.segment_valid.set(idx(kArms[s].clavicle));
+      }
+    }
+  }
+#endif
+  for (int s = kL; s <= kR && !packed; ++s) {
     const Arm& arm = kArms[s];
     if (!thorax_ok || !fixed.shoulder_ok[s] || !u(arm.sho)) continue;
     const Vec3& O = thorax.origin;
@@ -537,7 +685,42 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (trunk.ok[3]) set_pair(angles, Angle::LSpine, Angle::RSpine, trunk.cardan(3), nexus::neck_spine_angles);
   }
   // Elbow and wrist joint centres.
-  for (int s = kL; s <= kR; ++s) {
+  packed = false;
+#if defined(__SSE2__)
+  if (sjc_ok[kL] && sjc_ok[kR] && fixed.elbow_ok[kL] && fixed.elbow_ok[kR] && fixed.wrist_ok[kL] &&
+      fixed.wrist_ok[kR] &&
+      u.all(Marker::LELB, Marker::LWRA, Marker::LWRB, Marker::RELB, Marker::RWRA, Marker::RWRB)) {
+    __m128d ok = all_lanes;
+    const V2 S = load2(sjc[kL], sjc[kR]);
+    const V2 elb = load2(in.at(Marker::LELB), in.at(Marker::RELB));
+    const V2 wra = load2(in.at(Marker::LWRA), in.at(Marker::RWRA));
+    const V2 wrb = load2(in.at(Marker::LWRB), in.at(Marker::RWRB));
+    const V2 W_mid = (wra + wrb) * _mm_set1_pd(0.5);
+    const V2 construction_dir = normalized2(cross(S - elb, W_mid - elb), ok);
+    const V2 e = chord2(elb, S, elb + construction_dir,
+                        lanes(kArms[kL].sign.elbow_chord * fixed.elbow_offset[kL],
+                              kArms[kR].sign.elbow_chord * fixed.elbow_offset[kR]),
+                        ok);
+    const V2 wrist_dir = normalized2(cross(wra - wrb, e - W_mid), ok);
+    const V2 w = W_mid + wrist_dir * lanes(kArms[kL].sign.wrist_offset * fixed.wrist_offset[kL],
+                                           kArms[kR].sign.wrist_offset * fixed.wrist_offset[kR]);
+    ok = _mm_and_pd(ok, finite_lanes(w));
+    if (both(ok)) {
+      packed = true;
+      store2(W_mid, wri[kL], wri[kR]);
+      store2(e, ejc[kL], ejc[kR]);
+      store2(w, wjc[kL], wjc[kR]);
+      for (int s = kL; s <= kR; ++s) {
+        wjc_ok[s] = true;
+        out.joints[idx(kArms[s].ejc)] = ejc[s];
+        out.joints[idx(kArms[s].wjc)] = wjc[s];
+        out.joint_valid.set(idx(kArms[s].ejc));
+        out.joint_valid.set(idx(kArms[s].wjc));
+      }
+    }
+  }
+#endif
+  for (int s = kL; s <= kR && !packed; ++s) {
     const Arm& arm = kArms[s];
     if (!sjc_ok[s] || !fixed.elbow_ok[s] || !fixed.wrist_ok[s] || !u.all(arm.elb, arm.wra, arm.wrb))
       continue;
@@ -558,7 +741,31 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     set_joint(out, arm.ejc, ejc[s]);
     set_joint(out, arm.wjc, wjc[s]);
   }
-  for (int s = kL; s <= kR; ++s) {
+  packed = false;
+#if defined(__SSE2__)
+  if (wjc_ok[kL] && wjc_ok[kR]) {
+    const V2 S = load2(sjc[kL], sjc[kR]);
+    const V2 E = load2(ejc[kL], ejc[kR]);
+    const V2 W = load2(wjc[kL], wjc[kR]);
+    __m128d ok = _mm_and_pd(finite_lanes(E), finite_lanes(W));  // the segments' origins
+    V2 hum[3], rad[3];
+    frame2<Z, X>(S - E, E - W, hum, ok);  // humerus_secondary_x(EJC, WJC) = EJC - WJC
+    frame2<Z, Y>(E - W, hum[Y], rad, ok);
+    if (both(ok)) {
+      packed = true;
+      store_frame(hum, humerus[kL]->R_lab_segment, humerus[kR]->R_lab_segment);
+      store_frame(rad, radius[kL]->R_lab_segment, radius[kR]->R_lab_segment);
+      for (int s = kL; s <= kR; ++s) {
+        humerus[s]->origin = ejc[s];
+        radius[s]->origin = wjc[s];
+        humerus_ok[s] = radius_ok[s] = true;
+        out.segment_valid.set(idx(kArms[s].humerus));
+        out.segment_valid.set(idx(kArms[s].radius));
+      }
+    }
+  }
+#endif
+  for (int s = kL; s <= kR && !packed; ++s) {
     const Arm& arm = kArms[s];
     if (!wjc_ok[s]) continue;
     humerus[s]->origin = ejc[s];
@@ -580,7 +787,32 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     out.segment_valid[idx(arm.radius)] = true;
   }
   // Hands.
-  for (int s = kL; s <= kR; ++s) {
+  packed = false;
+#if defined(__SSE2__)
+  if (radius_ok[kL] && radius_ok[kR] && fixed.hand_ok[kL] && fixed.hand_ok[kR] &&
+      u.all(Marker::LFIN, Marker::RFIN)) {
+    __m128d ok = all_lanes;
+    const V2 W = load2(wjc[kL], wjc[kR]);
+    const V2 W_mid = load2(wri[kL], wri[kR]);
+    const V2 ho = chord2(load2(in.at(Marker::LFIN), in.at(Marker::RFIN)), W, W_mid,
+                         lanes(fixed.hand_offset[kL], fixed.hand_offset[kR]), ok);
+    V2 frame[3];
+    frame2<Z, Y>(W - ho,
+                 (W_mid - load2(in.at(Marker::LWRA), in.at(Marker::RWRA))) *
+                     lanes(kArms[kL].sign.hand_y, kArms[kR].sign.hand_y),
+                 frame, ok);
+    if (both(ok)) {
+      packed = true;
+      store2(ho, hand[kL]->origin, hand[kR]->origin);
+      store_frame(frame, hand[kL]->R_lab_segment, hand[kR]->R_lab_segment);
+      for (int s = kL; s <= kR; ++s) {
+        hand_ok[s] = true;
+        out.segment_valid.set(idx(kArms[s].hand));
+      }
+    }
+  }
+#endif
+  for (int s = kL; s <= kR && !packed; ++s) {
     const Arm& arm = kArms[s];
     if (!radius_ok[s] || !fixed.hand_ok[s] || !u(arm.fin)) continue;
     const auto ho = chord_inline(in.at(arm.fin), wjc[s], wri[s], fixed.hand_offset[s]);
