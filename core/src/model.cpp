@@ -123,7 +123,8 @@ inline Usable usable_markers(const MarkerFrame& in) {
     const __m128d a = _mm_loadu_pd(p), b = _mm_loadu_pd(p + 2), c = _mm_loadu_pd(p + 4);
     const __m128d x = _mm_shuffle_pd(a, b, 2), y = _mm_shuffle_pd(a, c, 1),
                   z = _mm_shuffle_pd(b, c, 2);
-    acc[(m / 2) & 1] = _mm_add_pd(acc[(m / 2) & 1], _mm_mul_pd(_mm_add_pd(_mm_add_pd(x, y), z), zero));
+    acc[(m / 2) & 1] =
+        _mm_add_pd(acc[(m / 2) & 1], _mm_mul_pd(_mm_add_pd(_mm_add_pd(x, y), z), zero));
   }
   const __m128d sum = _mm_add_pd(acc[0], acc[1]);
   probe = _mm_cvtsd_f64(sum) + _mm_cvtsd_f64(_mm_unpackhi_pd(sum, sum));
@@ -221,8 +222,8 @@ struct AngleOutputs {
     for (std::size_t i = 0; i < 3 * kAngleCount; i += 2) {
       const __m128d d = _mm_mul_pd(_mm_load_pd(rad + i), to_deg);
       // wrap_deg's one-turn cases: d - 360 on (180, 540], d + 360 on (-540, -180].
-      in_range = _mm_and_pd(in_range, _mm_and_pd(_mm_cmpgt_pd(d, minus_three_halves),
-                                                 _mm_cmple_pd(d, three_halves)));
+      in_range = _mm_and_pd(
+          in_range, _mm_and_pd(_mm_cmpgt_pd(d, minus_three_halves), _mm_cmple_pd(d, three_halves)));
       const __m128d shift = _mm_or_pd(_mm_and_pd(_mm_cmpgt_pd(d, half_turn), turn),
                                       _mm_and_pd(_mm_cmple_pd(d, minus_half_turn), minus_turn));
       _mm_storeu_pd(deg + i, _mm_sub_pd(d, shift));
@@ -233,7 +234,8 @@ struct AngleOutputs {
     }
 #endif
     for (std::size_t i = 0; i < kAngleCount; ++i) {
-      if (computed.test(i)) set_angle(out, static_cast<Angle>(i), Eigen::Map<const Vec3>(rad + 3 * i));
+      if (computed.test(i))
+        set_angle(out, static_cast<Angle>(i), Eigen::Map<const Vec3>(rad + 3 * i));
     }
   }
 };
@@ -413,8 +415,8 @@ template <int ia, int ib>
   const __m128d p2 = squared_norm(primary), c2 = squared_norm(c);
   const __m128d floor = _mm_mul_pd(_mm_mul_pd(_mm_set1_pd(kMinLength * kMinLength), p2),
                                    _mm_max_pd(squared_norm(secondary), _mm_set1_pd(1.0)));
-  ok = _mm_and_pd(ok, _mm_and_pd(long_enough(p2),
-                                 _mm_and_pd(finite_lanes(c2), _mm_cmpgt_pd(c2, floor))));
+  ok = _mm_and_pd(
+      ok, _mm_and_pd(long_enough(p2), _mm_and_pd(finite_lanes(c2), _mm_cmpgt_pd(c2, floor))));
   const __m128d one = _mm_set1_pd(1.0);
   const V2 ea = primary * _mm_div_pd(one, _mm_sqrt_pd(p2));
   const V2 ec = c * _mm_div_pd(one, _mm_sqrt_pd(c2));
@@ -621,7 +623,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const V2 j = chord2(sho, O, O + wand_dir,
                         lanes(fixed.shoulder_offset[kL], fixed.shoulder_offset[kR]), ok);
     V2 clavicle[3];
-    frame2<Z, Y>(O - j, wand_dir * lanes(kArms[kL].sign.clavicle_wand, kArms[kR].sign.clavicle_wand),
+    frame2<Z, Y>(O - j,
+                 wand_dir * lanes(kArms[kL].sign.clavicle_wand, kArms[kR].sign.clavicle_wand),
                  clavicle, ok);
     if (both(ok)) {
       packed = true;
@@ -679,10 +682,14 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
       return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
     });
     trunk.solve();
-    if (trunk.ok[0]) set_pair(angles, Angle::LThorax, Angle::RThorax, trunk.cardan(0), nexus::thorax_angles);
-    if (trunk.ok[1]) set_pair(angles, Angle::LHead, Angle::RHead, trunk.cardan(1), nexus::head_angles);
-    if (trunk.ok[2]) set_pair(angles, Angle::LNeck, Angle::RNeck, trunk.cardan(2), nexus::neck_spine_angles);
-    if (trunk.ok[3]) set_pair(angles, Angle::LSpine, Angle::RSpine, trunk.cardan(3), nexus::neck_spine_angles);
+    if (trunk.ok[0])
+      set_pair(angles, Angle::LThorax, Angle::RThorax, trunk.cardan(0), nexus::thorax_angles);
+    if (trunk.ok[1])
+      set_pair(angles, Angle::LHead, Angle::RHead, trunk.cardan(1), nexus::head_angles);
+    if (trunk.ok[2])
+      set_pair(angles, Angle::LNeck, Angle::RNeck, trunk.cardan(2), nexus::neck_spine_angles);
+    if (trunk.ok[3])
+      set_pair(angles, Angle::LSpine, Angle::RSpine, trunk.cardan(3), nexus::neck_spine_angles);
   }
   // Elbow and wrist joint centres.
   packed = false;

@@ -6,9 +6,9 @@
 #include <Eigen/Geometry>
 
 #include <cmath>
-#include <random>
-#include <limits>
 #include <cstring>
+#include <limits>
+#include <random>
 
 namespace pigstream::core {
 namespace {
@@ -117,8 +117,8 @@ TEST(Rotation, FastAtan2BatchIsFastAtan2BitForBit) {
   // Every pairing of the edge cases: signed zeros, both reductions' boundaries (|y| = |x|,
   // |y| = 0.66 |x|), axes, infinities, NaN, subnormals.
   const double inf = std::numeric_limits<double>::infinity(), nan = std::nan("");
-  const double special[] = {0.0,  -0.0, 1.0,  -1.0,  0.66, -0.66, 0.6600000000000001,
-                            1e-310, -1e-310, 1e300, -1e300, inf,  -inf, nan};
+  const double special[] = {0.0,    -0.0,    1.0,   -1.0,   0.66, -0.66, 0.6600000000000001,
+                            1e-310, -1e-310, 1e300, -1e300, inf,  -inf,  nan};
   for (double a : special) {
     for (double b : special) {
       double py[2] = {a, b}, px[2] = {b, a}, po[2];

@@ -99,7 +99,8 @@ template <std::size_t N>
     const __m128d reduce = _mm_cmpgt_pd(num, _mm_mul_pd(c(0.66), den));
     const __m128d t = _mm_div_pd(select(reduce, _mm_sub_pd(num, den), num),
                                  select(reduce, _mm_add_pd(num, den), den));
-    const __m128d base = _mm_and_pd(reduce, c(kPio4)), more = _mm_and_pd(reduce, c(0.5 * kMoreBits));
+    const __m128d base = _mm_and_pd(reduce, c(kPio4)),
+                  more = _mm_and_pd(reduce, c(0.5 * kMoreBits));
     const __m128d z = _mm_mul_pd(t, t);
     __m128d p = _mm_add_pd(_mm_mul_pd(c(kP[0]), z), c(kP[1]));
     p = _mm_add_pd(_mm_mul_pd(p, z), c(kP[2]));
@@ -116,13 +117,12 @@ template <std::size_t N>
     // x's sign bit, widened to a lane mask (SSE2 has no 64-bit arithmetic shift).
     const __m128d negative_x = _mm_castsi128_pd(
         _mm_shuffle_epi32(_mm_srai_epi32(_mm_castpd_si128(vx), 31), _MM_SHUFFLE(3, 3, 1, 1)));
-    r = select(negative_x,
-               _mm_add_pd(_mm_add_pd(_mm_sub_pd(c(kPio2), r), c(kMoreBits)), c(kPio2)), r);
+    r = select(negative_x, _mm_add_pd(_mm_add_pd(_mm_sub_pd(c(kPio2), r), c(kMoreBits)), c(kPio2)),
+               r);
     r = _mm_or_pd(_mm_andnot_pd(sign, r), _mm_and_pd(sign, vy));  // copysign(r, y)
     // Both zero: y, or pi with y's sign when x is negative.
     const __m128d both_zero = _mm_and_pd(_mm_cmpeq_pd(ax, zero), _mm_cmpeq_pd(ay, zero));
-    const __m128d at_zero =
-        select(negative_x, _mm_or_pd(c(kPi), _mm_and_pd(sign, vy)), vy);
+    const __m128d at_zero = select(negative_x, _mm_or_pd(c(kPi), _mm_and_pd(sign, vy)), vy);
     _mm_storeu_pd(out + i, select(both_zero, at_zero, r));
   }
 #else
