@@ -497,6 +497,68 @@ TEST(Gaps, EveryDroppedMarkerNullsExactlyItsDependentsAndLeavesTheRestBitIdentic
   }
 }
 
+// The model computes both arms together (two SSE2 lanes where available) and one arm alone
+// when the other fails at some stage: the surviving arm's outputs must not depend on which.
+TEST(Gaps, OneArmFailingAtAnyStageLeavesTheOtherArmBitIdenticalOverRandomPoses) {
+  std::mt19937_64 rng(13);
+  std::uniform_real_distribution<double> turn(-3.2, 3.2);
+  std::normal_distribution<double> jitter(0.0, 5.0);
+  ModelParams p = params_plus_x();
+  p.head_offset_rad = 0.2;
+  for (int i = 0; i < 2000; ++i) {
+    MarkerFrame full = testpose::moved(testpose::frame(),
+                                       rotation_cardan_xyz(Vec3(turn(rng), turn(rng), turn(rng))),
+                                       Vec3(jitter(rng) * 100, jitter(rng) * 100, 0));
+    for (auto& q : full.p_lab) q += Vec3(jitter(rng), jitter(rng), jitter(rng));
+    const Kinematics k0 = run(full, p);
+    const bool left_fails = i % 2 == 0;  // the arm made to fail; the other is compared
+    const auto side = [&](Marker l, Marker r) { return left_fails ? l : r; };
+    MarkerFrame f = full;
+    switch ((i / 2) % 5) {
+      case 0:  // shoulder stage: no shoulder marker
+        f.clear(side(Marker::LSHO, Marker::RSHO));
+        break;
+      case 1:  // elbow and wrist stage: the wrist bar has no direction
+        f.set(side(Marker::LWRA, Marker::RWRA), f.at(side(Marker::LWRB, Marker::RWRB)));
+        break;
+      case 2:  // elbow and wrist stage: a finite marker whose arithmetic overflows
+        f.set(side(Marker::LWRB, Marker::RWRB), Vec3(1e300, -1e300, 1e300));
+        break;
+      case 3:  // hand stage: no finger marker
+        f.clear(side(Marker::LFIN, Marker::RFIN));
+        break;
+      case 4:  // hand stage: the finger on the wrist bar's midpoint
+        f.set(side(Marker::LFIN, Marker::RFIN),
+              (f.at(side(Marker::LWRA, Marker::RWRA)) + f.at(side(Marker::LWRB, Marker::RWRB))) *
+                  0.5);
+        break;
+    }
+    const Kinematics k = run(f, p);
+    // The compared arm's outputs: same validity, same bits.
+    const auto expect_kept = [&](auto left, auto right) {
+      const auto o = left_fails ? right : left;
+      ASSERT_EQ(k.has(o), k0.has(o)) << i << " " << name(o);
+      if (k0.has(o)) {
+        EXPECT_TRUE(same_bits(k.at(o), k0.at(o))) << i << " " << name(o);
+      }
+    };
+    expect_kept(Joint::LSJC, Joint::RSJC);
+    expect_kept(Joint::LEJC, Joint::REJC);
+    expect_kept(Joint::LWJC, Joint::RWJC);
+    expect_kept(Segment::LClavicle, Segment::RClavicle);
+    expect_kept(Segment::LHumerus, Segment::RHumerus);
+    expect_kept(Segment::LRadius, Segment::RRadius);
+    expect_kept(Segment::LHand, Segment::RHand);
+    expect_kept(Angle::LShoulder, Angle::RShoulder);
+    expect_kept(Angle::LElbow, Angle::RElbow);
+    expect_kept(Angle::LWrist, Angle::RWrist);
+    // The failing arm did fail at its stage (so the comparison ran the one-arm path).
+    const Segment failed = left_fails ? Segment::LHand : Segment::RHand;
+    EXPECT_FALSE(k.has(failed)) << i;
+    EXPECT_TRUE(k0.has(failed)) << i;
+  }
+}
+
 TEST(Gaps, NonFiniteMarkerCountsAsOccluded) {
   MarkerFrame f = testpose::frame();
   f.set(Marker::LELB, Vec3(std::nan(""), 0, 0));
