@@ -9,6 +9,7 @@
 #include "pigstream/clients/synthetic.hpp"
 #include "pigstream/protocol/messages.hpp"
 #include "pigstream/protocol/nats_subjects.hpp"
+#include "synthetic_band.hpp"
 
 #include <gtest/gtest.h>
 #include <nats/nats.h>
@@ -503,13 +504,8 @@ TEST(NatsSite, TargetsSetOnTheServerOfASubjectComeBackWithItOnTheServerThatTakes
   // A band around the middle of the trial's left elbow flexion, and smoothing on, set
   // through the owner's control API.
   const auto& syn = synthetic();
-  double lo = 1e9, hi = -1e9;
-  for (std::size_t i = 0; i < syn.trial_frame_count(); ++i) {
-    const double f = syn.trial_pose(i).elbow_flexion_deg[0];
-    lo = std::min(lo, f);
-    hi = std::max(hi, f);
-  }
-  const double low = lo + (hi - lo) / 3, high = hi - (hi - lo) / 3;
+  const auto band = pigstream::testing::middle_third_of_left_elbow_flexion(syn);
+  const double low = band.low, high = band.high;
   const json body = {
       {"targets",
        {{{"name", "elbow"}, {"output", "LElbowAngles.x"}, {"low", low}, {"high", high}}}}};

@@ -6,6 +6,7 @@
 
 #include "pigstream/clients/synthetic.hpp"
 #include "pigstream/protocol/messages.hpp"
+#include "synthetic_band.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -197,13 +198,8 @@ TEST(BiofeedbackFrames, FeedbackInEveryFrameNullWhereTheOutputIsNullAndAnnounced
   EXPECT_FALSE(lines.back().contains("feedback"));
 
   // A band around the middle of the trial's left elbow flexion.
-  double lo = 1e9, hi = -1e9;
-  for (std::size_t i = 0; i < syn.trial_frame_count(); ++i) {
-    const double f = syn.trial_pose(i).elbow_flexion_deg[0];
-    lo = std::min(lo, f);
-    hi = std::max(hi, f);
-  }
-  const double low = lo + (hi - lo) / 3, high = hi - (hi - lo) / 3;
+  const auto band = pigstream::testing::middle_third_of_left_elbow_flexion(syn);
+  const double low = band.low, high = band.high;
   const json body = {{"targets",
                       {{{"name", "elbow"},
                         {"output", "LElbowAngles.x"},
