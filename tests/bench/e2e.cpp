@@ -645,42 +645,95 @@ namespace {
 
 struct Pair {
   Config config;
-  Outcome relay, server;
+  Outcome relay, server;  // with repeats: the median of each figure over the runs
+  int runs = 1;
 };
 
-// Relay then server for each configuration (the relay has no WebSocket: a WebSocket
-// configuration is compared with the relay's TCP subscribers at the same rate).
+void print_outcome(const Config& c, const char* who, const Outcome& o) {
+  if (!o.ran) {
+    std::printf("%-34s %-6s error: %s\n", config_key(c).c_str(), who, o.error.c_str());
+    return;
+  }
+  std::printf(
+      "%-34s %-6s p50 %8.1f  p99 %8.1f  p99.9 %8.1f  max %9.1f us  sent %lld  lost %lld  "
+      "reordered %lld  cpu %5.1f%%\n",
+      config_key(c).c_str(), who, o.p50_us, o.p99_us, o.p999_us, o.max_us,
+      static_cast<long long>(o.sent), static_cast<long long>(o.lost),
+      static_cast<long long>(o.out_of_order), o.target_cpu_pct);
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n == 0 ? 0 : (n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2);
+}
+
+// The runs of one program combined: each percentile and the CPU the median over the runs
+// that ran (as ../shared/tools/latency/vs-relay.sh combines its repeats), counts summed.
+Outcome combine(const std::vector<Outcome>& runs) {
+  Outcome out;
+  std::vector<double> p50, p99, p999, max, cpu;
+  for (const Outcome& o : runs) {
+    if (!o.ran) {
+      if (out.error.empty()) out.error = o.error;
+      continue;
+    }
+    out.ran = true;
+    out.sent += o.sent;
+    out.received += o.received;
+    out.lost += o.lost;
+    out.out_of_order += o.out_of_order;
+    p50.push_back(o.p50_us);
+    p99.push_back(o.p99_us);
+    p999.push_back(o.p999_us);
+    max.push_back(o.max_us);
+    cpu.push_back(o.target_cpu_pct);
+  }
+  out.p50_us = median(p50);
+  out.p99_us = median(p99);
+  out.p999_us = median(p999);
+  out.max_us = max.empty() ? 0 : *std::max_element(max.begin(), max.end());
+  out.target_cpu_pct = median(cpu);
+  return out;
+}
+
+// Relay then server for each configuration, `repeat` times alternating (a fresh process
+// each run); the relay has no WebSocket: a WebSocket configuration is compared with the
+// relay's TCP subscribers at the same rate. `repeats_of` gives each configuration's count.
+template <typename RepeatsOf>
 std::vector<Pair> run_matrix(const std::string& self_path, const std::string& server,
                              const std::vector<Config>& configs, double seconds,
-                             std::int64_t frames, double warmup_s, bool print) {
+                             std::int64_t frames, double warmup_s, bool print,
+                             RepeatsOf repeats_of) {
   const Target relay = relay_target(self_path);
   const Target srv = server_target(server);
   std::vector<Pair> pairs;
   for (const Config& c : configs) {
-    Pair p{c, {}, {}};
+    const int repeat = std::max(1, repeats_of(c));
     Config relay_cfg = c;
     relay_cfg.transport = Transport::Tcp;
-    p.relay = run_one(relay, relay_cfg, seconds, frames, warmup_s);
-    p.server = run_one(srv, c, seconds, frames, warmup_s);
+    std::vector<Outcome> relay_runs, server_runs;
+    for (int r = 0; r < repeat; ++r) {
+      relay_runs.push_back(run_one(relay, relay_cfg, seconds, frames, warmup_s));
+      server_runs.push_back(run_one(srv, c, seconds, frames, warmup_s));
+      if (print) {
+        print_outcome(c, "relay", relay_runs.back());
+        print_outcome(c, "server", server_runs.back());
+        std::fflush(stdout);
+      }
+    }
+    Pair p{c, combine(relay_runs), combine(server_runs), repeat};
     if (print) {
-      for (const auto* o : {&p.relay, &p.server}) {
-        const bool is_relay = o == &p.relay;
-        if (!o->ran) {
-          std::printf("%-34s %-6s error: %s\n", config_key(c).c_str(),
-                      is_relay ? "relay" : "server", o->error.c_str());
-          continue;
-        }
-        std::printf(
-            "%-34s %-6s p50 %8.1f  p99 %8.1f  p99.9 %8.1f  max %9.1f us  sent %lld  lost %lld  "
-            "reordered %lld  cpu %5.1f%%\n",
-            config_key(c).c_str(), is_relay ? "relay" : "server", o->p50_us, o->p99_us, o->p999_us,
-            o->max_us, static_cast<long long>(o->sent), static_cast<long long>(o->lost),
-            static_cast<long long>(o->out_of_order), o->target_cpu_pct);
+      if (repeat > 1) {
+        std::printf("%-34s median of %d runs:\n", config_key(c).c_str(), repeat);
+        print_outcome(c, "relay", p.relay);
+        print_outcome(c, "server", p.server);
       }
       if (p.relay.ran && p.server.ran && p.relay.p50_us > 0 && p.relay.p99_us > 0) {
-        std::printf("%-34s ratio  p50 %5.2f  p99 %5.2f  p99.9 %5.2f\n", config_key(c).c_str(),
+        std::printf("%-34s ratio  p50 %5.2f  p99 %5.2f  p99.9 %5.2f%s\n", config_key(c).c_str(),
                     p.server.p50_us / p.relay.p50_us, p.server.p99_us / p.relay.p99_us,
-                    p.relay.p999_us > 0 ? p.server.p999_us / p.relay.p999_us : 0.0);
+                    p.relay.p999_us > 0 ? p.server.p999_us / p.relay.p999_us : 0.0,
+                    repeat > 1 ? "  (of the medians)" : "");
       }
       std::fflush(stdout);
     }
@@ -703,6 +756,8 @@ constexpr const char* kE2eUsage =
     "  --transport LIST   tcp,ws subscribers (default tcp)\n"
     "  --seconds S        sending time per run (default 4)\n"
     "  --warmup S         seconds left out of the percentiles (default 0.5)\n"
+    "  --repeat N         run each configuration N times, relay and server alternating, and\n"
+    "                     compare the medians of each percentile (default 1)\n"
     "  --frames N         send exactly N frames per run instead (a functional check)\n"
     "  --require-all      exit 1 unless every subscriber got every frame\n";
 
@@ -715,6 +770,7 @@ int e2e_main(int argc, char** argv, const std::string& self_path) {
   std::vector<Transport> transports{Transport::Tcp};
   double seconds = 4, warmup = 0.5;
   std::int64_t frames = 0;
+  int repeat = 1;
   bool require_all = false;
   for (int i = 0; i < argc; ++i) {
     const std::string a = argv[i];
@@ -738,6 +794,12 @@ int e2e_main(int argc, char** argv, const std::string& self_path) {
       seconds = std::atof(v), ++i;
     } else if (a == "--warmup") {
       warmup = std::atof(v), ++i;
+    } else if (a == "--repeat") {
+      repeat = std::atoi(v), ++i;
+      if (repeat < 1 || repeat > 100) {
+        std::fprintf(stderr, "pigstream-bench e2e: error: --repeat %s out of 1..100\n", v);
+        return 2;
+      }
     } else if (a == "--frames") {
       frames = std::atoll(v), ++i;
     } else if (a == "--ingest" || a == "--transport") {
@@ -778,7 +840,8 @@ int e2e_main(int argc, char** argv, const std::string& self_path) {
     for (Transport t : transports)
       for (int r : rates)
         for (int s : subs) configs.push_back({r, s, in, t});
-  const auto pairs = run_matrix(self_path, server, configs, seconds, frames, warmup, true);
+  const auto pairs = run_matrix(self_path, server, configs, seconds, frames, warmup, true,
+                                [repeat](const Config&) { return repeat; });
   bool ok = true;
   for (const auto& p : pairs) {
     ok = ok && p.relay.ran && p.server.ran && p.server.received > 0 && p.relay.received > 0;
@@ -787,14 +850,23 @@ int e2e_main(int argc, char** argv, const std::string& self_path) {
   return ok ? 0 : 1;
 }
 
+constexpr int kJsonTargetRepeats = 3;
+
 std::vector<Figure> e2e_figures(const std::string& self_path, const std::string& server) {
   std::vector<Config> configs;
   for (int r : {100, 1000, 5000})
     for (int s : {1, 16, 64}) configs.push_back({r, s, Ingest::Udp, Transport::Tcp});
   for (int s : {1, 16, 64}) configs.push_back({1000, s, Ingest::Tcp, Transport::Tcp});
   for (int s : {1, 16, 64}) configs.push_back({1000, s, Ingest::Udp, Transport::Ws});
-  const auto pairs = run_matrix(self_path, server.empty() ? default_server(self_path) : server,
-                                configs, 3.0, 0, 0.5, false);
+  // The rows of issue 13's target (1000 Hz, UDP in, TCP out) are run kJsonTargetRepeats
+  // times alternating and compared by their medians: one 3 s run's p99 is its 30 slowest
+  // frames per subscriber, which one scheduling stall of either program decides.
+  const auto target_row = [](const Config& c) {
+    return c.rate_hz == 1000 && c.ingest == Ingest::Udp && c.transport == Transport::Tcp;
+  };
+  const auto pairs = run_matrix(
+      self_path, server.empty() ? default_server(self_path) : server, configs, 3.0, 0, 0.5, false,
+      [&](const Config& c) { return target_row(c) ? kJsonTargetRepeats : 1; });
   std::vector<Figure> figs;
   for (const auto& p : pairs) {
     const std::string k = config_key(p.config);
@@ -809,6 +881,7 @@ std::vector<Figure> e2e_figures(const std::string& self_path, const std::string&
     };
     add("e2e_", p.server);
     add("relay_", p.relay);
+    figs.push_back({"e2e_runs_" + k, static_cast<double>(p.runs)});
     if (p.server.ran && p.relay.ran && p.relay.p50_us > 0 && p.relay.p99_us > 0) {
       figs.push_back({"e2e_ratio_" + k + "_p50", p.server.p50_us / p.relay.p50_us});
       figs.push_back({"e2e_ratio_" + k + "_p99", p.server.p99_us / p.relay.p99_us});
