@@ -174,7 +174,14 @@ std::optional<int> parse_command_line(
   po::options_description all;
   all.add(visible).add(hidden);
   try {
-    po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);
+    // A flag is its whole name (Boost's default style would take a prefix of one).
+    po::store(
+        po::command_line_parser(argc, argv)
+            .options(all)
+            .positional(positional)
+            .style(po::command_line_style::default_style & ~po::command_line_style::allow_guessing)
+            .run(),
+        vm);
     if (vm.count("help")) {
       std::cout << visible << "\n";
       return 0;

@@ -301,12 +301,15 @@ core::Result<Options> parse_options(int argc, const char* const* argv, std::stri
   for (const auto& f : kFlags) desc.add_options()(f.name, po::value<std::string>(), f.help);
   po::variables_map vm;
   try {
-    // No positional arguments: a stray word is an error, not ignored.
-    po::store(po::command_line_parser(argc, argv)
-                  .options(desc)
-                  .positional(po::positional_options_description{})
-                  .run(),
-              vm);
+    // No positional arguments: a stray word is an error, not ignored. A flag is its whole
+    // name: Boost's default style would take an unambiguous prefix as the flag it starts.
+    po::store(
+        po::command_line_parser(argc, argv)
+            .options(desc)
+            .positional(po::positional_options_description{})
+            .style(po::command_line_style::default_style & ~po::command_line_style::allow_guessing)
+            .run(),
+        vm);
     po::notify(vm);
   } catch (const po::error& e) {
     return core::Status::Error(std::string(e.what()) + " (see --help)");

@@ -69,6 +69,14 @@ TEST_P(EveryProgram, UnknownFlagExitsTwoWithOneErrorLine) {
   EXPECT_EQ(r.err.rfind(std::string(GetParam()) + ": error: ", 0), 0u) << r.err;
 }
 
+TEST_P(EveryProgram, PrefixOfAFlagNameIsAnUnknownFlag) {
+  SKIP_IF_NOT_BUILT(GetParam());
+  const Ran r = run(GetParam(), {"--versio"}, tag_of(GetParam()) + "_prefix");
+  EXPECT_EQ(r.code, 2) << r.out << r.err;
+  EXPECT_EQ(r.out, "");
+  EXPECT_EQ(r.err.rfind(std::string(GetParam()) + ": error: ", 0), 0u) << r.err;
+}
+
 INSTANTIATE_TEST_SUITE_P(Programs, EveryProgram, ::testing::ValuesIn(kPrograms),
                          [](const auto& p) { return tag_of(p.param); });
 

@@ -119,6 +119,11 @@ TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
   EXPECT_NE(parse({"--max-subjects", "0"}).status().message().find("--max-subjects"),
             std::string::npos);
   EXPECT_FALSE(parse({"--no-such-flag"}).ok());
+  // A prefix of a flag's name is not that flag (--max-subject is not --max-subjects).
+  EXPECT_NE(parse({"--max-subject", "3"}).status().message().find("max-subject"),
+            std::string::npos);
+  EXPECT_FALSE(parse({"--ingest-ud", "0"}).ok());
+  EXPECT_TRUE(parse({"--max-subjects", "3"}).ok());
   EXPECT_NE(parse({"--config", "/nonexistent/pigstream.json"})
                 .status()
                 .message()
