@@ -61,36 +61,16 @@ core::Status for_each_frame(clients::C3dFrameReader& reader, Each&& each) {
   }
 }
 
-// progression_from_trial over the whole trial, streamed. Its travel rule needs only the
-// first and last frames with a usable C7: given just those two (C7 alone, so that its
-// facing fallback finds nothing in them) it answers exactly when the travel rule does.
-// Otherwise (no C7 travel: the facing of the middle 10% of the trial, or of every frame)
-// the whole trial is read once, as before streaming; that case is a standing trial.
-core::Result<std::optional<core::Axis>> trial_progression(clients::C3dFrameReader& reader,
-                                                          const std::string& path) {
-  std::optional<core::MarkerFrame> first, last;
+// progression_from_trial over the whole trial, streamed (core::TrialProgression: the same
+// answer in bounded memory, given the frame count from the C3D's header).
+core::Result<std::optional<core::Axis>> trial_progression(clients::C3dFrameReader& reader) {
+  core::TrialProgression progression(reader.head().frame_count);
   core::Status st = for_each_frame(reader, [&](const core::MarkerFrame& f, const auto&, auto) {
-    const core::Vec3& c7 = f.at(core::Marker::C7);
-    if (f.has(core::Marker::C7) && c7.allFinite()) {
-      core::MarkerFrame only_c7;
-      only_c7.frame = f.frame;
-      only_c7.set(core::Marker::C7, c7);
-      if (!first) first = only_c7;
-      last = only_c7;
-    }
+    progression.add(f);
     return core::Status::Ok();
   });
   if (!st.ok()) return st;
-  if (first) {
-    const core::MarkerFrame ends[2] = {*first, *last};
-    if (auto axis = core::progression_from_trial(ends)) return axis;
-  }
-  auto bytes = clients::read_file(path);
-  if (!bytes) return core::Status::IOError(bytes.status().message());
-  auto file = protocol::parse_c3d(
-      std::span(reinterpret_cast<const std::uint8_t*>(bytes->data()), bytes->size()));
-  if (!file) return core::Status::Error(path + ": " + file.status().message());
-  return core::progression_from_trial(protocol::marker_frames(*file));
+  return progression.result();
 }
 
 struct Options {
@@ -240,7 +220,7 @@ int main(int argc, char** argv) {
   }
   clients::log_calibration_warnings(opt.static_path, calibration->quality);
   if (opt.progression == core::ProgressionPolicy::Auto) {
-    const auto found = trial_progression(**trial_reader, opt.trial_path);
+    const auto found = trial_progression(**trial_reader);
     if (!found) return fail(found.status().message(), code_of(found.status()));
     const auto axis = *found;
     if (axis) {

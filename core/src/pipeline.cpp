@@ -74,16 +74,25 @@ bool usable(const MarkerFrame& f, Marker m) {
   return std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z());
 }
 
+// The middle 10% of `n` frames (at least one): [first, first + count).
+struct MiddleWindow {
+  std::size_t first = 0, count = 0;
+};
+MiddleWindow middle_window(std::size_t n) {
+  if (n == 0) return {};
+  const std::size_t count = std::max<std::size_t>(1, (n + 5) / 10);
+  return {(n - count) / 2, count};
+}
+
 // Mean of the thorax facing over the middle 10% of `n` frames (at least one), snapped
 // to an axis; when none of those frames has a facing, over every frame that has one.
 template <class FacingAt>
 std::optional<Axis> middle_facing(std::size_t n, FacingAt facing_at) {
   if (n == 0) return std::nullopt;
-  const std::size_t count = std::max<std::size_t>(1, (n + 5) / 10);
-  const std::size_t first = (n - count) / 2;
+  const MiddleWindow w = middle_window(n);
   Vec3 sum = Vec3::Zero();
   std::size_t used = 0;
-  for (std::size_t i = first; i < first + count; ++i) {
+  for (std::size_t i = w.first; i < w.first + w.count; ++i) {
     if (auto f = facing_at(i)) {
       sum += *f;
       ++used;
@@ -279,18 +288,39 @@ std::optional<Axis> travel_axis(const Vec3& first, const Vec3& last) {
 }
 
 std::optional<Axis> progression_from_trial(std::span<const MarkerFrame> frames) {
-  const MarkerFrame* first = nullptr;
-  const MarkerFrame* last = nullptr;
-  for (const auto& f : frames) {
-    if (usable(f, Marker::C7)) {
-      if (!first) first = &f;
-      last = &f;
+  TrialProgression p(frames.size());
+  for (const auto& f : frames) p.add(f);
+  return p.result();
+}
+
+TrialProgression::TrialProgression(std::size_t frame_count) : frame_count_(frame_count) {
+  const MiddleWindow w = middle_window(frame_count);
+  middle_first_ = w.first;
+  middle_end_ = w.first + w.count;
+}
+
+void TrialProgression::add(const MarkerFrame& frame) {
+  const std::size_t i = added_++;
+  if (usable(frame, Marker::C7)) {
+    if (!c7_first_) c7_first_ = frame.at(Marker::C7);
+    c7_last_ = frame.at(Marker::C7);
+  }
+  // Both facing sums in frame order, as middle_facing adds them.
+  if (auto f = thorax_facing(frame)) {
+    if (i < frame_count_) all_sum_ += *f;  // middle_facing's fallback reads frames 0..n-1
+    if (i >= middle_first_ && i < middle_end_) {
+      middle_sum_ += *f;
+      ++middle_used_;
     }
   }
-  if (first && last) {
-    if (auto a = travel_axis(first->at(Marker::C7), last->at(Marker::C7))) return a;
+}
+
+std::optional<Axis> TrialProgression::result() const {
+  if (c7_first_ && c7_last_) {
+    if (auto a = travel_axis(*c7_first_, *c7_last_)) return a;
   }
-  return middle_facing(frames.size(), [&](std::size_t i) { return thorax_facing(frames[i]); });
+  if (frame_count_ == 0) return std::nullopt;
+  return snap_to_axis(middle_used_ > 0 ? middle_sum_ : all_sum_);
 }
 
 struct Pipeline::Impl {

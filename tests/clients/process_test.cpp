@@ -354,12 +354,13 @@ std::pair<int, long> run_process_rss(const std::vector<std::string>& args) {
 
 TEST(Process, PeakMemoryDoesNotGrowWithTheTrialsLength) {
   // The trial is read a chunk at a time: 100,000 frames (~38 MB of C3D; 124 MB when the
-  // whole trial was held as points and marker frames) take about the memory of 10,000.
+  // whole trial was held as points and marker frames) take about the memory of 10,000,
+  // walking or standing (a standing trial's progression is its middle frames' facing).
   const fs::path dir = fs::temp_directory_path() / ("pigstream-rss-" + std::to_string(::getpid()));
   fs::create_directories(dir);
   const pigstream::clients::SyntheticSubject subject;
   const fs::path stat = dir / "static.c3d", short_trial = dir / "t10k.c3d",
-                 long_trial = dir / "t100k.c3d";
+                 long_trial = dir / "t100k.c3d", long_standing = dir / "s100k.c3d";
   using pigstream::clients::SyntheticTake;
   ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(stat.string(), subject, SyntheticTake::Static,
                                                       subject.static_frame_count())
@@ -370,25 +371,36 @@ TEST(Process, PeakMemoryDoesNotGrowWithTheTrialsLength) {
   ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(long_trial.string(), subject,
                                                       SyntheticTake::Trial, 100000)
                   .ok());
+  ASSERT_TRUE(pigstream::clients::write_synthetic_c3d(long_standing.string(), subject,
+                                                      SyntheticTake::Static, 100000)
+                  .ok());
   const auto args = [&](const fs::path& trial) {
     return std::vector<std::string>{"--static",     stat.string(), "--trial",
                                     trial.string(), "--out",       (dir / "out.jsonl").string()};
   };
   const auto [code10, rss10] = run_process_rss(args(short_trial));
-  const auto [code100, rss100] = run_process_rss(args(long_trial));
   // Every frame was written (the calibration line first).
-  std::size_t lines_out = 0;
-  {
+  const auto lines_out = [&] {
+    std::size_t n = 0;
     std::ifstream in(dir / "out.jsonl");
-    for (std::string l; std::getline(in, l);) ++lines_out;
-  }
+    for (std::string l; std::getline(in, l);) ++n;
+    return n;
+  };
+  const auto [code100, rss100] = run_process_rss(args(long_trial));
+  const std::size_t walking_lines = lines_out();
+  const auto [code_standing, rss_standing] = run_process_rss(args(long_standing));
+  const std::size_t standing_lines = lines_out();
   fs::remove_all(dir);
   ASSERT_EQ(code10, 0);
   ASSERT_EQ(code100, 0);
-  EXPECT_EQ(lines_out, 1u + 100000u);
+  ASSERT_EQ(code_standing, 0);
+  EXPECT_EQ(walking_lines, 1u + 100000u);
+  EXPECT_EQ(standing_lines, 1u + 100000u);
   ASSERT_GT(rss10, 0);
   EXPECT_LT(rss100, 2 * rss10) << "peak RSS " << rss10 << " KiB at 10,000 frames, " << rss100
                                << " KiB at 100,000";
+  EXPECT_LT(rss_standing, 2 * rss10) << "peak RSS " << rss10 << " KiB at 10,000 frames, "
+                                     << rss_standing << " KiB at 100,000 standing";
 }
 
 }  // namespace

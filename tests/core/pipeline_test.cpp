@@ -643,5 +643,48 @@ TEST(ProgressionFromTrial, TravelBeatsFacingAndStaticUsesTheMiddleFrames) {
   EXPECT_FALSE(travel_axis(Vec3(0, 0, 0), Vec3(0, 0, 2000)));  // vertical only
 }
 
+// A standing trial facing +X except frames [from, to), which face -Y.
+std::vector<MarkerFrame> standing(int n, int from, int to, bool thorax_in_turn = true) {
+  std::vector<MarkerFrame> frames;
+  for (int i = 0; i < n; ++i) {
+    const bool turned = i >= from && i < to;
+    MarkerFrame f =
+        testpose::moved(testpose::frame(i), rotation_z(turned ? -kPi / 2 : 0), Vec3::Zero());
+    if (turned && !thorax_in_turn) f.clear(Marker::STRN);
+    frames.push_back(f);
+  }
+  return frames;
+}
+
+std::optional<Axis> fed(const std::vector<MarkerFrame>& frames, std::size_t declared) {
+  TrialProgression p(declared);
+  for (const auto& f : frames) p.add(f);
+  return p.result();
+}
+
+TEST(TrialProgression, FedFrameByFrameDecidesAsTheWholeTrialWithTheMiddleTenPercent) {
+  // 1000 frames: the middle 10% is [450, 550).
+  EXPECT_EQ(fed(standing(1000, 450, 550), 1000), Axis::NegY);
+  EXPECT_EQ(fed(standing(1000, 440, 450), 1000), Axis::PosX);   // just before the middle
+  EXPECT_EQ(fed(standing(1000, 550, 1000), 1000), Axis::PosX);  // after it, even half
+  // No facing anywhere in the middle: the mean over every frame (here 600 of 1000 -Y).
+  // (the turned frames lack STRN, so the +X ones decide)
+  EXPECT_EQ(fed(standing(1000, 200, 800, false), 1000), Axis::PosX);
+  std::vector<MarkerFrame> frames = standing(1000, 0, 600);
+  for (int i = 450; i < 550; ++i) frames[static_cast<std::size_t>(i)].clear(Marker::STRN);
+  EXPECT_EQ(fed(frames, 1000), Axis::NegY);
+  EXPECT_EQ(fed(frames, 1000), progression_from_trial(frames));
+  // One frame: it is the middle.
+  EXPECT_EQ(fed(standing(1, 0, 1), 1), Axis::NegY);
+  EXPECT_FALSE(fed({}, 0));
+}
+
+TEST(TrialProgression, FramesBeyondTheDeclaredCountTakePartInTheTravelRuleOnly) {
+  std::vector<MarkerFrame> frames = standing(120, 100, 120);  // the extra 20 face -Y
+  EXPECT_EQ(fed(frames, 100), Axis::PosX);
+  for (int i = 0; i < 120; ++i) frames.push_back(walked(i, -10.0 * i));  // then 1190 mm -X
+  EXPECT_EQ(fed(frames, 100), Axis::NegX);
+}
+
 }  // namespace
 }  // namespace pigstream::core

@@ -121,4 +121,24 @@ std::optional<Axis> travel_axis(const Vec3& p_lab_C7_first, const Vec3& p_lab_C7
 // snapped to the nearest of +X -X +Y -Y. nullopt if neither can be computed.
 std::optional<Axis> progression_from_trial(std::span<const MarkerFrame> frames);
 
+// progression_from_trial fed one frame at a time, in bounded memory, for a trial whose
+// frame count is known before its frames (a C3D's header): add() every frame in order,
+// then result() is what progression_from_trial gives for the same frames, bit for bit
+// (it is how progression_from_trial computes). Frames beyond `frame_count` take part in
+// the C7 travel rule only. Not thread-safe; copyable.
+class TrialProgression {
+ public:
+  explicit TrialProgression(std::size_t frame_count);
+  void add(const MarkerFrame& frame);
+  std::optional<Axis> result() const;
+
+ private:
+  std::size_t frame_count_;
+  std::size_t middle_first_, middle_end_;  // the middle 10% (at least one frame)
+  std::size_t added_ = 0;
+  std::optional<Vec3> c7_first_, c7_last_;
+  Vec3 middle_sum_ = Vec3::Zero(), all_sum_ = Vec3::Zero();
+  std::size_t middle_used_ = 0;
+};
+
 }  // namespace pigstream::core
