@@ -4,9 +4,9 @@
 //   pigstream-bench relay --ports-file F   the relay itself
 //   pigstream-bench capacity [options] highest sustained ingest, cost, offline (capacity.hpp)
 // --json prints one JSON object on stdout instead of the console table: the named figures
-// (core_ns_per_frame, encode_ns_per_frame, decode_ns_per_frame, core_instructions_per_frame,
-// e2e_..._us ...) and {"benchmarks":{NAME:{"real_ns":..,"cpu_ns":..,"iterations":..,
-// "per_second":..}}}.
+// (core_ns_per_frame, encode_ns_per_frame, decode_ns_per_frame, decode_varying_ns_per_frame,
+// core_instructions_per_frame, e2e_..._us ...) and
+// {"benchmarks":{NAME:{"real_ns":..,"cpu_ns":..,"iterations":.., "per_second":..}}}.
 #include "capacity.hpp"
 #include "e2e.hpp"
 #include "pigstream/core/model.hpp"
@@ -147,6 +147,45 @@ void DecodeMarkers(benchmark::State& state) {
   state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * datagram.size()));
 }
 BENCHMARK(DecodeMarkers);
+
+// 1024 different marker datagrams (float32 coordinates in -2000..3000 mm widened to double,
+// so mostly 15 to 17 significant digits and some fewer, about 2% of the markers null), decoded in
+// turn: the server meets a new datagram each frame, so neither the branch predictor nor the caches
+// learn one.
+std::vector<std::string> varying_datagrams() {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> coordinate(-2000.0, 3000.0);
+  std::uniform_int_distribution<int> percent(0, 99);
+  std::vector<std::string> datagrams(1024);
+  for (std::size_t i = 0; i < datagrams.size(); ++i) {
+    core::MarkerFrame f;
+    f.frame = static_cast<std::int64_t>(i) + 1;
+    f.time = static_cast<double>(i) / 100.0;
+    for (std::size_t m = 0; m < core::kMarkerCount; ++m) {
+      if (percent(rng) < 2) continue;  // occluded: null
+      f.set(static_cast<Marker>(m),
+            Vec3(static_cast<float>(coordinate(rng)), static_cast<float>(coordinate(rng)),
+                 static_cast<float>(coordinate(rng))));
+    }
+    protocol::encode_markers("Movement_trial", f, datagrams[i]);
+  }
+  return datagrams;
+}
+
+void DecodeMarkersVarying(benchmark::State& state) {
+  const std::vector<std::string> datagrams = varying_datagrams();
+  protocol::MarkerMessage msg;
+  std::size_t i = 0, bytes = 0;
+  for (auto _ : state) {
+    auto err = protocol::decode_markers(datagrams[i], msg);
+    benchmark::DoNotOptimize(err);
+    benchmark::DoNotOptimize(msg);
+    bytes += datagrams[i].size();
+    i = (i + 1) & 1023;
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(bytes));
+}
+BENCHMARK(DecodeMarkersVarying);
 
 // Exactly `n` locked frames through LockedPipelineFrame's pipeline, for an instruction
 // count under callgrind (`pigstream-bench core-frames N`).
@@ -314,10 +353,12 @@ int main(int argc, char** argv) {
     JsonReporter reporter;
     benchmark::RunSpecifiedBenchmarks(&reporter);
     const auto& cpu = reporter.cpu_ns();
-    for (const auto& [key, bench_name] : {std::pair{"core_ns_per_frame", "LockedPipelineFrame"},
-                                          std::pair{"model_ns_per_frame", "ComputeKinematics"},
-                                          std::pair{"encode_ns_per_frame", "EncodeKinematics"},
-                                          std::pair{"decode_ns_per_frame", "DecodeMarkers"}}) {
+    for (const auto& [key, bench_name] :
+         {std::pair{"core_ns_per_frame", "LockedPipelineFrame"},
+          std::pair{"model_ns_per_frame", "ComputeKinematics"},
+          std::pair{"encode_ns_per_frame", "EncodeKinematics"},
+          std::pair{"decode_ns_per_frame", "DecodeMarkers"},
+          std::pair{"decode_varying_ns_per_frame", "DecodeMarkersVarying"}}) {
       if (auto it = cpu.find(bench_name); it != cpu.end())
         reporter.figures.push_back({key, it->second});
     }
