@@ -6,6 +6,10 @@
 #include <limits>
 #include <optional>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace pigstream::protocol::detail {
 namespace {
 
@@ -128,28 +132,77 @@ constexpr double kPow10Double[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1
                                      1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
                                      1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
 
-int bit_length(std::uint64_t v) { return 64 - __builtin_clzll(v); }  // v > 0
+// 10^k shifted left until its top bit is set, and its reciprocal floor((2^128 - 1) / d) - 2^64
+// (Moller and Granlund, "Improved division by invariant integers", IEEE Trans. Computers
+// 60(2), 2011): a 128-by-64-bit division by d is then two multiplications, no divide
+// instruction and no call to libgcc's __udivti3.
+struct Reciprocal {
+  std::uint64_t d = 0;
+  std::uint64_t v = 0;
+  std::uint64_t exponent = 0;  // 1021 + shift, for nearest_quotient_bits
+};
+constexpr Reciprocal reciprocal_of(std::uint64_t pow10) {
+  int shift = 0;
+  while (((pow10 << shift) >> 63) == 0) ++shift;
+  Reciprocal r;
+  r.d = pow10 << shift;
+  r.v = static_cast<std::uint64_t>(~u128{0} / r.d);  // the 2^64 bit is dropped
+  r.exponent = static_cast<std::uint64_t>(1021 + shift);
+  return r;
+}
+constexpr Reciprocal kReciprocal[20] = {
+    reciprocal_of(kPow10[0]),  reciprocal_of(kPow10[1]),  reciprocal_of(kPow10[2]),
+    reciprocal_of(kPow10[3]),  reciprocal_of(kPow10[4]),  reciprocal_of(kPow10[5]),
+    reciprocal_of(kPow10[6]),  reciprocal_of(kPow10[7]),  reciprocal_of(kPow10[8]),
+    reciprocal_of(kPow10[9]),  reciprocal_of(kPow10[10]), reciprocal_of(kPow10[11]),
+    reciprocal_of(kPow10[12]), reciprocal_of(kPow10[13]), reciprocal_of(kPow10[14]),
+    reciprocal_of(kPow10[15]), reciprocal_of(kPow10[16]), reciprocal_of(kPow10[17]),
+    reciprocal_of(kPow10[18]), reciprocal_of(kPow10[19])};
 
-// The double nearest m / 10^k (ties to even), for 2^53 < m < 2^64 and 1 <= k <= 19, by
-// exact integer division: the quotient keeps 63 or 64 bits, the remainder decides ties.
-double divide_by_pow10(std::uint64_t m, int k) {
-  const std::uint64_t d = kPow10[k];
-  const int t = 63 + bit_length(d) - bit_length(m);  // m * 2^t / d lies in (2^62, 2^64)
-  const u128 num = static_cast<u128>(m) << t;
-  const auto q = static_cast<std::uint64_t>(num / d);
-  const bool inexact = num - static_cast<u128>(q) * d != 0;
-  const int drop = bit_length(q) - 53;  // 10 or 11 bits below the 53 kept
-  std::uint64_t mant = q >> drop;
-  const std::uint64_t rest = q & ((std::uint64_t{1} << drop) - 1);
-  const std::uint64_t half = std::uint64_t{1} << (drop - 1);
-  if (rest > half || (rest == half && (inexact || (mant & 1)))) ++mant;
-  int e2 = drop - t;  // the value is mant * 2^e2
-  if (mant == (std::uint64_t{1} << 53)) {
-    mant >>= 1;
-    ++e2;
+// The bits of the double nearest m / 10^k (ties to even) for 0 <= k <= 19, with the sign
+// bit of `negative`; exact integer arithmetic, and no branch on the value but a rare one. With
+// m shifted to `top` (top bit set) and d = 10^k * 2^shift, the numerator top * 2^(64 - ge),
+// ge = top >= d, has a quotient Q by d in [2^63, 2^64): m / 10^k scaled by
+// 2^(z + 64 - ge - shift). Of Q's 64 bits 53 are kept, rounded to nearest: (Q + 2^10) >> 11,
+// except when Q's low 11 bits are 0x400 exactly (a tie if the remainder is 0, else up).
+// Moller and Granlund's algorithm 4 (its condition u1 < d holds by the choice of ge) first
+// has a candidate c with Q in {c - 1, c, c + 1}, and (c + 2^10) >> 11 is (Q + 2^10) >> 11
+// unless c's low 11 bits are 0x3FF, 0x400 or 0x401: only then are Q and its remainder
+// computed exactly. m = 0 gives +-0.
+[[gnu::always_inline]] inline std::uint64_t nearest_quotient_bits(std::uint64_t m, int k,
+                                                                  bool negative) {
+  const Reciprocal& r = kReciprocal[k];
+  const int z = __builtin_clzll(m | 1);
+  const std::uint64_t top = m << z;
+  const std::uint64_t ge = top >= r.d;
+  const std::uint64_t u1 = top >> ge, u0 = (top & ge) << 63;
+  const u128 p = static_cast<u128>(r.v) * u1;
+  const std::uint64_t p_low = static_cast<std::uint64_t>(p) + u0;
+  const u128 c = (p >> 64) + u1 + (p_low < u0) + 1;  // may be 2^64
+  auto mant = static_cast<std::uint64_t>((c + 0x400) >> 11);
+  if (((static_cast<std::uint64_t>(c) - 0x3FF) & 0x7FF) < 3) [[unlikely]] {
+    auto q = static_cast<std::uint64_t>(c);  // the algorithm's arithmetic is modulo 2^64
+    std::uint64_t rem = u0 - q * r.d;
+    if (rem > p_low) {
+      --q;
+      rem += r.d;
+    }
+    if (rem >= r.d) {
+      ++q;
+      rem -= r.d;
+    }
+    const bool up = ((q >> 10) & 1) && ((q & 0xBFF) != 0 || rem != 0);
+    mant = (q >> 11) + up;
   }
-  const std::uint64_t bits =
-      (static_cast<std::uint64_t>(e2 + 52 + 1023) << 52) | (mant & ((std::uint64_t{1} << 52) - 1));
+  // The value is mant * 2^(11 - z - 64 + ge + shift), mant in [2^52, 2^53]: its bit 52 adds
+  // one to the biased exponent, and bit 53 (a rounding carry) another, which is right (the
+  // mantissa field is then 0).
+  const std::uint64_t bits = ((r.exponent - static_cast<std::uint64_t>(z) + ge) << 52) + mant;
+  return (bits & -static_cast<std::uint64_t>(m != 0)) |
+         (static_cast<std::uint64_t>(negative) << 63);
+}
+
+double from_bits(std::uint64_t bits) {
   double v = 0;
   std::memcpy(&v, &bits, sizeof v);
   return v;
@@ -170,8 +223,17 @@ double divide_by_pow10(std::uint64_t m, int k) {
     if (k <= 22) return static_cast<double>(m) / kPow10Double[k];
     return std::nullopt;
   }
-  if (k <= 19) return divide_by_pow10(m, static_cast<int>(k));
+  if (k <= 19) return from_bits(nearest_quotient_bits(m, static_cast<int>(k), false));
   return std::nullopt;
+}
+
+// The value of eight decimal digits, one a byte, the first in the low byte (fast_float's
+// technique; leading zero bytes are leading zeros).
+inline std::uint64_t eight_digits(std::uint64_t w) {
+  w = (w * 10) + (w >> 8);  // pairs
+  return (((w & 0x000000FF000000FF) * 0x000F424000000064) +
+          (((w >> 16) & 0x000000FF000000FF) * 0x0000271000000001)) >>
+         32;
 }
 
 // Appends the decimal digits at p to m (modulo 2^64), eight at a time while there are
@@ -184,12 +246,7 @@ inline const char* read_digits(const char* p, const char* end, std::uint64_t& m_
       std::memcpy(&w, p, 8);
       constexpr std::uint64_t kHigh = 0xF0F0F0F0F0F0F0F0;
       if (((w & kHigh) | (((w + 0x0606060606060606) & kHigh) >> 4)) != 0x3333333333333333) break;
-      w -= 0x3030303030303030;  // eight digit values, the first in the low byte
-      w = (w * 10) + (w >> 8);  // pairs
-      w = (((w & 0x000000FF000000FF) * 0x000F424000000064) +
-           (((w >> 16) & 0x000000FF000000FF) * 0x0000271000000001)) >>
-          32;
-      m = m * 100000000 + w;
+      m = m * 100000000 + eight_digits(w - 0x3030303030303030);
       p += 8;
     }
     if (end - p >= 4) {  // then four
@@ -272,6 +329,96 @@ const char* plain_number(const char* p, const char* end, char stop, double& v) {
   return p + 1;
 }
 
+#if defined(__SSE2__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+constexpr bool kWindowVectors = true;
+// For the 64 bytes at p: bit i of `digits` set when p[i] is a decimal digit, of `stops` when
+// it is ',' or ']'.
+struct WindowMasks {
+  std::uint64_t digits = 0, stops = 0;
+};
+inline WindowMasks window_masks(const char* p) {
+  WindowMasks w;
+  for (int i = 0; i < 4; ++i) {
+    const __m128i c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 16 * i));
+    const __m128i d = _mm_sub_epi8(c, _mm_set1_epi8('0'));
+    const __m128i digit = _mm_cmpeq_epi8(_mm_min_epu8(d, _mm_set1_epi8(9)), d);
+    const __m128i stop =
+        _mm_or_si128(_mm_cmpeq_epi8(c, _mm_set1_epi8(',')), _mm_cmpeq_epi8(c, _mm_set1_epi8(']')));
+    w.digits |= static_cast<std::uint64_t>(static_cast<std::uint32_t>(_mm_movemask_epi8(digit)))
+                << (16 * i);
+    w.stops |= static_cast<std::uint64_t>(static_cast<std::uint32_t>(_mm_movemask_epi8(stop)))
+               << (16 * i);
+  }
+  return w;
+}
+#else
+constexpr bool kWindowVectors = false;
+struct WindowMasks {
+  std::uint64_t digits = 0, stops = 0;
+};
+inline WindowMasks window_masks(const char*) { return {}; }
+#endif
+
+// The eight bytes at p, the first in the low byte.
+inline std::uint64_t load8(const char* p) {
+  std::uint64_t w = 0;
+  std::memcpy(&w, p, 8);
+  return w;
+}
+
+// Keeps the last n of eight bytes (0 <= n <= 8) as digit values.
+constexpr std::uint64_t last_digits_mask(int n) {
+  return n == 0 ? 0 : (0x0F0F0F0F0F0F0F0F & (~std::uint64_t{0} << (8 * (8 - n))));
+}
+constexpr std::uint64_t kLastDigits[9] = {
+    last_digits_mask(0), last_digits_mask(1), last_digits_mask(2),
+    last_digits_mask(3), last_digits_mask(4), last_digits_mask(5),
+    last_digits_mask(6), last_digits_mask(7), last_digits_mask(8)};
+
+// One number of window_vec3 from p[b] to the stop at p[e]: the form
+// -?(0|[1-9][0-9]{0,7})(\.[0-9]{1,16})? of at most 19 digits, its runs read as the eight
+// bytes that end where they end (those before masked off). Sets `bad` when it is not that.
+[[gnu::always_inline]] inline std::uint64_t window_number_bits(const char* p, std::uint64_t digits,
+                                                               int b, int e, bool& bad) {
+  const bool negative = p[b] == '-';
+  const int at = b + negative;  // <= e, as p[e] is a stop
+  const std::uint64_t non_digit = ~digits >> at;
+  const int whole = __builtin_ctzll(non_digit);  // digits before any point
+  const bool point = p[at + whole] == '.';
+  const int fraction = __builtin_ctzll(((non_digit >> whole) >> 1) | (std::uint64_t{1} << 63)) &
+                       -static_cast<int>(point);
+  bad |= (static_cast<unsigned>(whole - 1) > 7) | (fraction > 16) | (whole + fraction > 19) |
+         (point & (fraction == 0)) | (at + whole + point + fraction != e) |
+         ((whole > 1) & (p[at] == '0'));
+  const std::uint64_t integer = eight_digits(load8(p + at + whole - 8) & kLastDigits[whole]);
+  const int low = fraction < 8 ? fraction : 8;
+  const std::uint64_t f =
+      eight_digits(load8(p + e - 16) & kLastDigits[fraction - low]) * 100000000 +
+      eight_digits(load8(p + e - 8) & kLastDigits[low]);
+  return nearest_quotient_bits(integer * kPow10[fraction] + f, fraction, negative);
+}
+
+// The common vector `[x,y,z]` at p (p[0] == '['), within 64 bytes, read without a loop and
+// without a branch on the digits: the masks of digits and stops (',' ']') in the 64 bytes give
+// where each number ends, so the three are converted side by side. Needs 16 readable bytes
+// before p and 64 from p. Returns the end after ']' and sets xyz, or returns nullptr (then
+// the numbers are read one by one, or rejected, by the general path).
+[[gnu::always_inline]] inline const char* window_vec3(const char* p, double (&xyz)[3]) {
+  const WindowMasks w = window_masks(p);
+  const std::uint64_t s0 = w.stops, s1 = s0 & (s0 - 1), s2 = s1 & (s1 - 1);
+  if (s2 == 0) return nullptr;  // fewer than three stops
+  const int e0 = __builtin_ctzll(s0), e1 = __builtin_ctzll(s1), e2 = __builtin_ctzll(s2);
+  bool bad = (p[e0] != ',') | (p[e1] != ',') | (p[e2] != ']');
+  const std::uint64_t x = window_number_bits(p, w.digits, 1, e0, bad);
+  const std::uint64_t y = window_number_bits(p, w.digits, e0 + 1, e1, bad);
+  const std::uint64_t z = window_number_bits(p, w.digits, e1 + 1, e2, bad);
+  if (bad) return nullptr;
+  xyz[0] = from_bits(x);
+  xyz[1] = from_bits(y);
+  xyz[2] = from_bits(z);
+  return p + e2 + 1;
+}
+
 }  // namespace
 
 bool JsonScanner::plain_vec3(double (&xyz)[3]) {
@@ -279,6 +426,20 @@ bool JsonScanner::plain_vec3(double (&xyz)[3]) {
   const char* const end = text + s_.size();
   const char* p = text + i_;
   if (p >= end || *p != '[') return false;
+  if (kWindowVectors && p - text >= 16) {
+    const char* next = nullptr;
+    if (end - p >= 64) {
+      next = window_vec3(p, xyz);
+    } else {  // near the end of the text: from a copy padded with zeros (neither digit nor stop)
+      char copy[16 + 64] = {};
+      std::memcpy(copy, p - 16, static_cast<std::size_t>(end - p) + 16);
+      if (const char* n = window_vec3(copy + 16, xyz)) next = p + (n - (copy + 16));
+    }
+    if (next) {
+      i_ = static_cast<std::size_t>(next - text);
+      return true;
+    }
+  }
   ++p;
   for (int k = 0; k < 3; ++k) {
     p = plain_number(p, end, k < 2 ? ',' : ']', xyz[k]);
