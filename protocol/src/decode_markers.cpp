@@ -60,6 +60,13 @@ struct MarkerTable {
 // compared ignoring case.
 std::optional<core::Marker> marker_of(std::string_view label) {
   static const MarkerTable table;
+  if (label.size() >= 2 && label.size() <= 4) {  // a PiG name has no ':' to strip
+    const std::uint32_t key = pack(label);
+    const std::size_t s = table.slot(key);
+    if (table.marker[s] != MarkerTable::kEmpty && table.packed[s] == key) {
+      return static_cast<core::Marker>(table.marker[s]);
+    }
+  }
   label = strip_subject_prefix(label);
   if (label.size() < 2 || label.size() > 4) return std::nullopt;  // PiG names: C7, LFHD...
   const std::uint32_t key = pack(label);
@@ -77,7 +84,8 @@ bool for_each_member(JsonScanner& sc, Fn&& member) {
   while (true) {
     std::string_view key;
     bool escaped = false;
-    if (!sc.string(key, escaped) || !sc.consume(':') || !member(key, escaped)) return false;
+    if (!sc.short_key(key) && (!sc.string(key, escaped) || !sc.consume(':'))) return false;
+    if (!member(key, escaped)) return false;
     if (sc.peek() != ',') return sc.consume('}');
     sc.consume(',');
   }

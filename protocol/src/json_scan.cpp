@@ -118,6 +118,27 @@ bool JsonScanner::string(std::string_view& raw, bool& escaped) {
   return syntax();
 }
 
+bool JsonScanner::short_key(std::string_view& key) {
+  if (s_.size() - i_ < 10 || s_[i_] != '"') return false;
+  std::uint64_t w = 0;  // the eight bytes after the quote, the first in the low byte
+  std::memcpy(&w, s_.data() + i_ + 1, 8);
+  if constexpr (std::endian::native != std::endian::little) return false;
+  constexpr std::uint64_t kOnes = 0x0101010101010101, kHigh = 0x8080808080808080;
+  const std::uint64_t x = w ^ (kOnes * '"');
+  const std::uint64_t quotes = (x - kOnes) & ~x & kHigh;  // the lowest one is exact
+  if (quotes == 0) return false;
+  const int n = __builtin_ctzll(quotes) / 8;  // the key's length
+  if (n == 0 || s_[i_ + 2 + static_cast<std::size_t>(n)] != ':') return false;
+  const std::uint64_t mine = kHigh & (~std::uint64_t{0} >> (64 - 8 * n));
+  const std::uint64_t below_space = ~((w | kHigh) - kOnes * 0x20);
+  const std::uint64_t y = w ^ (kOnes * '\\');
+  const std::uint64_t backslash = ~((((y & ~kHigh) + ~kHigh) | y));
+  if (((w | below_space | backslash) & mine) != 0) return false;  // non-ASCII, control, escape
+  key = s_.substr(i_ + 1, static_cast<std::size_t>(n));
+  i_ += static_cast<std::size_t>(n) + 3;
+  return true;
+}
+
 namespace {
 
 __extension__ using u128 = unsigned __int128;
@@ -329,7 +350,23 @@ const char* plain_number(const char* p, const char* end, char stop, double& v) {
   return p + 1;
 }
 
-#if defined(__SSE2__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+// The eight bytes at p, the first in the low byte.
+inline std::uint64_t load8(const char* p) {
+  std::uint64_t w = 0;
+  std::memcpy(&w, p, 8);
+  return w;
+}
+
+// Keeps the last n of eight bytes (0 <= n <= 8) as digit values.
+constexpr std::uint64_t last_digits_mask(int n) {
+  return n == 0 ? 0 : (0x0F0F0F0F0F0F0F0F & (~std::uint64_t{0} << (8 * (8 - n))));
+}
+constexpr std::uint64_t kLastDigits[9] = {
+    last_digits_mask(0), last_digits_mask(1), last_digits_mask(2),
+    last_digits_mask(3), last_digits_mask(4), last_digits_mask(5),
+    last_digits_mask(6), last_digits_mask(7), last_digits_mask(8)};
+
+#if defined(__SSE2__) && defined(__x86_64__)
 constexpr bool kWindowVectors = true;
 // For the 64 bytes at p: bit i of `digits` set when p[i] is a decimal digit, of `stops` when
 // it is ',' or ']'.
@@ -351,29 +388,19 @@ inline WindowMasks window_masks(const char* p) {
   }
   return w;
 }
-#else
-constexpr bool kWindowVectors = false;
-struct WindowMasks {
-  std::uint64_t digits = 0, stops = 0;
+// Keeps the last n of sixteen bytes (0 <= n <= 16) as digit values.
+struct Tail16 {
+  alignas(16) unsigned char b[16] = {};
 };
-inline WindowMasks window_masks(const char*) { return {}; }
-#endif
-
-// The eight bytes at p, the first in the low byte.
-inline std::uint64_t load8(const char* p) {
-  std::uint64_t w = 0;
-  std::memcpy(&w, p, 8);
-  return w;
+constexpr Tail16 tail16(int n) {
+  Tail16 t;
+  for (int i = 16 - n; i < 16; ++i) t.b[i] = 0x0F;
+  return t;
 }
-
-// Keeps the last n of eight bytes (0 <= n <= 8) as digit values.
-constexpr std::uint64_t last_digits_mask(int n) {
-  return n == 0 ? 0 : (0x0F0F0F0F0F0F0F0F & (~std::uint64_t{0} << (8 * (8 - n))));
-}
-constexpr std::uint64_t kLastDigits[9] = {
-    last_digits_mask(0), last_digits_mask(1), last_digits_mask(2),
-    last_digits_mask(3), last_digits_mask(4), last_digits_mask(5),
-    last_digits_mask(6), last_digits_mask(7), last_digits_mask(8)};
+constexpr Tail16 kTail16[17] = {tail16(0),  tail16(1),  tail16(2),  tail16(3),  tail16(4),
+                                tail16(5),  tail16(6),  tail16(7),  tail16(8),  tail16(9),
+                                tail16(10), tail16(11), tail16(12), tail16(13), tail16(14),
+                                tail16(15), tail16(16)};
 
 // One number of window_vec3 from p[b] to the stop at p[e]: the form
 // -?(0|[1-9][0-9]{0,7})(\.[0-9]{1,16})? of at most 19 digits, its runs read as the eight
@@ -390,12 +417,28 @@ constexpr std::uint64_t kLastDigits[9] = {
   bad |= (static_cast<unsigned>(whole - 1) > 7) | (fraction > 16) | (whole + fraction > 19) |
          (point & (fraction == 0)) | (at + whole + point + fraction != e) |
          ((whole > 1) & (p[at] == '0'));
-  const std::uint64_t integer = eight_digits(load8(p + at + whole - 8) & kLastDigits[whole]);
-  const int low = fraction < 8 ? fraction : 8;
-  const std::uint64_t f =
-      eight_digits(load8(p + e - 16) & kLastDigits[fraction - low]) * 100000000 +
-      eight_digits(load8(p + e - 8) & kLastDigits[low]);
-  return nearest_quotient_bits(integer * kPow10[fraction] + f, fraction, negative);
+  // Digit values: the integer's in the last `whole` of eight bytes, the fraction's in the last
+  // `fraction` of sixteen; pairs, fours, then eights by multiply-adds of 16-bit lanes.
+  const __m128i zero = _mm_setzero_si128();
+  const __m128i ten = _mm_set1_epi32(0x0001000A), hundred = _mm_set1_epi32(0x00010064),
+                ten_thousand = _mm_set1_epi32(0x00012710);  // (10, 1) (100, 1) (10000, 1)
+  const __m128i f =
+      _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + e - 16)),
+                    _mm_load_si128(reinterpret_cast<const __m128i*>(kTail16[fraction].b)));
+  const auto i = static_cast<long long>(load8(p + at + whole - 8) & kLastDigits[whole]);
+  const __m128i i2 = _mm_madd_epi16(_mm_unpacklo_epi8(_mm_cvtsi64_si128(i), zero), ten);
+  const __m128i f4 =
+      _mm_madd_epi16(_mm_packs_epi32(_mm_madd_epi16(_mm_unpacklo_epi8(f, zero), ten),
+                                     _mm_madd_epi16(_mm_unpackhi_epi8(f, zero), ten)),
+                     hundred);
+  const __m128i i4 = _mm_madd_epi16(_mm_packs_epi32(i2, i2), hundred);
+  const __m128i eights = _mm_madd_epi16(_mm_packs_epi32(f4, i4), ten_thousand);
+  const auto fraction_eights = static_cast<std::uint64_t>(_mm_cvtsi128_si64(eights));
+  const auto integer = static_cast<std::uint64_t>(
+      static_cast<std::uint32_t>(_mm_cvtsi128_si32(_mm_unpackhi_epi64(eights, eights))));
+  const std::uint64_t m = integer * kPow10[fraction] + (fraction_eights & 0xFFFFFFFF) * 100000000 +
+                          (fraction_eights >> 32);
+  return nearest_quotient_bits(m, fraction, negative);
 }
 
 // The common vector `[x,y,z]` at p (p[0] == '['), within 64 bytes, read without a loop and
@@ -418,6 +461,11 @@ constexpr std::uint64_t kLastDigits[9] = {
   xyz[2] = from_bits(z);
   return p + e2 + 1;
 }
+
+#else
+constexpr bool kWindowVectors = false;
+inline const char* window_vec3(const char*, double (&)[3]) { return nullptr; }
+#endif
 
 }  // namespace
 

@@ -45,6 +45,10 @@ class JsonScanner {
   }
   // A string; `raw` is its text between the quotes, escapes not decoded.
   bool string(std::string_view& raw, bool& escaped);
+  // The common object key: exactly `"k":` at the scanner, k of 1 to 7 printable ASCII
+  // characters and no backslash, is consumed and k returned; anything else consumes nothing and
+  // returns false (then read it with string() and consume(':')).
+  bool short_key(std::string_view& key);
   bool number(JsonNumber& n);
   // The hot path of marker coordinates: exactly `[x,y,z]` at the scanner (no spaces, no
   // exponents, at most 19 significant digits each) is consumed into xyz; anything else

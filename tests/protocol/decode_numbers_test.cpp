@@ -245,9 +245,9 @@ Reference reference(const std::string& text, nlohmann::json& j) {
 // integer literal as an integer, so -0 compares as 0).
 TEST(DecodeNumbers, MalformedNumbersAreRejectedWhereverTheyAre) {
   const std::vector<std::string> odd = {
-      "01.5", "-",    "1.",  ".5",   "1.5.2", "+1",   "1e",    "--1",  "0x10", "1.e5", "-.5",
-      "00",   "-01",  "1-2", "1.5-", "1..5",  "1e+",  "1e-",   "1ee5", "0.",   "-0.",  "1.5e",
-      " 1.5", "1.5 ", "1 .5", "1. 5", "- 1",  "0e0",  "-0e-0", "1E5",  "1.0",  "-0",   "123456789"};
+      "01.5", "-",    "1.",   ".5",   "1.5.2", "+1",  "1e",    "--1",  "0x10", "1.e5", "-.5",
+      "00",   "-01",  "1-2",  "1.5-", "1..5",  "1e+", "1e-",   "1ee5", "0.",   "-0.",  "1.5e",
+      " 1.5", "1.5 ", "1 .5", "1. 5", "- 1",   "0e0", "-0e-0", "1E5",  "1.0",  "-0",   "123456789"};
   std::mt19937_64 rng(3);
   MarkerMessage msg;
   std::vector<std::string> literal(3 * core::kMarkerCount);
