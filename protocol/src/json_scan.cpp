@@ -1,5 +1,6 @@
 #include "json_scan.hpp"
 
+#include <array>
 #include <bit>
 #include <charconv>
 #include <cstring>
@@ -199,10 +200,13 @@ constexpr Reciprocal kReciprocal[20] = {
   const std::uint64_t u1 = top >> ge, u0 = (top & ge) << 63;
   const u128 p = static_cast<u128>(r.v) * u1;
   const std::uint64_t p_low = static_cast<std::uint64_t>(p) + u0;
-  const u128 c = (p >> 64) + u1 + (p_low < u0) + 1;  // may be 2^64
-  auto mant = static_cast<std::uint64_t>((c + 0x400) >> 11);
-  if (((static_cast<std::uint64_t>(c) - 0x3FF) & 0x7FF) < 3) [[unlikely]] {
-    auto q = static_cast<std::uint64_t>(c);  // the algorithm's arithmetic is modulo 2^64
+  // c modulo 2^64; c itself is at most 2^64 (Q < 2^64), and from 2^64 - 2^10 on, c + 2^10
+  // reaches 2^64: then, and only then, s = c + 2^10 modulo 2^64 is at most 2^10 and the
+  // mantissa is 2^53.
+  std::uint64_t q = static_cast<std::uint64_t>(p >> 64) + u1 + (p_low < u0) + 1;
+  const std::uint64_t s = q + 0x400;
+  std::uint64_t mant = (s >> 11) | (static_cast<std::uint64_t>(s <= 0x400) << 53);
+  if (((q - 0x3FF) & 0x7FF) < 3) [[unlikely]] {
     std::uint64_t rem = u0 - q * r.d;
     if (rem > p_low) {
       --q;
@@ -402,21 +406,38 @@ constexpr Tail16 kTail16[17] = {tail16(0),  tail16(1),  tail16(2),  tail16(3),  
                                 tail16(10), tail16(11), tail16(12), tail16(13), tail16(14),
                                 tail16(15), tail16(16)};
 
+// Bit g of kShapes[w] set when w digits before any point and g bytes from the point on (0: no
+// point; else the point and g - 1 digits) are the form window_number_bits reads.
+constexpr std::uint64_t shapes(int whole) {
+  std::uint64_t bits = 0;
+  for (int g = 0; g < 64; ++g) {
+    const bool ok = whole >= 1 && whole <= 8 && (g == 0 || (g >= 2 && g <= 17 && whole + g <= 20));
+    bits |= static_cast<std::uint64_t>(ok) << g;
+  }
+  return bits;
+}
+constexpr auto kShapes = [] {
+  std::array<std::uint64_t, 64> t{};
+  for (int w = 0; w < 64; ++w) t[static_cast<std::size_t>(w)] = shapes(w);
+  return t;
+}();
+
 // One number of window_vec3 from p[b] to the stop at p[e]: the form
-// -?(0|[1-9][0-9]{0,7})(\.[0-9]{1,16})? of at most 19 digits, its runs read as the eight
-// bytes that end where they end (those before masked off). Sets `bad` when it is not that.
+// -?(0|[1-9][0-9]{0,7})(\.[0-9]{1,16})? of at most 19 digits. Sets `bad` when it is not that
+// (the value is then meaningless, but every table index stays in range).
 [[gnu::always_inline]] inline std::uint64_t window_number_bits(const char* p, std::uint64_t digits,
                                                                int b, int e, bool& bad) {
   const bool negative = p[b] == '-';
   const int at = b + negative;  // <= e, as p[e] is a stop
   const std::uint64_t non_digit = ~digits >> at;
-  const int whole = __builtin_ctzll(non_digit);  // digits before any point
+  const int whole = __builtin_ctzll(non_digit);  // digits before any point, < 64
   const bool point = p[at + whole] == '.';
-  const int fraction = __builtin_ctzll(((non_digit >> whole) >> 1) | (std::uint64_t{1} << 63)) &
-                       -static_cast<int>(point);
-  bad |= (static_cast<unsigned>(whole - 1) > 7) | (fraction > 16) | (whole + fraction > 19) |
-         (point & (fraction == 0)) | (at + whole + point + fraction != e) |
+  const int after = (__builtin_ctzll(((non_digit >> whole) >> 1) | (std::uint64_t{1} << 63)) + 1) &
+                    -static_cast<int>(point);  // the point and the digits after it
+  bad |= !((kShapes[static_cast<std::size_t>(whole)] >> after) & 1) | (at + whole + after != e) |
          ((whole > 1) & (p[at] == '0'));
+  const int fraction = after - point < 16 ? after - point : 16;
+  const int integer_digits = whole < 8 ? whole : 8;
   // Digit values: the integer's in the last `whole` of eight bytes, the fraction's in the last
   // `fraction` of sixteen; pairs, fours, then eights by multiply-adds of 16-bit lanes.
   const __m128i zero = _mm_setzero_si128();
@@ -425,7 +446,8 @@ constexpr Tail16 kTail16[17] = {tail16(0),  tail16(1),  tail16(2),  tail16(3),  
   const __m128i f =
       _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + e - 16)),
                     _mm_load_si128(reinterpret_cast<const __m128i*>(kTail16[fraction].b)));
-  const auto i = static_cast<long long>(load8(p + at + whole - 8) & kLastDigits[whole]);
+  const auto i =
+      static_cast<long long>(load8(p + at + integer_digits - 8) & kLastDigits[integer_digits]);
   const __m128i i2 = _mm_madd_epi16(_mm_unpacklo_epi8(_mm_cvtsi64_si128(i), zero), ten);
   const __m128i f4 =
       _mm_madd_epi16(_mm_packs_epi32(_mm_madd_epi16(_mm_unpacklo_epi8(f, zero), ten),
