@@ -497,20 +497,25 @@ bool JsonScanner::plain_vec3(double (&xyz)[3]) {
   const char* p = text + i_;
   if (p >= end || *p != '[') return false;
   if (kWindowVectors && p - text >= 16) {
-    const char* next = nullptr;
-    if (end - p >= 64) {
-      next = window_vec3(p, xyz);
-    } else {  // near the end of the text: from a copy padded with zeros (neither digit nor stop)
-      char copy[16 + 64] = {};
+    const char* window = p;
+    char copy[16 + 64];
+    if (end - p < 64) [[unlikely]] {      // near the end of the text: a copy padded with zeros
+      std::memset(copy, 0, sizeof copy);  // (neither digit nor stop)
       std::memcpy(copy, p - 16, static_cast<std::size_t>(end - p) + 16);
-      if (const char* n = window_vec3(copy + 16, xyz)) next = p + (n - (copy + 16));
+      window = copy + 16;
     }
-    if (next) {
-      i_ = static_cast<std::size_t>(next - text);
+    if (const char* next = window_vec3(window, xyz)) {
+      i_ = static_cast<std::size_t>(p - text + (next - window));
       return true;
     }
   }
-  ++p;
+  return plain_vec3_by_number(xyz);
+}
+
+bool JsonScanner::plain_vec3_by_number(double (&xyz)[3]) {
+  const char* const text = s_.data();
+  const char* const end = text + s_.size();
+  const char* p = text + i_ + 1;
   for (int k = 0; k < 3; ++k) {
     p = plain_number(p, end, k < 2 ? ',' : ']', xyz[k]);
     if (!p) return false;

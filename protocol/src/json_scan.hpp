@@ -64,6 +64,7 @@ class JsonScanner {
   std::string error_text() const;
 
  private:
+  bool plain_vec3_by_number(double (&xyz)[3]);  // plain_vec3 one number at a time
   bool error(Fail f) {
     if (fail_ == Fail::None) fail_ = f;
     return false;
