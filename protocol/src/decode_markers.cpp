@@ -222,7 +222,7 @@ class MarkerDecoder {
       return wrong_type(ErrorKind::BadType,
                         "\"markers\" must be an object of label: [x,y,z] or null");
     }
-    return for_each_member(sc_, [&](std::string_view label, bool escaped) {
+    const auto member = [&](std::string_view label, bool escaped) {
       const auto resolve = [this](std::string_view l) {
         return labels_ ? marker_for_label(l, *labels_) : marker_of(l);
       };
@@ -232,7 +232,34 @@ class MarkerDecoder {
         return sc_.skip_value();
       }
       return marker(*m, label);
-    });
+    };
+    if (labels_) return for_each_member(sc_, member);
+    // for_each_member with the common member, `"LFHD":[x,y,z],` or `"LFHD":null,`, in one call.
+    if (!sc_.consume('{')) return false;
+    if (sc_.peek() == '}') return sc_.consume('}');
+    while (true) {
+      std::string_view label;
+      double xyz[3];
+      bool null = false;
+      if (const int read = sc_.vec3_member(label, xyz, null)) {
+        if (const auto m = marker_of(label)) {
+          if (null) {
+            out_.frame.clear(*m);
+          } else {
+            out_.frame.set(*m, core::Vec3(xyz[0], xyz[1], xyz[2]));
+          }
+        } else {
+          ++out_.unknown_labels;
+        }
+        if (read == 2) return true;  // the closing '}' read
+        continue;
+      }
+      bool escaped = false;
+      if (!sc_.short_key(label) && (!sc_.string(label, escaped) || !sc_.consume(':'))) return false;
+      if (!member(label, escaped)) return false;
+      if (sc_.peek() != ',') return sc_.consume('}');
+      sc_.consume(',');
+    }
   }
 
   // One coordinate: a number, or the non-standard NaN/Infinity/-Infinity some bridges write.

@@ -524,6 +524,22 @@ bool JsonScanner::plain_vec3_by_number(double (&xyz)[3]) {
   return true;
 }
 
+int JsonScanner::vec3_member(std::string_view& key, double (&xyz)[3], bool& null) {
+  const std::size_t start = i_;
+  if (!short_key(key)) return 0;
+  null = s_.compare(i_, 4, "null") == 0;
+  if (null) i_ += 4;
+  if ((null || plain_vec3(xyz)) && i_ < s_.size()) {
+    const char c = s_[i_];
+    if (c == ',' || c == '}') {
+      ++i_;
+      return c == ',' ? 1 : 2;
+    }
+  }
+  i_ = start;
+  return 0;
+}
+
 // One pass: validates the literal (RFC 8259) and gathers its digits; literals of up to 19
 // significant digits and small exponents (every coordinate a bridge or pigstream writes)
 // are converted exactly here, the rest by std::from_chars.

@@ -54,6 +54,10 @@ class JsonScanner {
   // exponents, at most 19 significant digits each) is consumed into xyz; anything else
   // consumes nothing and returns false (then read it token by token).
   bool plain_vec3(double (&xyz)[3]);
+  // The common member of a marker object: exactly `"k":[x,y,z]` (short_key, plain_vec3) or
+  // `"k":null` (then `null` is set), and then ',' (returns 1) or '}' (returns 2), all
+  // consumed; anything else consumes nothing and returns 0.
+  int vec3_member(std::string_view& key, double (&xyz)[3], bool& null);
   bool literal(std::string_view word);  // `null`, `true`, `false`
   bool nonfinite_literal();             // the non-standard NaN, Infinity, -Infinity
   bool skip_value(int depth = 0);
