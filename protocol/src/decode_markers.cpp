@@ -6,7 +6,9 @@
 #include "pigstream/protocol/messages.hpp"
 
 #include <array>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 namespace pigstream::protocol {
@@ -21,15 +23,27 @@ core::Status err(ErrorKind k, std::string message) { return decode_error(k, std:
 
 bool starts_number(char c) { return c == '-' || (c >= '0' && c <= '9'); }
 
-// A label of up to four characters packed into one word, ASCII letters upper-cased, for a
-// cheap table lookup by labels.hpp's rule (case ignored).
+// A label of up to four characters packed into one word (the first in the low byte), ASCII
+// letters upper-cased, for a cheap table lookup by labels.hpp's rule (case ignored).
 constexpr std::uint32_t pack(std::string_view s) {
   std::uint32_t v = 0;
-  for (char c : s) {
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    char c = s[i];
     if (c >= 'a' && c <= 'z') c = static_cast<char>(c - 'a' + 'A');
-    v = (v << 8) | static_cast<unsigned char>(c);
+    v |= static_cast<std::uint32_t>(static_cast<unsigned char>(c)) << (8 * i);
   }
   return v;
+}
+
+// pack() of the n (2 to 4) ASCII characters at p, from one load of the four bytes at p.
+std::uint32_t pack_ascii(const char* p, std::size_t n) {
+  if constexpr (std::endian::native != std::endian::little) return pack(std::string_view(p, n));
+  std::uint32_t w = 0;
+  std::memcpy(&w, p, 4);
+  w &= ~std::uint32_t{0} >> (8 * (4 - n));
+  // Bit 7 of a byte b < 0x80 is set in b + 0x1F from 'a' on, in b + 0x05 from '{' on.
+  const std::uint32_t lower = (w + 0x1F1F1F1F) & ~(w + 0x05050505) & 0x80808080;
+  return w - (lower >> 2);  // 'a' - 'A' = 0x20
 }
 
 // Packed labels hashed into 64 slots by a multiplier with no collisions among the PiG
@@ -40,6 +54,11 @@ struct MarkerTable {
   std::array<std::uint32_t, 64> packed{};
   std::array<std::uint8_t, 64> marker{};
   std::size_t slot(std::uint32_t key) const { return (key * multiplier) >> 26; }
+  std::optional<core::Marker> find(std::uint32_t key) const {
+    const std::size_t s = slot(key);
+    if (marker[s] == kEmpty || packed[s] != key) return std::nullopt;
+    return static_cast<core::Marker>(marker[s]);
+  }
   MarkerTable() {
     for (;; multiplier += 2) {
       marker.fill(kEmpty);
@@ -56,23 +75,26 @@ struct MarkerTable {
   }
 };
 
+const MarkerTable& marker_table() {
+  static const MarkerTable table;
+  return table;
+}
+
 // labels.hpp's rule (no map), allocation-free: the "Subject:" prefix stripped, the name
 // compared ignoring case.
 std::optional<core::Marker> marker_of(std::string_view label) {
-  static const MarkerTable table;
-  if (label.size() >= 2 && label.size() <= 4) {  // a PiG name has no ':' to strip
-    const std::uint32_t key = pack(label);
-    const std::size_t s = table.slot(key);
-    if (table.marker[s] != MarkerTable::kEmpty && table.packed[s] == key) {
-      return static_cast<core::Marker>(table.marker[s]);
-    }
-  }
   label = strip_subject_prefix(label);
   if (label.size() < 2 || label.size() > 4) return std::nullopt;  // PiG names: C7, LFHD...
-  const std::uint32_t key = pack(label);
-  const std::size_t s = table.slot(key);
-  if (table.marker[s] == MarkerTable::kEmpty || table.packed[s] != key) return std::nullopt;
-  return static_cast<core::Marker>(table.marker[s]);
+  return marker_table().find(pack(label));
+}
+
+// marker_of for a key short_key read (plain ASCII in the text, four bytes readable from its
+// start): a PiG name alone, which has no ':' to strip, is found from one load.
+std::optional<core::Marker> marker_of_key(std::string_view key) {
+  if (key.size() >= 2 && key.size() <= 4) {
+    if (const auto m = marker_table().find(pack_ascii(key.data(), key.size()))) return m;
+  }
+  return marker_of(key);
 }
 
 // Calls member(key, escaped) for each member of the object at the scanner; member returns
@@ -242,7 +264,7 @@ class MarkerDecoder {
       double xyz[3];
       bool null = false;
       if (const int read = sc_.vec3_member(label, xyz, null)) {
-        if (const auto m = marker_of(label)) {
+        if (const auto m = marker_of_key(label)) {
           if (null) {
             out_.frame.clear(*m);
           } else {

@@ -4,6 +4,7 @@
 // doubles and their neighbours; each in every position of a datagram (the vector read in one
 // pass from the text, the last one near the end of the text, the general path). And
 // malformed numbers: rejected as bad JSON exactly when nlohmann_json rejects the text.
+#include "pigstream/protocol/labels.hpp"
 #include "pigstream/protocol/messages.hpp"
 
 #include <gtest/gtest.h>
@@ -318,6 +319,44 @@ TEST(DecodeNumbers, MutatedCoordinatesAgreeWithNlohmannJson) {
   }
   EXPECT_GT(rejected, 1000u);
   EXPECT_GT(accepted, 1000u);
+}
+
+// Labels as labels.hpp's rule reads them (case ignored, a "Subject:" prefix stripped),
+// whatever their length, case and characters, with a vector or null, in every position.
+TEST(DecodeLabels, EveryLabelIsTheMarkerLabelsHppNames) {
+  std::mt19937_64 rng(23);
+  const std::string odd = "aZ09:_-. ~{}\x7f";
+  MarkerMessage msg;
+  for (int n = 0; n < 20000; ++n) {
+    std::string label;
+    if (rng() % 2) {
+      label = std::string(core::name(static_cast<core::Marker>(rng() % core::kMarkerCount)));
+      for (char& c : label) {
+        if (rng() % 2) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      }
+      if (rng() % 4 == 0) label = (rng() % 2 ? "Movement_trial:" : ":") + label;
+      if (rng() % 8 == 0) label.insert(rng() % (label.size() + 1), 1, odd[rng() % odd.size()]);
+    } else {
+      for (std::uint64_t k = rng() % 9; k > 0; --k) label += odd[rng() % odd.size()];
+    }
+    if (rng() % 16 == 0) label += "\xc3\xa9";  // U+00E9, not ASCII
+    const std::string value = rng() % 4 ? "[1.5,-2.25,3]" : "null";
+    const bool more = rng() % 2;  // then an unknown label
+    const std::string text =
+        R"({"type":"markers","subject":"S","frame":1,"markers":{"C7":[0,0,0],")" + label +
+        "\":" + value + (more ? R"(,"Zq9":[1,2,3]}})" : "}}");
+    ASSERT_TRUE(decode_markers(text, msg).ok()) << text;
+    const auto m = marker_for_label(label);
+    EXPECT_EQ(msg.unknown_labels, (m ? 0u : 1u) + (more ? 1u : 0u)) << label;
+    if (!m) {
+      EXPECT_TRUE(msg.frame.has(core::Marker::C7)) << label;
+      continue;
+    }
+    EXPECT_EQ(msg.frame.has(*m), value != "null") << label;
+    if (value != "null") {
+      EXPECT_EQ(msg.frame.at(*m), core::Vec3(1.5, -2.25, 3)) << label;
+    }
+  }
 }
 
 }  // namespace
