@@ -90,9 +90,9 @@ std::optional<core::Marker> marker_of(std::string_view label) {
 
 // marker_of for a key short_key read (plain ASCII in the text, four bytes readable from its
 // start): a PiG name alone, which has no ':' to strip, is found from one load.
-std::optional<core::Marker> marker_of_key(std::string_view key) {
+std::optional<core::Marker> marker_of_key(std::string_view key, const MarkerTable& table) {
   if (key.size() >= 2 && key.size() <= 4) {
-    if (const auto m = marker_table().find(pack_ascii(key.data(), key.size()))) return m;
+    if (const auto m = table.find(pack_ascii(key.data(), key.size()))) return m;
   }
   return marker_of(key);
 }
@@ -256,6 +256,7 @@ class MarkerDecoder {
       return marker(*m, label);
     };
     if (labels_) return for_each_member(sc_, member);
+    const MarkerTable& table = marker_table();
     // for_each_member with the common member, `"LFHD":[x,y,z],` or `"LFHD":null,`, in one call.
     if (!sc_.consume('{')) return false;
     if (sc_.peek() == '}') return sc_.consume('}');
@@ -264,7 +265,7 @@ class MarkerDecoder {
       double xyz[3];
       bool null = false;
       if (const int read = sc_.vec3_member(label, xyz, null)) {
-        if (const auto m = marker_of_key(label)) {
+        if (const auto m = marker_of_key(label, table)) {
           if (null) {
             out_.frame.clear(*m);
           } else {
