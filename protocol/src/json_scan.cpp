@@ -527,7 +527,7 @@ bool JsonScanner::plain_vec3_by_number(double (&xyz)[3]) {
 int JsonScanner::vec3_member(std::string_view& key, double (&xyz)[3], bool& null) {
   const std::size_t start = i_;
   if (!short_key(key)) return 0;
-  null = s_[i_] == 'n' && s_.compare(i_, 4, "null") == 0;  // i_ < s_.size() after short_key
+  null = i_ < s_.size() && s_[i_] == 'n' && s_.compare(i_, 4, "null") == 0;
   if (null) i_ += 4;
   if ((null || plain_vec3(xyz)) && i_ < s_.size()) {
     const char c = s_[i_];

@@ -321,6 +321,21 @@ TEST(DecodeNumbers, MutatedCoordinatesAgreeWithNlohmannJson) {
   EXPECT_GT(accepted, 1000u);
 }
 
+// Every prefix of a datagram (ending inside a key, a number, a vector, after a colon...) is
+// rejected; under the fuzz build's AddressSanitizer, without reading past its end.
+TEST(DecodeNumbers, EveryPrefixOfADatagramIsRejected) {
+  std::mt19937_64 rng(29);
+  std::vector<std::string> literal(3 * core::kMarkerCount);
+  for (auto& l : literal) l = any_literal(rng);
+  const std::string text = datagram(literal, 3);
+  MarkerMessage msg;
+  ASSERT_TRUE(decode_markers(text, msg).ok());
+  for (std::size_t n = 0; n < text.size(); ++n) {
+    const std::string prefix = text.substr(0, n);  // its own allocation, exactly n bytes
+    EXPECT_FALSE(decode_markers(prefix, msg).ok()) << prefix;
+  }
+}
+
 // Labels as labels.hpp's rule reads them (case ignored, a "Subject:" prefix stripped),
 // whatever their length, case and characters, with a vector or null, in every position.
 TEST(DecodeLabels, EveryLabelIsTheMarkerLabelsHppNames) {
