@@ -110,6 +110,8 @@ TEST(Rotation, FastAtan2BatchIsFastAtan2BitForBit) {
       y[i] = u(rng) * std::pow(10.0, e(rng) / 10);
       x[i] = u(rng) * std::pow(10.0, e(rng) / 10);
     }
+    // Now and then a zero pair among the others (the batch then redoes every lane).
+    if (round % 97 == 0) y[round % kBatch] = x[round % kBatch] = round % 2 ? 0.0 : -0.0;
     fast_atan2_batch(y, x, out);
     for (std::size_t i = 0; i < kBatch; ++i) mismatches += !same(out[i], fast_atan2(y[i], x[i]));
   }

@@ -78,8 +78,11 @@ inline constexpr double kQ[5] = {2.485846490142306297962e1, 1.650270098316988542
 }
 
 // out[i] = fast_atan2(y[i], x[i]) for i < N (N even), bit for bit: the same IEEE operations
-// per lane, two lanes per SSE2 instruction, branch-free (both reductions are evaluated and
-// selected). Independent pairs overlap in the CPU, so a batch costs little more than one.
+// per lane, two lanes per SSE2 instruction, the loop branch-free (both reductions are
+// evaluated and selected). Independent pairs overlap in the CPU, so a batch costs little
+// more than one. A lane whose larger magnitude is zero (both inputs zero, or a NaN beside a zero)
+// is left to fast_atan2 itself: when any lane is one, the whole batch is redone one by one (rare:
+// exactly zero rotation-matrix elements), so the packed loop needs no zero cases.
 template <std::size_t N>
 [[gnu::always_inline]] inline void fast_atan2_batch(const double (&y)[N], const double (&x)[N],
                                                     double (&out)[N]) {
@@ -91,14 +94,21 @@ template <std::size_t N>
     return _mm_or_pd(_mm_and_pd(mask, a), _mm_andnot_pd(mask, b));
   };
   const auto c = [](double v) { return _mm_set1_pd(v); };
+  __m128d zero_den = zero;
   for (std::size_t i = 0; i < N; i += 2) {
     const __m128d vy = _mm_loadu_pd(y + i), vx = _mm_loadu_pd(x + i);
     const __m128d ax = _mm_andnot_pd(sign, vx), ay = _mm_andnot_pd(sign, vy);
     const __m128d swap = _mm_cmpgt_pd(ay, ax);
-    const __m128d num = select(swap, ax, ay), den = select(swap, ay, ax);
+    // num = swap ? ax : ay, den = swap ? ay : ax: minpd(a, b) is a < b ? a : b and maxpd(a,
+    // b) is a > b ? a : b, the same comparison as swap's (NaN included).
+    const __m128d num = _mm_min_pd(ax, ay), den = _mm_max_pd(ay, ax);
+    zero_den = _mm_or_pd(zero_den, _mm_cmpeq_pd(den, zero));
     const __m128d reduce = _mm_cmpgt_pd(num, _mm_mul_pd(c(0.66), den));
-    const __m128d t = _mm_div_pd(select(reduce, _mm_sub_pd(num, den), num),
-                                 select(reduce, _mm_add_pd(num, den), den));
+    // reduce ? (num - den) / (num + den) : num / den. Where reduce is false the masked
+    // operand is +0, and num - (+0) is num, den + (+0) is den, for every num, den >= +0 or
+    // NaN; where it is true both are finite, so den + num is num + den.
+    const __m128d t = _mm_div_pd(_mm_sub_pd(num, _mm_and_pd(reduce, den)),
+                                 _mm_add_pd(den, _mm_and_pd(reduce, num)));
     const __m128d base = _mm_and_pd(reduce, c(kPio4)),
                   more = _mm_and_pd(reduce, c(0.5 * kMoreBits));
     const __m128d z = _mm_mul_pd(t, t);
@@ -119,11 +129,10 @@ template <std::size_t N>
         _mm_shuffle_epi32(_mm_srai_epi32(_mm_castpd_si128(vx), 31), _MM_SHUFFLE(3, 3, 1, 1)));
     r = select(negative_x, _mm_add_pd(_mm_add_pd(_mm_sub_pd(c(kPio2), r), c(kMoreBits)), c(kPio2)),
                r);
-    r = _mm_or_pd(_mm_andnot_pd(sign, r), _mm_and_pd(sign, vy));  // copysign(r, y)
-    // Both zero: y, or pi with y's sign when x is negative.
-    const __m128d both_zero = _mm_and_pd(_mm_cmpeq_pd(ax, zero), _mm_cmpeq_pd(ay, zero));
-    const __m128d at_zero = select(negative_x, _mm_or_pd(c(kPi), _mm_and_pd(sign, vy)), vy);
-    _mm_storeu_pd(out + i, select(both_zero, at_zero, r));
+    _mm_storeu_pd(out + i, _mm_or_pd(_mm_andnot_pd(sign, r), _mm_and_pd(sign, vy)));  // copysign
+  }
+  if (_mm_movemask_pd(zero_den) != 0) {
+    for (std::size_t i = 0; i < N; ++i) out[i] = fast_atan2(y[i], x[i]);
   }
 #else
   for (std::size_t i = 0; i < N; ++i) out[i] = fast_atan2(y[i], x[i]);
