@@ -279,13 +279,13 @@ template <class Convention>
   return J;
 }
 
-// Angles solved together: each decomposition's inputs (and lone arctangents) gathered
-// first, then every arctangent in one fast_atan2_batch (the same values as fast_atan2 one
+// Angles solved together: each decomposition's inputs gathered first, then every
+// arctangent in one fast_atan2_batch (the same values as fast_atan2 one
 // after the other, with their latency chains side by side). Pairs are written with one
 // 16-byte store each so that the batch's loads are forwarded from them.
-template <int kSlots, int kLonePairs>
+template <int kSlots>
 struct AngleBatch {
-  static constexpr int kAtans = 2 * kSlots + 2 * kLonePairs;
+  static constexpr int kAtans = 2 * kSlots;
   CardanInputs inputs[kSlots];
   bool ok[kSlots];
   alignas(16) double y[kAtans], x[kAtans], angle[kAtans];
@@ -297,15 +297,10 @@ struct AngleBatch {
     inputs[k] = slot_ok ? inputs_of() : CardanInputs{0.0, 1.0, 0.0, 0.0, 1.0};
     store_pair(2 * k, inputs[k].y_alpha, inputs[k].y_gamma, inputs[k].x_alpha, inputs[k].x_gamma);
   }
-  // Lone arctangents atan2(y0, x0), atan2(y1, x1) as pair j.
-  [[gnu::always_inline]] void gather_lone(int j, double y0, double x0, double y1, double x1) {
-    store_pair(2 * kSlots + 2 * j, y0, y1, x0, x1);
-  }
   [[gnu::always_inline]] void solve() { fast_atan2_batch(y, x, angle); }
   Vec3 cardan(int k) const {
     return {angle[2 * k], cardan_beta(inputs[k].s_beta), angle[2 * k + 1]};
   }
-  double lone(int j, int lane) const { return angle[2 * kSlots + 2 * j + lane]; }
 
  private:
   [[gnu::always_inline]] void store_pair(int i, double y0, double y1, double x0, double x1) {
@@ -356,6 +351,10 @@ struct V2 {
 // (x^2 + y^2) + z^2, as squaredNorm() and the chord's sums.
 [[gnu::always_inline]] inline __m128d squared_norm(const V2& a) {
   return _mm_add_pd(_mm_add_pd(_mm_mul_pd(a.x, a.x), _mm_mul_pd(a.y, a.y)), _mm_mul_pd(a.z, a.z));
+}
+// a . b as Eigen's dot() of two Vec3 columns computes it: (ax bx + ay by) + az bz.
+[[gnu::always_inline]] inline __m128d dot(const V2& a, const V2& b) {
+  return _mm_add_pd(_mm_add_pd(_mm_mul_pd(a.x, b.x), _mm_mul_pd(a.y, b.y)), _mm_mul_pd(a.z, b.z));
 }
 // All ones in the lanes where std::isfinite(v).
 [[gnu::always_inline]] inline __m128d finite_lanes(__m128d v) {
@@ -431,6 +430,58 @@ template <int ia, int ib>
 }
 [[gnu::always_inline]] inline __m128d lanes(double l, double r) { return _mm_set_pd(r, l); }
 #endif
+
+// The arm angles of both sides solved in one fast_atan2_batch, every pair of arctangents
+// the left side (lane 0) and the right (lane 1) of one quantity: pairs 0 and 1 the
+// shoulders' (XYZ) alpha and gamma, 2 and 3 the wrists' (YXZ), 4 the elbows' lone
+// arctangent. So the packed stages' axes (V2) give the inputs without a shuffle; the
+// scalar gather fills the same pairs. Each pair is written with one 16-byte store so that
+// the batch's loads are forwarded from it.
+struct ArmAngleBatch {
+  static constexpr int kShoulder = 0, kWrist = 1;
+  alignas(16) double y[10], x[10], angle[10];
+  alignas(16) double s_beta[2][2];  // [decomposition][side]
+
+  [[gnu::always_inline]] void store_lanes(int pair, double y_l, double y_r, double x_l,
+                                          double x_r) {
+#if defined(__SSE2__)
+    _mm_store_pd(y + 2 * pair, _mm_set_pd(y_r, y_l));
+    _mm_store_pd(x + 2 * pair, _mm_set_pd(x_r, x_l));
+#else
+    y[2 * pair] = y_l, y[2 * pair + 1] = y_r, x[2 * pair] = x_l, x[2 * pair + 1] = x_r;
+#endif
+  }
+  // Decomposition `d` of both sides (an unused side's inputs are any finite values).
+  [[gnu::always_inline]] void gather(int d, const CardanInputs& l, const CardanInputs& r) {
+    store_lanes(2 * d, l.y_alpha, r.y_alpha, l.x_alpha, r.x_alpha);
+    store_lanes(2 * d + 1, l.y_gamma, r.y_gamma, l.x_gamma, r.x_gamma);
+    s_beta[d][kL] = l.s_beta;
+    s_beta[d][kR] = r.s_beta;
+  }
+  [[gnu::always_inline]] void gather_elbows(double y_l, double x_l, double y_r, double x_r) {
+    store_lanes(4, y_l, y_r, x_l, x_r);
+  }
+#if defined(__SSE2__)
+  // The same from registers: alpha = atan2(y_alpha, x_alpha) ... per lane.
+  [[gnu::always_inline]] void gather(int d, __m128d y_alpha, __m128d x_alpha, __m128d s,
+                                     __m128d y_gamma, __m128d x_gamma) {
+    _mm_store_pd(y + 4 * d, y_alpha);
+    _mm_store_pd(x + 4 * d, x_alpha);
+    _mm_store_pd(y + 4 * d + 2, y_gamma);
+    _mm_store_pd(x + 4 * d + 2, x_gamma);
+    _mm_store_pd(s_beta[d], s);
+  }
+  [[gnu::always_inline]] void gather_elbows(__m128d y_elbow, __m128d x_elbow) {
+    _mm_store_pd(y + 8, y_elbow);
+    _mm_store_pd(x + 8, x_elbow);
+  }
+#endif
+  [[gnu::always_inline]] void solve() { fast_atan2_batch(y, x, angle); }
+  Vec3 cardan(int d, int side) const {
+    return {angle[4 * d + side], cardan_beta(s_beta[d][side]), angle[4 * d + 2 + side]};
+  }
+  double elbow(int side) const { return angle[8 + side]; }
+};
 
 }  // namespace
 
@@ -666,7 +717,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   // ---- angles of the trunk and head (Nexus conventions, nexus.hpp), here between the
   // arm stages: independent work beside the arms' chains of square roots and divisions.
   {
-    AngleBatch<4, 0> trunk;
+    AngleBatch<4> trunk;
     const bool prog = params.progression.has_value();
     const Mat3 R_lab_prog = R_lab_progression(prog ? *params.progression : Axis::PosX);
     trunk.gather(0, prog && thorax_ok, [&] {
@@ -750,16 +801,19 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   }
   packed = false;
 #if defined(__SSE2__)
+  // The packed stages' humerus, radius and hand axes, kept for the arm angles.
+  V2 hum[3], rad[3], hnd[3];
+  bool segments_packed = false;  // humerus and radius packed (then hands_packed may be)
+  bool hands_packed = false;
   if (wjc_ok[kL] && wjc_ok[kR]) {
     const V2 S = load2(sjc[kL], sjc[kR]);
     const V2 E = load2(ejc[kL], ejc[kR]);
     const V2 W = load2(wjc[kL], wjc[kR]);
     __m128d ok = _mm_and_pd(finite_lanes(E), finite_lanes(W));  // the segments' origins
-    V2 hum[3], rad[3];
     frame2<Z, X>(S - E, E - W, hum, ok);  // humerus_secondary_x(EJC, WJC) = EJC - WJC
     frame2<Z, Y>(E - W, hum[Y], rad, ok);
     if (both(ok)) {
-      packed = true;
+      packed = segments_packed = true;
       store_frame(hum, humerus[kL]->R_lab_segment, humerus[kR]->R_lab_segment);
       store_frame(rad, radius[kL]->R_lab_segment, radius[kR]->R_lab_segment);
       for (int s = kL; s <= kR; ++s) {
@@ -803,15 +857,15 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     const V2 W_mid = load2(wri[kL], wri[kR]);
     const V2 ho = chord2(load2(in.at(Marker::LFIN), in.at(Marker::RFIN)), W, W_mid,
                          lanes(fixed.hand_offset[kL], fixed.hand_offset[kR]), ok);
-    V2 frame[3];
     frame2<Z, Y>(W - ho,
                  (W_mid - load2(in.at(Marker::LWRA), in.at(Marker::RWRA))) *
                      lanes(kArms[kL].sign.hand_y, kArms[kR].sign.hand_y),
-                 frame, ok);
+                 hnd, ok);
     if (both(ok)) {
       packed = true;
+      hands_packed = segments_packed;
       store2(ho, hand[kL]->origin, hand[kR]->origin);
-      store_frame(frame, hand[kL]->R_lab_segment, hand[kR]->R_lab_segment);
+      store_frame(hnd, hand[kL]->R_lab_segment, hand[kR]->R_lab_segment);
       for (int s = kL; s <= kR; ++s) {
         hand_ok[s] = true;
         out.segment_valid.set(idx(kArms[s].hand));
@@ -832,37 +886,72 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     out.segment_valid[idx(arm.hand)] = hand_ok[s];
   }
   // ---- angles of the arms
-  AngleBatch<4, 1> arm_angles;  // shoulders, wrists; the elbows' lone arctangents
-  bool elbow_ok[2];
-  double elbow_y[2] = {0.0, 0.0}, elbow_x[2] = {1.0, 1.0};
+  ArmAngleBatch arm_angles;
+  bool shoulder_ok[2], wrist_ok[2], elbow_ok[2];
   for (int s = kL; s <= kR; ++s) {
-    arm_angles.gather(s, thorax_ok && humerus_ok[s], [&] {
-      return cardan_xyz_inputs(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment});
-    });
-    arm_angles.gather(2 + s, radius_ok[s] && hand_ok[s], [&] {
-      return cardan_yxz_inputs(RelativeRotation{radius[s]->R_lab_segment, hand[s]->R_lab_segment});
-    });
+    shoulder_ok[s] = thorax_ok && humerus_ok[s];
+    wrist_ok[s] = radius_ok[s] && hand_ok[s];
     // The radius shares the humerus Y axis: a pure rotation about Y, taken with atan2
     // so that flexion beyond 90 deg is not folded (equals the XYZ beta below 90 deg).
     elbow_ok[s] = humerus_ok[s] && radius_ok[s];
-    if (elbow_ok[s]) {
-      const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
-      elbow_y[s] = R(0, 2);
-      elbow_x[s] = R(2, 2);
-    }
   }
-  arm_angles.gather_lone(0, elbow_y[kL], elbow_x[kL], elbow_y[kR], elbow_x[kR]);
+  bool gathered = false;
+#if defined(__SSE2__)
+  if (hands_packed) {
+    // Every arm segment of both sides is in registers (and the thorax valid, which the
+    // shoulder stage needed): the relative rotations' elements R(i, j) = a_i . b_j per
+    // lane, the same products and sums as RelativeRotation's dot().
+    const __m128d sign = _mm_set1_pd(-0.0);
+    const V2 T[3] = {broadcast(thorax.R_lab_segment.col(X)), broadcast(thorax.R_lab_segment.col(Y)),
+                     broadcast(thorax.R_lab_segment.col(Z))};
+    // cardan_xyz_inputs(R_thorax_humerus): -R(1,2), R(2,2), R(0,2), -R(0,1), R(0,0).
+    arm_angles.gather(ArmAngleBatch::kShoulder, _mm_xor_pd(dot(T[Y], hum[Z]), sign),
+                      dot(T[Z], hum[Z]), dot(T[X], hum[Z]), _mm_xor_pd(dot(T[X], hum[Y]), sign),
+                      dot(T[X], hum[X]));
+    // cardan_yxz_inputs(R_radius_hand): R(0,2), R(2,2), -R(1,2), R(1,0), R(1,1).
+    arm_angles.gather(ArmAngleBatch::kWrist, dot(rad[X], hnd[Z]), dot(rad[Z], hnd[Z]),
+                      _mm_xor_pd(dot(rad[Y], hnd[Z]), sign), dot(rad[Y], hnd[X]),
+                      dot(rad[Y], hnd[Y]));
+    // R_humerus_radius(0, 2) and (2, 2).
+    arm_angles.gather_elbows(dot(hum[X], rad[Z]), dot(hum[Z], rad[Z]));
+    gathered = true;
+  }
+#endif
+  if (!gathered) {
+    constexpr CardanInputs kUnused{0.0, 1.0, 0.0, 0.0, 1.0};
+    CardanInputs shoulder[2], wrist[2];
+    double elbow_y[2] = {0.0, 0.0}, elbow_x[2] = {1.0, 1.0};
+    for (int s = kL; s <= kR; ++s) {
+      shoulder[s] =
+          shoulder_ok[s]
+              ? cardan_xyz_inputs(RelativeRotation{thorax.R_lab_segment, humerus[s]->R_lab_segment})
+              : kUnused;
+      wrist[s] = wrist_ok[s] ? cardan_yxz_inputs(RelativeRotation{radius[s]->R_lab_segment,
+                                                                  hand[s]->R_lab_segment})
+                             : kUnused;
+      if (elbow_ok[s]) {
+        const RelativeRotation R{humerus[s]->R_lab_segment, radius[s]->R_lab_segment};
+        elbow_y[s] = R(0, 2);
+        elbow_x[s] = R(2, 2);
+      }
+    }
+    arm_angles.gather(ArmAngleBatch::kShoulder, shoulder[kL], shoulder[kR]);
+    arm_angles.gather(ArmAngleBatch::kWrist, wrist[kL], wrist[kR]);
+    arm_angles.gather_elbows(elbow_y[kL], elbow_x[kL], elbow_y[kR], elbow_x[kR]);
+  }
   arm_angles.solve();
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
   for (int s = kL; s <= kR; ++s) {
-    if (arm_angles.ok[s]) {
-      angles.set(kShoulder[s], nexus::shoulder_angles(kArms[s].side, arm_angles.cardan(s)));
+    if (shoulder_ok[s]) {
+      angles.set(kShoulder[s], nexus::shoulder_angles(
+                                   kArms[s].side, arm_angles.cardan(ArmAngleBatch::kShoulder, s)));
     }
-    if (elbow_ok[s]) angles.set(kElbow[s], Vec3(arm_angles.lone(0, s), 0.0, 0.0));
-    if (arm_angles.ok[2 + s]) {
-      angles.set(kWrist[s], nexus::wrist_angles(kArms[s].side, arm_angles.cardan(2 + s)));
+    if (elbow_ok[s]) angles.set(kElbow[s], Vec3(arm_angles.elbow(s), 0.0, 0.0));
+    if (wrist_ok[s]) {
+      angles.set(kWrist[s],
+                 nexus::wrist_angles(kArms[s].side, arm_angles.cardan(ArmAngleBatch::kWrist, s)));
     }
   }
   angles.finish(out);
