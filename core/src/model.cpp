@@ -101,9 +101,11 @@ inline double offset_mm(const Measurements& m, Measure which, double md) {
 struct Usable {
   std::bitset<kMarkerCount> bits;
   bool operator()(Marker m) const { return bits.test(static_cast<std::size_t>(m)); }
+  // One mask test (a chain of bit tests otherwise).
   template <class... M>
   bool all(M... m) const {
-    return ((*this)(m) && ...);
+    const unsigned long mask = ((1ul << static_cast<unsigned>(m)) | ...);
+    return (bits.to_ulong() & mask) == mask;
   }
 };
 
@@ -196,8 +198,8 @@ inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
 
 // The frame's angle outputs in radians, converted together by finish(): the same values
 // as set_angle() one by one, 42 components two per SSE2 instruction when every one is
-// within one turn of (-180, 180] degrees (always, for atan2 and asin outputs; otherwise
-// set_angle() for each).
+// within (-540, 540) degrees, i.e. one turn off (-180, 180] at most (always, for atan2 and
+// asin outputs; otherwise set_angle() for each).
 struct AngleOutputs {
   alignas(16) double rad[3 * kAngleCount];
   std::bitset<kAngleCount> computed;
@@ -216,14 +218,14 @@ struct AngleOutputs {
     const __m128d to_deg = _mm_set1_pd(kDegPerRad), half_turn = _mm_set1_pd(180.0),
                   minus_half_turn = _mm_set1_pd(-180.0), turn = _mm_set1_pd(360.0),
                   minus_turn = _mm_set1_pd(-360.0), three_halves = _mm_set1_pd(540.0),
-                  minus_three_halves = _mm_set1_pd(-540.0);
+                  sign = _mm_set1_pd(-0.0);
     double* deg = out.angles_deg[0].data();  // rad is kept for the fallback below
     __m128d in_range = _mm_castsi128_pd(_mm_set1_epi32(-1));
     for (std::size_t i = 0; i < 3 * kAngleCount; i += 2) {
       const __m128d d = _mm_mul_pd(_mm_load_pd(rad + i), to_deg);
-      // wrap_deg's one-turn cases: d - 360 on (180, 540], d + 360 on (-540, -180].
-      in_range = _mm_and_pd(
-          in_range, _mm_and_pd(_mm_cmpgt_pd(d, minus_three_halves), _mm_cmple_pd(d, three_halves)));
+      // wrap_deg's one-turn cases: d - 360 on (180, 540], d + 360 on (-540, -180]; |d| < 540
+      // is within them (and false for NaN). d = 540 goes to set_angle, which gives the same.
+      in_range = _mm_and_pd(in_range, _mm_cmplt_pd(_mm_andnot_pd(sign, d), three_halves));
       const __m128d shift = _mm_or_pd(_mm_and_pd(_mm_cmpgt_pd(d, half_turn), turn),
                                       _mm_and_pd(_mm_cmple_pd(d, minus_half_turn), minus_turn));
       _mm_storeu_pd(deg + i, _mm_sub_pd(d, shift));

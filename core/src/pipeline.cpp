@@ -244,14 +244,16 @@ Status check_limits(const CalibrationLimits& limits, const CalibrationQuality& q
 
 // Each of the 42 components of `now` moved by one turn towards `before` when it is more
 // than 180 deg away (now - 360 above, now + 360 below: a - (-360) is exactly a + 360);
-// returns the largest |now - before| after. Two components per SSE2 instruction, no
-// branches.
+// returns the largest |now - before| after. The moved values are also written to `copy`.
+// Two components per SSE2 instruction, no branches.
 double unwrap_one_turn(std::array<Vec3, kAngleCount>& now_angles,
-                       const std::array<Vec3, kAngleCount>& before_angles) {
+                       const std::array<Vec3, kAngleCount>& before_angles,
+                       std::array<Vec3, kAngleCount>& copy) {
   constexpr std::size_t n = 3 * kAngleCount;
   static_assert(sizeof(now_angles) == n * sizeof(double), "angles are 42 packed doubles");
   double* now = now_angles[0].data();
   const double* before = before_angles[0].data();
+  double* copied = copy[0].data();
 #if defined(__SSE2__)
   static_assert(n % 2 == 0, "pairs");
   const __m128d sign = _mm_set1_pd(-0.0), half_turn = _mm_set1_pd(180.0),
@@ -265,6 +267,7 @@ double unwrap_one_turn(std::array<Vec3, kAngleCount>& now_angles,
                                     _mm_and_pd(_mm_cmplt_pd(d, minus_half_turn), minus_turn));
     const __m128d moved = _mm_sub_pd(a, shift);
     _mm_storeu_pd(now + i, moved);
+    _mm_storeu_pd(copied + i, moved);
     worst = _mm_max_pd(worst, _mm_andnot_pd(sign, _mm_sub_pd(moved, b)));
   }
   return std::max(_mm_cvtsd_f64(worst), _mm_cvtsd_f64(_mm_unpackhi_pd(worst, worst)));
@@ -273,6 +276,7 @@ double unwrap_one_turn(std::array<Vec3, kAngleCount>& now_angles,
   for (std::size_t i = 0; i < n; ++i) {
     const double d = now[i] - before[i];
     now[i] = d > 180.0 ? now[i] - 360.0 : d < -180.0 ? now[i] + 360.0 : now[i];
+    copied[i] = now[i];
     worst = std::max(worst, std::abs(now[i] - before[i]));
   }
   return worst;
@@ -348,8 +352,11 @@ struct Pipeline::Impl {
   std::optional<Axis> seq_travel;
   std::optional<Axis> seq_facing;  // thorax facing of the sequence's first frame with one
 
-  // Angle continuity within the sequence: the last triple written per angle.
-  std::array<Vec3, kAngleCount> prev_angles{};
+  // Angle continuity within the sequence: the last triple written per angle, in one of two
+  // buffers: the fast path writes the frame's triples to the other as it unwraps them and
+  // then switches to it (no copy).
+  std::array<std::array<Vec3, kAngleCount>, 2> prev_buffers{};
+  std::size_t prev_at = 0;
   std::bitset<kAngleCount> prev_valid;
   std::optional<Axis> last_progression;
   std::optional<Axis> offline_progression;
@@ -567,6 +574,7 @@ struct Pipeline::Impl {
         prev_valid.reset(static_cast<std::size_t>(a));
       }
     }
+    std::array<Vec3, kAngleCount>& prev_angles = prev_buffers[prev_at];
     const std::bitset<kAngleCount> both = out.angle_valid & prev_valid;
     if (both == out.angle_valid) {
       // Fast path, every valid angle has a previous triple: the null ones take their
@@ -580,9 +588,9 @@ struct Pipeline::Impl {
       }
       // One turn at most here; larger steps take the full path, which unwraps again from
       // these (same rotation) values.
-      const double worst = unwrap_one_turn(out.angles_deg, prev_angles);
+      const double worst = unwrap_one_turn(out.angles_deg, prev_angles, prev_buffers[prev_at ^ 1]);
       if (worst <= 90.0) {
-        prev_angles = out.angles_deg;
+        prev_at ^= 1;  // the copy of out.angles_deg
         return;
       }
     }
