@@ -407,11 +407,12 @@ struct V2 {
   return J;
 }
 
-// frame_from<ia, ib>() per lane: the columns of both sides' R_lab.
-template <int ia, int ib>
-[[gnu::always_inline]] inline void frame2(const V2& primary, const V2& secondary, V2 (&col)[3],
-                                          __m128d& ok) {
-  constexpr bool cyclic = ib == (ia + 1) % 3;
+// frame_from()'s axes per lane: ea along primary, ec the normalised cross product (primary
+// x secondary when `cyclic`, secondary x primary otherwise) and eb the third by the
+// right-hand rule.
+template <bool cyclic>
+[[gnu::always_inline]] inline void frame_axes2(const V2& primary, const V2& secondary, V2& ea,
+                                               V2& eb, V2& ec, __m128d& ok) {
   const V2 c = cyclic ? cross(primary, secondary) : cross(secondary, primary);
   const __m128d p2 = squared_norm(primary), c2 = squared_norm(c);
   const __m128d floor = _mm_mul_pd(_mm_mul_pd(_mm_set1_pd(kMinLength * kMinLength), p2),
@@ -419,12 +420,16 @@ template <int ia, int ib>
   ok = _mm_and_pd(
       ok, _mm_and_pd(long_enough(p2), _mm_and_pd(finite_lanes(c2), _mm_cmpgt_pd(c2, floor))));
   const __m128d one = _mm_set1_pd(1.0);
-  const V2 ea = primary * _mm_div_pd(one, _mm_sqrt_pd(p2));
-  const V2 ec = c * _mm_div_pd(one, _mm_sqrt_pd(c2));
+  ea = primary * _mm_div_pd(one, _mm_sqrt_pd(p2));
+  ec = c * _mm_div_pd(one, _mm_sqrt_pd(c2));
+  eb = cyclic ? cross(ec, ea) : cross(ea, ec);
+}
+// frame_from<ia, ib>() per lane: the columns of both sides' R_lab.
+template <int ia, int ib>
+[[gnu::always_inline]] inline void frame2(const V2& primary, const V2& secondary, V2 (&col)[3],
+                                          __m128d& ok) {
   constexpr int ic = 3 - ia - ib;
-  col[ia] = ea;
-  col[ic] = ec;
-  col[ib] = cyclic ? cross(ec, ea) : cross(ea, ec);
+  frame_axes2<ib == (ia + 1) % 3>(primary, secondary, col[ia], col[ib], col[ic], ok);
 }
 [[gnu::always_inline]] inline void store_frame(const V2 (&col)[3], Mat3& l, Mat3& r) {
   static_assert(!Mat3::IsRowMajor, "columns are contiguous");
@@ -594,14 +599,47 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
 
   const Usable u = usable_markers(in);
 
-  // ---- head
+  // ---- head and thorax
   // Segments are built in place in `out` (an invalid one's value is unspecified).
   SegmentPose& head = out.segments[idx(Segment::Head)];
-  bool head_ok = false;
+  SegmentPose& thorax = out.segments[idx(Segment::Thorax)];
+  bool head_ok = false, thorax_ok = false;
   const bool head_offset_known =
       params.head_offset_rad ? std::isfinite(*params.head_offset_rad) : !params.head_needs_offset;
-  if (head_offset_known && u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD) &&
-      head_frame(in, head)) {
+  const bool head_inputs =
+      head_offset_known && u.all(Marker::LFHD, Marker::RFHD, Marker::LBHD, Marker::RBHD);
+  const bool thorax_inputs = u.all(Marker::C7, Marker::T10, Marker::CLAV, Marker::STRN);
+  const Vec3& c7 = in.at(Marker::C7);
+  const Vec3& t10 = in.at(Marker::T10);
+  const Vec3& clav = in.at(Marker::CLAV);
+  const Vec3& strn = in.at(Marker::STRN);
+  bool head_framed = false, thorax_framed = false;
+#if defined(__SSE2__)
+  if (head_inputs && thorax_inputs) {
+    // Both frames in the two SSE2 lanes, the head's (head_frame: frame_from<X, Y>) in lane 0
+    // and the thorax's (frame_from<Z, X>) in lane 1: each is mid(A, B) - mid(C, D) along
+    // its first axis, mid(A, C) - mid(B, D) towards its second, and both axis orders are
+    // cyclic, so the lanes run the same operations as the scalar code.
+    const V2 A = load2(in.at(Marker::LFHD), clav), B = load2(in.at(Marker::RFHD), c7),
+             C = load2(in.at(Marker::LBHD), strn), D = load2(in.at(Marker::RBHD), t10);
+    const __m128d half = _mm_set1_pd(0.5);
+    const V2 front = (A + B) * half;  // lane 0: the head origin
+    __m128d ok = _mm_castsi128_pd(_mm_set1_epi32(-1));
+    V2 first, second, third;
+    frame_axes2<true>(front - (C + D) * half, (A + C) * half - (B + D) * half, first, second, third,
+                      ok);
+    if (both(ok)) {
+      store2(first, head.R_lab_segment.col(X).data(), thorax.R_lab_segment.col(Z).data());
+      store2(second, head.R_lab_segment.col(Y).data(), thorax.R_lab_segment.col(X).data());
+      store2(third, head.R_lab_segment.col(Z).data(), thorax.R_lab_segment.col(Y).data());
+      _mm_storeu_pd(head.origin.data(), _mm_unpacklo_pd(front.x, front.y));
+      _mm_store_sd(head.origin.data() + 2, front.z);
+      head_framed = thorax_framed = true;
+    }
+  }
+#endif
+  if (!head_framed && head_inputs) head_framed = head_frame(in, head);
+  if (head_framed) {
     if (params.head_offset_rad) {
       // A subject's offset is fixed once locked: its cosine and sine are kept per thread.
       thread_local double last_offset = std::numeric_limits<double>::quiet_NaN(), cos_offset = 1.0,
@@ -616,21 +654,14 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     head_ok = finite_pose(head);
     out.segment_valid[idx(Segment::Head)] = head_ok;
   }
-
-  // ---- thorax
-  SegmentPose& thorax = out.segments[idx(Segment::Thorax)];
-  bool thorax_ok = false;
-  if (u.all(Marker::C7, Marker::T10, Marker::CLAV, Marker::STRN)) {
-    const Vec3& c7 = in.at(Marker::C7);
-    const Vec3& t10 = in.at(Marker::T10);
-    const Vec3& clav = in.at(Marker::CLAV);
-    const Vec3& strn = in.at(Marker::STRN);
-    if (frame_from<Z, X>(mid(clav, c7) - mid(strn, t10), mid(clav, strn) - mid(c7, t10),
-                         thorax.R_lab_segment)) {
-      thorax.origin = clav - (fixed.marker_diameter / 2.0) * thorax.R_lab_segment.col(X);
-      thorax_ok = finite_pose(thorax);
-      out.segment_valid[idx(Segment::Thorax)] = thorax_ok;
-    }
+  if (!thorax_framed && thorax_inputs) {
+    thorax_framed = frame_from<Z, X>(mid(clav, c7) - mid(strn, t10), mid(clav, strn) - mid(c7, t10),
+                                     thorax.R_lab_segment);
+  }
+  if (thorax_framed) {
+    thorax.origin = clav - (fixed.marker_diameter / 2.0) * thorax.R_lab_segment.col(X);
+    thorax_ok = finite_pose(thorax);
+    out.segment_valid[idx(Segment::Thorax)] = thorax_ok;
   }
 
   // ---- pelvis (optional, Spine angles only)
