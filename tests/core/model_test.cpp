@@ -497,19 +497,29 @@ TEST(Gaps, EveryDroppedMarkerNullsExactlyItsDependentsAndLeavesTheRestBitIdentic
   }
 }
 
+// The synthetic pose turned about random axes and moved, every marker jittered by ~5 mm.
+MarkerFrame random_pose(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> turn(-3.2, 3.2);
+  std::normal_distribution<double> jitter(0.0, 5.0);
+  MarkerFrame f =
+      testpose::moved(testpose::frame(), rotation_cardan_xyz(Vec3(turn(rng), turn(rng), turn(rng))),
+                      Vec3(jitter(rng) * 100, jitter(rng) * 100, 0));
+  for (auto& q : f.p_lab) q += Vec3(jitter(rng), jitter(rng), jitter(rng));
+  return f;
+}
+ModelParams params_with_head_offset() {
+  ModelParams p = params_plus_x();
+  p.head_offset_rad = 0.2;
+  return p;
+}
+
 // The model computes both arms together (two SSE2 lanes where available) and one arm alone
 // when the other fails at some stage: the surviving arm's outputs must not depend on which.
 TEST(Gaps, OneArmFailingAtAnyStageLeavesTheOtherArmBitIdenticalOverRandomPoses) {
   std::mt19937_64 rng(13);
-  std::uniform_real_distribution<double> turn(-3.2, 3.2);
-  std::normal_distribution<double> jitter(0.0, 5.0);
-  ModelParams p = params_plus_x();
-  p.head_offset_rad = 0.2;
+  const ModelParams p = params_with_head_offset();
   for (int i = 0; i < 2000; ++i) {
-    MarkerFrame full = testpose::moved(testpose::frame(),
-                                       rotation_cardan_xyz(Vec3(turn(rng), turn(rng), turn(rng))),
-                                       Vec3(jitter(rng) * 100, jitter(rng) * 100, 0));
-    for (auto& q : full.p_lab) q += Vec3(jitter(rng), jitter(rng), jitter(rng));
+    const MarkerFrame full = random_pose(rng);
     const Kinematics k0 = run(full, p);
     const bool left_fails = i % 2 == 0;  // the arm made to fail; the other is compared
     const auto side = [&](Marker l, Marker r) { return left_fails ? l : r; };
@@ -556,6 +566,57 @@ TEST(Gaps, OneArmFailingAtAnyStageLeavesTheOtherArmBitIdenticalOverRandomPoses) 
     const Segment failed = left_fails ? Segment::LHand : Segment::RHand;
     EXPECT_FALSE(k.has(failed)) << i;
     EXPECT_TRUE(k0.has(failed)) << i;
+  }
+}
+
+// The head and thorax frames are built in the two lanes of SSE2 registers when both have
+// their markers (core/src/model.cpp): one of them failing (so both are built one by one)
+// must leave the other, and everything computed from it, bit for bit the same.
+TEST(Gaps, HeadOrThoraxFailingLeavesTheOtherBitIdenticalOverRandomPoses) {
+  std::mt19937_64 rng(17);
+  const ModelParams p = params_with_head_offset();
+  for (int i = 0; i < 2000; ++i) {
+    const bool head_fails = i % 2 == 0;  // else the thorax fails
+    MarkerFrame f = random_pose(rng);
+    const Kinematics k0 = run(f, p);  // both frames in lanes
+    switch ((i / 2) % 3) {
+      case 0:  // a marker missing
+        f.clear(head_fails ? Marker::LFHD : Marker::C7);
+        break;
+      case 1:  // no first axis
+        if (head_fails) {
+          f.set(Marker::LFHD, f.at(Marker::LBHD));
+          f.set(Marker::RFHD, f.at(Marker::RBHD));
+        } else {
+          f.set(Marker::CLAV, f.at(Marker::STRN));
+          f.set(Marker::C7, f.at(Marker::T10));
+        }
+        break;
+      case 2:  // a finite marker whose arithmetic overflows
+        f.set(head_fails ? Marker::LBHD : Marker::T10, Vec3(1e300, -1e300, 1e300));
+        break;
+    }
+    const Kinematics k = run(f, p);
+    const auto expect_kept = [&](auto o) {
+      ASSERT_EQ(k.has(o), k0.has(o)) << i << " " << name(o);
+      if (k0.has(o)) {
+        EXPECT_TRUE(same_bits(k.at(o), k0.at(o))) << i << " " << name(o);
+      }
+    };
+    if (head_fails) {
+      EXPECT_FALSE(k.has(Segment::Head)) << i;
+      for (Segment s : {Segment::Thorax, Segment::LClavicle, Segment::RHumerus, Segment::LHand})
+        expect_kept(s);
+      for (Joint j : {Joint::LSJC, Joint::REJC, Joint::LWJC}) expect_kept(j);
+      for (Angle a : {Angle::LThorax, Angle::RThorax, Angle::LShoulder, Angle::RShoulder,
+                      Angle::LElbow, Angle::RWrist, Angle::LSpine})
+        expect_kept(a);
+    } else {
+      EXPECT_FALSE(k.has(Segment::Thorax)) << i;
+      expect_kept(Segment::Head);
+      expect_kept(Angle::LHead);
+      expect_kept(Angle::RHead);
+    }
   }
 }
 
