@@ -694,6 +694,10 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   // when a lane fails a check the packed stage writes nothing and the scalar one runs.
   bool packed = false;
 #if defined(__SSE2__)
+  // The packed stages' joint centres, kept in registers for the next packed stages (the
+  // same values as sjc[], ejc[], wjc[], wri[]; otherwise those are loaded).
+  V2 sjc_lanes{}, ejc_lanes{}, wjc_lanes{}, wri_lanes{};
+  bool sjc_packed = false, wjc_packed = false;
   const __m128d all_lanes = _mm_castsi128_pd(_mm_set1_epi32(-1));
   if (thorax_ok && fixed.shoulder_ok[kL] && fixed.shoulder_ok[kR] &&
       u.all(Marker::LSHO, Marker::RSHO)) {
@@ -713,6 +717,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     if (both(ok)) {
       packed = true;
       store2(j, sjc[kL], sjc[kR]);
+      sjc_lanes = j;
+      sjc_packed = true;
       store_frame(clavicle, out.segments[idx(Segment::LClavicle)].R_lab_segment,
                   out.segments[idx(Segment::RClavicle)].R_lab_segment);
       for (int s = kL; s <= kR; ++s) {
@@ -782,7 +788,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
       fixed.wrist_ok[kR] &&
       u.all(Marker::LELB, Marker::LWRA, Marker::LWRB, Marker::RELB, Marker::RWRA, Marker::RWRB)) {
     __m128d ok = all_lanes;
-    const V2 S = load2(sjc[kL], sjc[kR]);
+    const V2 S = sjc_packed ? sjc_lanes : load2(sjc[kL], sjc[kR]);
     const V2 elb = load2(in.at(Marker::LELB), in.at(Marker::RELB));
     const V2 wra = load2(in.at(Marker::LWRA), in.at(Marker::RWRA));
     const V2 wrb = load2(in.at(Marker::LWRB), in.at(Marker::RWRB));
@@ -801,6 +807,10 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
       store2(W_mid, wri[kL], wri[kR]);
       store2(e, ejc[kL], ejc[kR]);
       store2(w, wjc[kL], wjc[kR]);
+      wri_lanes = W_mid;
+      ejc_lanes = e;
+      wjc_lanes = w;
+      wjc_packed = true;
       for (int s = kL; s <= kR; ++s) {
         wjc_ok[s] = true;
         out.joints[idx(kArms[s].ejc)] = ejc[s];
@@ -839,9 +849,9 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   bool segments_packed = false;  // humerus and radius packed (then hands_packed may be)
   bool hands_packed = false;
   if (wjc_ok[kL] && wjc_ok[kR]) {
-    const V2 S = load2(sjc[kL], sjc[kR]);
-    const V2 E = load2(ejc[kL], ejc[kR]);
-    const V2 W = load2(wjc[kL], wjc[kR]);
+    const V2 S = sjc_packed ? sjc_lanes : load2(sjc[kL], sjc[kR]);
+    const V2 E = wjc_packed ? ejc_lanes : load2(ejc[kL], ejc[kR]);
+    const V2 W = wjc_packed ? wjc_lanes : load2(wjc[kL], wjc[kR]);
     __m128d ok = _mm_and_pd(finite_lanes(E), finite_lanes(W));  // the segments' origins
     frame2<Z, X>(S - E, E - W, hum, ok);  // humerus_secondary_x(EJC, WJC) = EJC - WJC
     frame2<Z, Y>(E - W, hum[Y], rad, ok);
@@ -886,8 +896,8 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   if (radius_ok[kL] && radius_ok[kR] && fixed.hand_ok[kL] && fixed.hand_ok[kR] &&
       u.all(Marker::LFIN, Marker::RFIN)) {
     __m128d ok = all_lanes;
-    const V2 W = load2(wjc[kL], wjc[kR]);
-    const V2 W_mid = load2(wri[kL], wri[kR]);
+    const V2 W = wjc_packed ? wjc_lanes : load2(wjc[kL], wjc[kR]);
+    const V2 W_mid = wjc_packed ? wri_lanes : load2(wri[kL], wri[kR]);
     const V2 ho = chord2(load2(in.at(Marker::LFIN), in.at(Marker::RFIN)), W, W_mid,
                          lanes(fixed.hand_offset[kL], fixed.hand_offset[kR]), ok);
     frame2<Z, Y>(W - ho,
