@@ -196,6 +196,21 @@ inline void set_angle(Kinematics& out, Angle a, const Vec3& rad) {
   out.angle_valid.set(idx(a));
 }
 
+// AngleOutputs::set_both's layout: every right-side angle right after its left one, the
+// left one at an even index.
+constexpr bool left_right_adjacent() {
+  constexpr Angle left[] = {Angle::LHead,     Angle::LThorax, Angle::LNeck, Angle::LSpine,
+                            Angle::LShoulder, Angle::LElbow,  Angle::LWrist};
+  constexpr Angle right[] = {Angle::RHead,     Angle::RThorax, Angle::RNeck, Angle::RSpine,
+                             Angle::RShoulder, Angle::RElbow,  Angle::RWrist};
+  for (std::size_t i = 0; i < std::size(left); ++i) {
+    const auto l = static_cast<int>(left[i]);
+    if (l % 2 != 0 || static_cast<int>(right[i]) != l + 1) return false;
+  }
+  return true;
+}
+static_assert(left_right_adjacent(), "angles come in left/right pairs");
+
 // The frame's angle outputs in radians, converted together by finish(): the same values
 // as set_angle() one by one, 42 components two per SSE2 instruction when every one is
 // within (-540, 540) degrees, i.e. one turn off (-180, 180] at most (always, for atan2 and
@@ -207,6 +222,21 @@ struct AngleOutputs {
   [[gnu::always_inline]] void set(Angle a, const Vec3& r) {
     Eigen::Map<Vec3>(rad + 3 * idx(a)) = r;
     computed.set(idx(a));
+  }
+  // A left/right pair (left's index even: its six components start 16-byte aligned) in
+  // three 16-byte stores, so that finish()'s 16-byte loads are forwarded from them (a load
+  // across two 8-byte stores waits for both to reach the cache).
+  [[gnu::always_inline]] void set_both(Angle left, const Vec3& l, const Vec3& r) {
+    double* p = rad + 3 * idx(left);
+#if defined(__SSE2__)
+    _mm_store_pd(p, _mm_set_pd(l.y(), l.x()));
+    _mm_store_pd(p + 2, _mm_set_pd(r.x(), l.z()));
+    _mm_store_pd(p + 4, _mm_set_pd(r.z(), r.y()));
+#else
+    Eigen::Map<Vec3>(p) = l;
+    Eigen::Map<Vec3>(p + 3) = r;
+#endif
+    computed.set(idx(left)).set(idx(left) + 1);
   }
   [[gnu::always_inline]] void finish(Kinematics& out) {
     for (auto missing = ~computed.to_ulong() & ((1ul << kAngleCount) - 1); missing;
@@ -242,13 +272,12 @@ struct AngleOutputs {
   }
 };
 
-// Left/right pair of Nexus angle outputs from one Cardan decomposition (radians), by the
-// side's convention in nexus.hpp.
+// Left/right pair of Nexus angle outputs (`left` and the next angle, its right side) from
+// one Cardan decomposition (radians), by the side's convention in nexus.hpp.
 template <class Convention>
-[[gnu::always_inline]] inline void set_pair(AngleOutputs& angles, Angle left, Angle right,
-                                            const Vec3& c, Convention convention) {
-  angles.set(left, convention(nexus::Side::Left, c));
-  angles.set(right, convention(nexus::Side::Right, c));
+[[gnu::always_inline]] inline void set_pair(AngleOutputs& angles, Angle left, const Vec3& c,
+                                            Convention convention) {
+  angles.set_both(left, convention(nexus::Side::Left, c), convention(nexus::Side::Right, c));
 }
 
 // chord() inlined into the model: its arguments are fresh temporaries there, and passing
@@ -772,14 +801,10 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
       return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
     });
     trunk.solve();
-    if (trunk.ok[0])
-      set_pair(angles, Angle::LThorax, Angle::RThorax, trunk.cardan(0), nexus::thorax_angles);
-    if (trunk.ok[1])
-      set_pair(angles, Angle::LHead, Angle::RHead, trunk.cardan(1), nexus::head_angles);
-    if (trunk.ok[2])
-      set_pair(angles, Angle::LNeck, Angle::RNeck, trunk.cardan(2), nexus::neck_spine_angles);
-    if (trunk.ok[3])
-      set_pair(angles, Angle::LSpine, Angle::RSpine, trunk.cardan(3), nexus::neck_spine_angles);
+    if (trunk.ok[0]) set_pair(angles, Angle::LThorax, trunk.cardan(0), nexus::thorax_angles);
+    if (trunk.ok[1]) set_pair(angles, Angle::LHead, trunk.cardan(1), nexus::head_angles);
+    if (trunk.ok[2]) set_pair(angles, Angle::LNeck, trunk.cardan(2), nexus::neck_spine_angles);
+    if (trunk.ok[3]) set_pair(angles, Angle::LSpine, trunk.cardan(3), nexus::neck_spine_angles);
   }
   // Elbow and wrist joint centres.
   packed = false;
@@ -986,6 +1011,22 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   constexpr Angle kShoulder[2] = {Angle::LShoulder, Angle::RShoulder};
   constexpr Angle kElbow[2] = {Angle::LElbow, Angle::RElbow};
   constexpr Angle kWrist[2] = {Angle::LWrist, Angle::RWrist};
+  if (shoulder_ok[kL] && shoulder_ok[kR] && elbow_ok[kL] && elbow_ok[kR] && wrist_ok[kL] &&
+      wrist_ok[kR]) {
+    // Every arm angle of both sides: each left/right pair with set_both's 16-byte stores
+    // (finish() reads them right after).
+    constexpr int kS = ArmAngleBatch::kShoulder, kW = ArmAngleBatch::kWrist;
+    angles.set_both(Angle::LShoulder,
+                    nexus::shoulder_angles(nexus::Side::Left, arm_angles.cardan(kS, kL)),
+                    nexus::shoulder_angles(nexus::Side::Right, arm_angles.cardan(kS, kR)));
+    angles.set_both(Angle::LWrist,
+                    nexus::wrist_angles(nexus::Side::Left, arm_angles.cardan(kW, kL)),
+                    nexus::wrist_angles(nexus::Side::Right, arm_angles.cardan(kW, kR)));
+    angles.set_both(Angle::LElbow, Vec3(arm_angles.elbow(kL), 0.0, 0.0),
+                    Vec3(arm_angles.elbow(kR), 0.0, 0.0));
+    angles.finish(out);
+    return;
+  }
   for (int s = kL; s <= kR; ++s) {
     if (shoulder_ok[s]) {
       angles.set(kShoulder[s], nexus::shoulder_angles(
