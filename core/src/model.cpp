@@ -547,24 +547,26 @@ FixedValues fixed_values(const Measurements& m) {
   return f;
 }
 
-Mat3 R_lab_progression(Axis a) {
-  Mat3 R;
-  switch (a) {
-    case Axis::PosX:
-      R << 1, 0, 0, 0, 1, 0, 0, 0, 1;
-      break;
-    case Axis::NegX:
-      R << -1, 0, 0, 0, -1, 0, 0, 0, 1;
-      break;
-    case Axis::PosY:
-      R << 0, -1, 0, 1, 0, 0, 0, 0, 1;
-      break;
-    case Axis::NegY:
-      R << 0, 1, 0, -1, 0, 0, 0, 0, 1;
-      break;
+namespace {
+// R_lab_progression's four matrices, built once: the model reads the frame's one in place
+// (no call, no matrix built per frame).
+struct ProgressionTable {
+  Mat3 R[4];
+  ProgressionTable() {
+    R[static_cast<int>(Axis::PosX)] << 1, 0, 0, 0, 1, 0, 0, 0, 1;
+    R[static_cast<int>(Axis::NegX)] << -1, 0, 0, 0, -1, 0, 0, 0, 1;
+    R[static_cast<int>(Axis::PosY)] << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+    R[static_cast<int>(Axis::NegY)] << 0, 1, 0, -1, 0, 0, 0, 0, 1;
   }
-  return R;
+};
+// Built on first use (so also from another translation unit's static initialisation).
+inline const Mat3& progression_matrix(Axis a) {
+  static const ProgressionTable table;
+  return table.R[static_cast<int>(a)];
 }
+}  // namespace
+
+Mat3 R_lab_progression(Axis a) { return progression_matrix(a); }
 
 std::optional<double> head_offset_angle(const MarkerFrame& in) {
   const Usable u = usable_markers(in);
@@ -787,7 +789,7 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
   {
     AngleBatch<4> trunk;
     const bool prog = params.progression.has_value();
-    const Mat3 R_lab_prog = R_lab_progression(prog ? *params.progression : Axis::PosX);
+    const Mat3& R_lab_prog = progression_matrix(prog ? *params.progression : Axis::PosX);
     trunk.gather(0, prog && thorax_ok, [&] {
       return cardan_yxz_inputs(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
     });
