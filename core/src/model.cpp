@@ -784,30 +784,6 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     }
   }
   AngleOutputs angles;
-  // ---- angles of the trunk and head (Nexus conventions, nexus.hpp), here between the
-  // arm stages: independent work beside the arms' chains of square roots and divisions.
-  {
-    AngleBatch<4> trunk;
-    const bool prog = params.progression.has_value();
-    const Mat3& R_lab_prog = progression_matrix(prog ? *params.progression : Axis::PosX);
-    trunk.gather(0, prog && thorax_ok, [&] {
-      return cardan_yxz_inputs(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
-    });
-    trunk.gather(1, prog && head_ok, [&] {
-      return cardan_yxz_inputs(RelativeRotation{R_lab_prog, head.R_lab_segment});
-    });
-    trunk.gather(2, head_ok && thorax_ok, [&] {
-      return cardan_zxy_inputs(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment});
-    });
-    trunk.gather(3, pelvis_ok && thorax_ok, [&] {
-      return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
-    });
-    trunk.solve();
-    if (trunk.ok[0]) set_pair(angles, Angle::LThorax, trunk.cardan(0), nexus::thorax_angles);
-    if (trunk.ok[1]) set_pair(angles, Angle::LHead, trunk.cardan(1), nexus::head_angles);
-    if (trunk.ok[2]) set_pair(angles, Angle::LNeck, trunk.cardan(2), nexus::neck_spine_angles);
-    if (trunk.ok[3]) set_pair(angles, Angle::LSpine, trunk.cardan(3), nexus::neck_spine_angles);
-  }
   // Elbow and wrist joint centres.
   packed = false;
 #if defined(__SSE2__)
@@ -868,6 +844,32 @@ void compute_kinematics(const MarkerFrame& in, const FixedValues& fixed, const M
     wjc_ok[s] = true;
     set_joint(out, arm.ejc, ejc[s]);
     set_joint(out, arm.wjc, wjc[s]);
+  }
+  // ---- angles of the trunk and head (Nexus conventions, nexus.hpp), here between the
+  // arm stages: independent work beside the arms' chains of square roots and divisions.
+  // After the elbow and wrist stage: of the places tried, the fastest (docs/benchmarks.md,
+  // "The < 0.5 µs campaign", fourth round).
+  {
+    AngleBatch<4> trunk;
+    const bool prog = params.progression.has_value();
+    const Mat3& R_lab_prog = progression_matrix(prog ? *params.progression : Axis::PosX);
+    trunk.gather(0, prog && thorax_ok, [&] {
+      return cardan_yxz_inputs(RelativeRotation{R_lab_prog, thorax.R_lab_segment});
+    });
+    trunk.gather(1, prog && head_ok, [&] {
+      return cardan_yxz_inputs(RelativeRotation{R_lab_prog, head.R_lab_segment});
+    });
+    trunk.gather(2, head_ok && thorax_ok, [&] {
+      return cardan_zxy_inputs(RelativeRotation{thorax.R_lab_segment, head.R_lab_segment});
+    });
+    trunk.gather(3, pelvis_ok && thorax_ok, [&] {
+      return cardan_zxy_inputs(RelativeRotation{pelvis.R_lab_segment, thorax.R_lab_segment});
+    });
+    trunk.solve();
+    if (trunk.ok[0]) set_pair(angles, Angle::LThorax, trunk.cardan(0), nexus::thorax_angles);
+    if (trunk.ok[1]) set_pair(angles, Angle::LHead, trunk.cardan(1), nexus::head_angles);
+    if (trunk.ok[2]) set_pair(angles, Angle::LNeck, trunk.cardan(2), nexus::neck_spine_angles);
+    if (trunk.ok[3]) set_pair(angles, Angle::LSpine, trunk.cardan(3), nexus::neck_spine_angles);
   }
   packed = false;
 #if defined(__SSE2__)
