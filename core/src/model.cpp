@@ -233,8 +233,9 @@ struct AngleOutputs {
     _mm_store_pd(p + 2, _mm_set_pd(r.x(), l.z()));
     _mm_store_pd(p + 4, _mm_set_pd(r.z(), r.y()));
 #else
-    Eigen::Map<Vec3>(p) = l;
-    Eigen::Map<Vec3>(p + 3) = r;
+    Eigen::Map<Vec3> left_components(p), right_components(p + 3);
+    left_components = l;
+    right_components = r;
 #endif
     computed.set(idx(left)).set(idx(left) + 1);
   }
