@@ -29,7 +29,8 @@ if(TARGET pigstream-server)
   add_test(NAME pigstream-bench.e2e_repeat_smoke
     COMMAND pigstream-bench e2e --server $<TARGET_FILE:pigstream-server> --rates 200 --subs 1
             --frames 30 --warmup 0 --repeat 2 --require-all)
-  set_tests_properties(pigstream-bench.e2e_repeat_smoke PROPERTIES PASS_REGULAR_EXPRESSION
+  set_tests_properties(pigstream-bench.e2e_repeat_smoke PROPERTIES FAIL_REGULAR_EXPRESSION "error"
+    PASS_REGULAR_EXPRESSION
     "median of 2 runs:[^\n]*\n[^\n]*relay [^\n]*sent 60  lost 0 [^\n]*\n[^\n]*server [^\n]*sent 60  lost 0 [^\n]*\n[^\n]*ratio")
   # A functional run of the capacity search (short steps, a low cap): passes when both
   # programs start, take frames and the search finishes (exit 0); the rates are not checked.

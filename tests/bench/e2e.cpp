@@ -668,17 +668,20 @@ double median(std::vector<double> v) {
   return n == 0 ? 0 : (n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2);
 }
 
-// The runs of one program combined: each percentile and the CPU the median over the runs
-// that ran (as ../shared/tools/latency/vs-relay.sh combines its repeats), counts summed.
+// The runs of one program combined: each percentile and the CPU the median over the runs,
+// the largest max, counts summed (docs/benchmarks.md, "End to end"). It ran only if every
+// run ran: a failed run fails the whole (its error kept), never shrinks the sample.
 Outcome combine(const std::vector<Outcome>& runs) {
   Outcome out;
+  out.ran = !runs.empty();
   std::vector<double> p50, p99, p999, max, cpu;
-  for (const Outcome& o : runs) {
+  for (std::size_t r = 0; r < runs.size(); ++r) {
+    const Outcome& o = runs[r];
     if (!o.ran) {
-      if (out.error.empty()) out.error = o.error;
+      if (out.ran) out.error = "run " + std::to_string(r + 1) + ": " + o.error;
+      out.ran = false;
       continue;
     }
-    out.ran = true;
     out.sent += o.sent;
     out.received += o.received;
     out.lost += o.lost;

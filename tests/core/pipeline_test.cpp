@@ -667,8 +667,8 @@ TEST(TrialProgression, FedFrameByFrameDecidesAsTheWholeTrialWithTheMiddleTenPerc
   EXPECT_EQ(fed(standing(1000, 450, 550), 1000), Axis::NegY);
   EXPECT_EQ(fed(standing(1000, 440, 450), 1000), Axis::PosX);   // just before the middle
   EXPECT_EQ(fed(standing(1000, 550, 1000), 1000), Axis::PosX);  // after it, even half
-  // No facing anywhere in the middle: the mean over every frame (here 600 of 1000 -Y).
-  // (the turned frames lack STRN, so the +X ones decide)
+  // No facing anywhere in the middle: the mean over every frame that has one (here the 400
+  // +X frames: the 600 turned ones lack STRN).
   EXPECT_EQ(fed(standing(1000, 200, 800, false), 1000), Axis::PosX);
   std::vector<MarkerFrame> frames = standing(1000, 0, 600);
   for (int i = 450; i < 550; ++i) frames[static_cast<std::size_t>(i)].clear(Marker::STRN);

@@ -112,6 +112,11 @@ TEST(Rotation, FastAtan2BatchIsFastAtan2BitForBit) {
     }
     // Now and then a zero pair among the others (the batch then redoes every lane).
     if (round % 97 == 0) y[round % kBatch] = x[round % kBatch] = round % 2 ? 0.0 : -0.0;
+    // And a NaN beside a zero x (the other input whose reduction divides by zero).
+    if (round % 89 == 0) {
+      y[(round + 3) % kBatch] = std::nan("");
+      x[(round + 3) % kBatch] = round % 2 ? 0.0 : -0.0;
+    }
     fast_atan2_batch(y, x, out);
     for (std::size_t i = 0; i < kBatch; ++i) mismatches += !same(out[i], fast_atan2(y[i], x[i]));
   }

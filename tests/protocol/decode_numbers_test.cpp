@@ -14,6 +14,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -331,7 +332,11 @@ TEST(DecodeNumbers, EveryPrefixOfADatagramIsRejected) {
   MarkerMessage msg;
   ASSERT_TRUE(decode_markers(text, msg).ok());
   for (std::size_t n = 0; n < text.size(); ++n) {
-    const std::string prefix = text.substr(0, n);  // its own allocation, exactly n bytes
+    // Its own heap block of exactly n bytes (a std::string would add a readable NUL, or keep
+    // a short one inside itself), so that a read one past the end is an ASan report.
+    const auto bytes = std::make_unique<char[]>(n == 0 ? 1 : n);
+    std::memcpy(bytes.get(), text.data(), n);
+    const std::string_view prefix(bytes.get(), n);
     EXPECT_FALSE(decode_markers(prefix, msg).ok()) << prefix;
   }
 }
