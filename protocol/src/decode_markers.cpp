@@ -98,12 +98,18 @@ std::optional<core::Marker> marker_of_key(std::string_view key, const MarkerTabl
 }
 
 // Calls member(key, escaped) for each member of the object at the scanner; member returns
-// false on a syntax error. False on any syntax error.
-template <class Fn>
-bool for_each_member(JsonScanner& sc, Fn&& member) {
+// false on a syntax error. False on any syntax error. `whole()` is offered each member first,
+// to read it entire with what follows it: 0 not taken (nothing consumed), 1 taken and a ','
+// followed, 2 taken and the object closed.
+template <class Fn, class Whole>
+bool for_each_member(JsonScanner& sc, Fn&& member, Whole&& whole) {
   if (!sc.consume('{')) return false;
   if (sc.peek() == '}') return sc.consume('}');
   while (true) {
+    if (const int read = whole()) {
+      if (read == 2) return true;
+      continue;
+    }
     std::string_view key;
     bool escaped = false;
     if (!sc.short_key(key) && (!sc.string(key, escaped) || !sc.consume(':'))) return false;
@@ -111,6 +117,10 @@ bool for_each_member(JsonScanner& sc, Fn&& member) {
     if (sc.peek() != ',') return sc.consume('}');
     sc.consume(',');
   }
+}
+template <class Fn>
+bool for_each_member(JsonScanner& sc, Fn&& member) {
+  return for_each_member(sc, member, [] { return 0; });
 }
 
 class MarkerDecoder {
@@ -256,33 +266,25 @@ class MarkerDecoder {
       return marker(*m, label);
     };
     if (labels_) return for_each_member(sc_, member);
+    // The common member, `"LFHD":[x,y,z],` or `"LFHD":null,`, in one scanner call.
     const MarkerTable& table = marker_table();
-    // for_each_member with the common member, `"LFHD":[x,y,z],` or `"LFHD":null,`, in one call.
-    if (!sc_.consume('{')) return false;
-    if (sc_.peek() == '}') return sc_.consume('}');
-    while (true) {
+    return for_each_member(sc_, member, [&] {
       std::string_view label;
       double xyz[3];
       bool null = false;
-      if (const int read = sc_.vec3_member(label, xyz, null)) {
-        if (const auto m = marker_of_key(label, table)) {
-          if (null) {
-            out_.frame.clear(*m);
-          } else {
-            out_.frame.set(*m, core::Vec3(xyz[0], xyz[1], xyz[2]));
-          }
+      const int read = sc_.vec3_member(label, xyz, null);
+      if (read == 0) return 0;
+      if (const auto m = marker_of_key(label, table)) {
+        if (null) {
+          out_.frame.clear(*m);
         } else {
-          ++out_.unknown_labels;
+          out_.frame.set(*m, core::Vec3(xyz[0], xyz[1], xyz[2]));
         }
-        if (read == 2) return true;  // the closing '}' read
-        continue;
+      } else {
+        ++out_.unknown_labels;
       }
-      bool escaped = false;
-      if (!sc_.short_key(label) && (!sc_.string(label, escaped) || !sc_.consume(':'))) return false;
-      if (!member(label, escaped)) return false;
-      if (sc_.peek() != ',') return sc_.consume('}');
-      sc_.consume(',');
-    }
+      return read;
+    });
   }
 
   // One coordinate: a number, or the non-standard NaN/Infinity/-Infinity some bridges write.
