@@ -74,38 +74,6 @@ bool usable(const MarkerFrame& f, Marker m) {
   return std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z());
 }
 
-// The middle 10% of `n` frames (at least one): [first, first + count).
-struct MiddleWindow {
-  std::size_t first = 0, count = 0;
-};
-MiddleWindow middle_window(std::size_t n) {
-  if (n == 0) return {};
-  const std::size_t count = std::max<std::size_t>(1, (n + 5) / 10);
-  return {(n - count) / 2, count};
-}
-
-// Mean of the thorax facing over the middle 10% of `n` frames (at least one), snapped
-// to an axis; when none of those frames has a facing, over every frame that has one.
-template <class FacingAt>
-std::optional<Axis> middle_facing(std::size_t n, FacingAt facing_at) {
-  if (n == 0) return std::nullopt;
-  const MiddleWindow w = middle_window(n);
-  Vec3 sum = Vec3::Zero();
-  std::size_t used = 0;
-  for (std::size_t i = w.first; i < w.first + w.count; ++i) {
-    if (auto f = facing_at(i)) {
-      sum += *f;
-      ++used;
-    }
-  }
-  if (used == 0) {
-    for (std::size_t i = 0; i < n; ++i) {
-      if (auto f = facing_at(i)) sum += *f;
-    }
-  }
-  return snap_to_axis(sum);
-}
-
 // Running mean and scatter of one marker's positions (Welford).
 struct Scatter {
   std::uint64_t n = 0;
@@ -297,11 +265,27 @@ std::optional<Axis> progression_from_trial(std::span<const MarkerFrame> frames) 
   return p.result();
 }
 
-TrialProgression::TrialProgression(std::size_t frame_count) : frame_count_(frame_count) {
-  const MiddleWindow w = middle_window(frame_count);
-  middle_first_ = w.first;
-  middle_end_ = w.first + w.count;
+MiddleFacing::MiddleFacing(std::size_t n) : n_(n) {
+  if (n == 0) return;
+  const std::size_t count = std::max<std::size_t>(1, (n + 5) / 10);
+  first_ = (n - count) / 2;
+  end_ = first_ + count;
 }
+
+void MiddleFacing::add(std::size_t i, const Vec3& facing) {
+  if (i < n_) all_ += facing;
+  if (i >= first_ && i < end_) {
+    middle_ += facing;
+    ++middle_used_;
+  }
+}
+
+std::optional<Axis> MiddleFacing::result() const {
+  if (n_ == 0) return std::nullopt;
+  return snap_to_axis(middle_used_ > 0 ? middle_ : all_);
+}
+
+TrialProgression::TrialProgression(std::size_t frame_count) : facing_(frame_count) {}
 
 void TrialProgression::add(const MarkerFrame& frame) {
   const std::size_t i = added_++;
@@ -309,22 +293,14 @@ void TrialProgression::add(const MarkerFrame& frame) {
     if (!c7_first_) c7_first_ = frame.at(Marker::C7);
     c7_last_ = frame.at(Marker::C7);
   }
-  // Both facing sums in frame order, as middle_facing adds them.
-  if (auto f = thorax_facing(frame)) {
-    if (i < frame_count_) all_sum_ += *f;  // middle_facing's fallback reads frames 0..n-1
-    if (i >= middle_first_ && i < middle_end_) {
-      middle_sum_ += *f;
-      ++middle_used_;
-    }
-  }
+  if (auto f = thorax_facing(frame)) facing_.add(i, *f);
 }
 
 std::optional<Axis> TrialProgression::result() const {
   if (c7_first_ && c7_last_) {
     if (auto a = travel_axis(*c7_first_, *c7_last_)) return a;
   }
-  if (frame_count_ == 0) return std::nullopt;
-  return snap_to_axis(middle_used_ > 0 ? middle_sum_ : all_sum_);
+  return facing_.result();
 }
 
 struct Pipeline::Impl {
@@ -551,11 +527,12 @@ struct Pipeline::Impl {
     c.cluster_shapes = cal_clusters.shapes();
     if (cal_c7_first && cal_c7_last) c.facing = travel_axis(*cal_c7_first, *cal_c7_last);
     if (!c.facing) {
-      c.facing = middle_facing(cal_facing.size(), [&](std::size_t i) -> std::optional<Vec3> {
+      MiddleFacing facing(cal_facing.size());
+      for (std::size_t i = 0; i < cal_facing.size(); ++i) {
         const FacingSample& s = cal_facing[i];
-        if (!s.valid) return std::nullopt;
-        return Vec3(s.x, s.y, 0.0);
-      });
+        if (s.valid) facing.add(i, Vec3(s.x, s.y, 0.0));
+      }
+      c.facing = facing.result();
     }
     calibration = std::move(c);
     apply_policies();

@@ -121,6 +121,23 @@ std::optional<Axis> travel_axis(const Vec3& p_lab_C7_first, const Vec3& p_lab_C7
 // snapped to the nearest of +X -X +Y -Y. nullopt if neither can be computed.
 std::optional<Axis> progression_from_trial(std::span<const MarkerFrame> frames);
 
+// Nexus's facing rule over `n` frames, fed one frame at a time (add(i, facing) for each
+// frame i that has a thorax facing, in order): the mean facing over the middle 10% of the n
+// frames (at least one), snapped to an axis; when none of those has one, over every frame
+// that has one (indices >= n take no part); nullopt for n = 0. Sums in frame order. Used by
+// the lock (over the static's frames) and by TrialProgression. Not thread-safe; copyable.
+class MiddleFacing {
+ public:
+  explicit MiddleFacing(std::size_t n);
+  void add(std::size_t i, const Vec3& facing);
+  std::optional<Axis> result() const;
+
+ private:
+  std::size_t n_, first_ = 0, end_ = 0;  // the middle window [first_, end_)
+  Vec3 middle_ = Vec3::Zero(), all_ = Vec3::Zero();
+  std::size_t middle_used_ = 0;
+};
+
 // progression_from_trial fed one frame at a time, in bounded memory, for a trial whose
 // frame count is known before its frames (a C3D's header): add() every frame in order,
 // then result() is what progression_from_trial gives for the same frames, bit for bit
@@ -133,12 +150,9 @@ class TrialProgression {
   std::optional<Axis> result() const;
 
  private:
-  std::size_t frame_count_;
-  std::size_t middle_first_, middle_end_;  // the middle 10% (at least one frame)
   std::size_t added_ = 0;
   std::optional<Vec3> c7_first_, c7_last_;
-  Vec3 middle_sum_ = Vec3::Zero(), all_sum_ = Vec3::Zero();
-  std::size_t middle_used_ = 0;
+  MiddleFacing facing_;
 };
 
 }  // namespace pigstream::core
