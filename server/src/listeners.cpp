@@ -12,6 +12,7 @@
 #include <cerrno>
 #include <cstring>
 #include <mutex>
+#include <optional>
 #include <vector>
 
 namespace pigstream::server {
@@ -122,6 +123,9 @@ class UdpIngest final : public Listener, public std::enable_shared_from_this<Udp
     }
     // One time for the batch: a datagram's wait behind the ones before it is its latency.
     const auto received = Clock::now();
+    // A backlog: each subscriber gets the batch's lines in one write at its end.
+    std::optional<WriteBatch> writes;
+    if (n > 1) writes.emplace();
     for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
       const std::size_t len = msgs_[i].msg_len;
       if (len > limits_.max_message_bytes) {
@@ -193,6 +197,13 @@ class IngestConnection final : public std::enable_shared_from_this<IngestConnect
       return;
     }
     const auto received = Clock::now();
+    // More than one line in this read (a backlog): each subscriber gets their lines in one
+    // write once they all ran.
+    std::optional<WriteBatch> writes;
+    if (const char* nl = static_cast<const char*>(std::memchr(chunk_.data(), '\n', n));
+        nl && std::memchr(nl + 1, '\n', n - static_cast<std::size_t>(nl + 1 - chunk_.data()))) {
+      writes.emplace();
+    }
     lines_.feed(
         std::string_view(chunk_.data(), n),
         [&](std::string_view line) {
@@ -270,16 +281,22 @@ class TcpSubscriber final : public SubscriberSession {
         [self = std::static_pointer_cast<TcpSubscriber>(shared_from_this())](
             const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
   }
-  std::ptrdiff_t try_write_now(const std::string& msg) override {
-    // One sendmsg of the line and its newline, never blocking (MSG_DONTWAIT); an error is
-    // left for the strand's write to meet and report.
-    iovec iov[2] = {{const_cast<char*>(msg.data()), msg.size()}, {const_cast<char*>("\n"), 1}};
+  std::ptrdiff_t try_write_now(const std::string* const* msgs, std::size_t n) override {
+    // One sendmsg of the lines and their newlines, never blocking (MSG_DONTWAIT); an error
+    // is left for the strand's write to meet and report.
+    std::array<iovec, 2 * kMaxBatch> iov;
+    n = std::min(n, kMaxBatch);
+    for (std::size_t i = 0; i < n; ++i) {
+      iov[2 * i] = {const_cast<char*>(msgs[i]->data()), msgs[i]->size()};
+      iov[2 * i + 1] = {const_cast<char*>("\n"), 1};
+    }
     msghdr mh{};
-    mh.msg_iov = iov;
-    mh.msg_iovlen = 2;
-    const ssize_t n = ::sendmsg(socket_.native_handle(), &mh, MSG_DONTWAIT | MSG_NOSIGNAL);
-    return n > 0 ? static_cast<std::ptrdiff_t>(n) : -1;
+    mh.msg_iov = iov.data();
+    mh.msg_iovlen = 2 * n;
+    const ssize_t sent = ::sendmsg(socket_.native_handle(), &mh, MSG_DONTWAIT | MSG_NOSIGNAL);
+    return sent > 0 ? static_cast<std::ptrdiff_t>(sent) : -1;
   }
+  std::size_t framed_size(const std::string& msg) const override { return msg.size() + 1; }
   void do_close(bool graceful) override {
     boost::system::error_code ec;
     if (graceful) socket_.shutdown(tcp::socket::shutdown_send, ec);

@@ -49,6 +49,9 @@ constexpr FlagInfo kFlags[] = {
     {"subscriber-sndbuf", "SO_SNDBUF of subscriber sockets in bytes (default 0: the OS default)"},
     {"threads", "threads for ingest, subject pipelines and HTTP (default 1)"},
     {"subscriber-threads", "threads writing to subscribers (default 1)"},
+    {"frame-nice",
+     "nice value the frame threads ask for, -20 to 0 (default -5; 0: as started; "
+     "without CAP_SYS_NICE or RLIMIT_NICE logged and left as started)"},
     {"log-level", "trace, debug, info (default), warn, error, critical, off"},
     {"lock-min-frames", "default lock limit: refuse statics with fewer frames (default off)"},
     {"lock-max-head-motion", "default lock limit: head markers' RMS motion, mm (default off)"},
@@ -114,6 +117,18 @@ core::Status parse_uint(const std::string& flag, const std::string& text, T lo, 
   return core::Status::Ok();
 }
 
+core::Status parse_int(const std::string& flag, const std::string& text, int lo, int hi, int& out) {
+  int v = 0;
+  const char* end = text.data() + text.size();
+  auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end || text.empty() || v < lo || v > hi) {
+    return core::Status::Error("--" + flag + ": expected an integer from " + std::to_string(lo) +
+                               " to " + std::to_string(hi) + ", got '" + text + "'");
+  }
+  out = v;
+  return core::Status::Ok();
+}
+
 core::Status set_option(Options& o, const std::string& flag, const std::string& v) {
   if (flag == "bind") {
     if (v.empty()) return core::Status::Error("--bind: empty address");
@@ -158,6 +173,8 @@ core::Status set_option(Options& o, const std::string& flag, const std::string& 
     return parse_uint<int>(flag, v, 1, 64, o.threads);
   } else if (flag == "subscriber-threads") {
     return parse_uint<int>(flag, v, 1, 64, o.subscriber_threads);
+  } else if (flag == "frame-nice") {
+    return parse_int(flag, v, -20, 0, o.frame_nice);
   } else if (flag == "log-level") {
     static const char* const kLevels[] = {"trace", "debug",    "info", "warn",
                                           "error", "critical", "off"};

@@ -17,15 +17,48 @@
 #include <sys/resource.h>
 #include <unistd.h>
 #include <algorithm>
+#include <cerrno>
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <mutex>
 #include <optional>
 #include <thread>
 
 namespace pigstream::server {
+
+namespace {
+
+// --frame-nice for the calling thread (on Linux nice is per thread: setpriority on
+// PRIO_PROCESS 0 changes the caller only). A frame thread woken by a marker datagram wakes
+// every subscriber it writes to; at the same weight as they have, the scheduler lets the
+// first one woken run in its place before the other writes (docs/benchmarks.md). Never
+// lowers a priority the process was started with. Returns the nice value now in force.
+int apply_frame_nice(int wanted, bool log) {
+  errno = 0;
+  const int before = ::getpriority(PRIO_PROCESS, 0);
+  if (wanted == 0 || (errno == 0 && before <= wanted)) {
+    if (log && wanted != 0)
+      spdlog::info("frame threads: nice {} kept (--frame-nice {})", before, wanted);
+    return before;
+  }
+  if (::setpriority(PRIO_PROCESS, 0, wanted) != 0) {
+    const int err = errno;
+    if (log) {
+      spdlog::info(
+          "frame threads: nice {} kept: cannot set {} ({}; needs CAP_SYS_NICE or RLIMIT_NICE, "
+          "--frame-nice 0 asks for nothing)",
+          before, wanted, std::strerror(err));
+    }
+    return before;
+  }
+  if (log) spdlog::info("frame threads: nice {} (--frame-nice)", wanted);
+  return wanted;
+}
+
+}  // namespace
 
 struct Server::Impl {
   explicit Impl(Options o)
@@ -251,6 +284,9 @@ void Server::run() {
   for (int i = 0; i < m.options.subscriber_threads; ++i) {
     threads.emplace_back([&m] { m.out_ioc.run(); });
   }
+  // After the subscriber threads started (they keep the nice they were started with); the
+  // other frame threads inherit this thread's.
+  apply_frame_nice(m.options.frame_nice, true);
   for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&m] { m.ioc.run(); });
   m.ioc.run();
   for (auto& t : threads) t.join();

@@ -4,10 +4,35 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
+#include <array>
+
 namespace pigstream::server {
 
 namespace {
 std::atomic<std::uint64_t> g_next_session_id{1};
+
+// The calling thread's WriteBatch: nesting depth and the sessions it holds back.
+struct BatchState {
+  int depth = 0;
+  std::vector<std::shared_ptr<SubscriberSession>> sessions;
+};
+thread_local BatchState t_batch;
+
+// Messages one direct write may take (more stay queued for the strand).
+constexpr std::size_t kMaxDirect = 32;
+}  // namespace
+
+WriteBatch::WriteBatch() { ++t_batch.depth; }
+
+WriteBatch::~WriteBatch() {
+  if (--t_batch.depth > 0) return;
+  // A flush enqueues nothing on this thread, but take the list first all the same.
+  std::vector<std::shared_ptr<SubscriberSession>> sessions;
+  sessions.swap(t_batch.sessions);
+  for (auto& s : sessions) s->flush_batched();
+  sessions.clear();
+  if (t_batch.sessions.empty()) t_batch.sessions.swap(sessions);  // keep the capacity
 }
 
 SubscriberSession::SubscriberSession(Strand strand, Metrics& metrics, Transport transport,
@@ -40,13 +65,15 @@ SubscriberSession::~SubscriberSession() {
 void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
   if (closed()) return;
   bool kick = false;
+  bool hold = false;  // register with this thread's WriteBatch
   {
     std::lock_guard lock(mu_);
     if (closing_) return;
     bool part_written = false;  // partial_ holds it
-    if (size_ == 0 && !writing_ && pending_dropped_ == 0 && !closed()) {
-      const std::ptrdiff_t sent = try_write_now(*msg);
-      if (sent >= 0 && static_cast<std::size_t>(sent) > msg->size()) {
+    if (t_batch.depth == 0 && size_ == 0 && !writing_ && pending_dropped_ == 0 && !closed()) {
+      const std::string* one = msg.get();
+      const std::ptrdiff_t sent = try_write_now(&one, 1);
+      if (sent >= 0 && static_cast<std::size_t>(sent) >= framed_size(*msg)) {
         // All of it: written by this thread, no hand-over to the strand.
         const auto now = Clock::now();
         if (received != Clock::time_point{}) metrics_.delivery_latency.observe(now - received);
@@ -73,12 +100,62 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
       ++size_;
     }
     if (!writing_) {
-      writing_ = true;
-      last_progress_ = Clock::now();
-      kick = true;
+      if (t_batch.depth > 0 && pending_dropped_ == 0 && !part_written) {
+        // Held back for the batch's end (a drop notice goes through the strand at once).
+        hold = !batched_;
+        batched_ = true;
+      } else {
+        writing_ = true;
+        last_progress_ = Clock::now();
+        kick = true;
+      }
     }
   }
+  if (hold) t_batch.sessions.push_back(shared_from_this());
   if (kick) asio::post(strand_, Kick{shared_from_this()});
+}
+
+void SubscriberSession::flush_batched() {
+  bool kick = false;
+  {
+    std::lock_guard lock(mu_);
+    batched_ = false;
+    // Another thread's enqueue may have handed the ring to the strand meanwhile.
+    if (writing_ || closed()) return;
+    const auto now = Clock::now();
+    if (pending_dropped_ == 0 && !closing_) write_queued_now(now);
+    if (size_ == 0 && !partial_.msg) {
+      last_progress_ = now;
+      return;
+    }
+    writing_ = true;
+    last_progress_ = now;
+    kick = true;
+  }
+  if (kick) asio::post(strand_, Kick{shared_from_this()});
+}
+
+void SubscriberSession::write_queued_now(Clock::time_point now) {
+  std::array<const std::string*, kMaxDirect> msgs{};
+  const std::size_t n = std::min(size_, kMaxDirect);
+  for (std::size_t i = 0; i < n; ++i) msgs[i] = ring_[(head_ + i) % ring_.size()].msg.get();
+  const std::ptrdiff_t sent = try_write_now(msgs.data(), n);
+  if (sent <= 0) return;
+  auto left = static_cast<std::size_t>(sent);
+  while (size_ > 0 && left > 0) {
+    Slot& slot = ring_[head_];
+    const std::size_t framed = framed_size(*slot.msg);
+    if (left < framed) {  // cut short by a full socket buffer: the strand writes the rest
+      partial_ = std::move(slot);
+      partial_offset_ = left;
+    } else if (slot.received != Clock::time_point{}) {
+      metrics_.delivery_latency.observe(now - slot.received);
+    }
+    slot = Slot{};
+    head_ = (head_ + 1) % ring_.size();
+    --size_;
+    left -= std::min(left, framed);
+  }
 }
 
 void SubscriberSession::write_next() {
@@ -152,13 +229,17 @@ void SubscriberSession::write_done(const boost::system::error_code& ec) {
 void SubscriberSession::shutdown() {
   asio::post(strand_, [self = shared_from_this()] {
     if (self->closed()) return;
-    bool idle;
+    bool idle, held;
     {
       std::lock_guard lock(self->mu_);
       self->closing_ = true;
       idle = !self->writing_;
+      held = idle && self->size_ > 0;  // held back by a WriteBatch: written, then closed
+      if (held) self->writing_ = true;
     }
-    if (idle) {
+    if (held) {
+      self->write_next();
+    } else if (idle) {
       self->mark_closed();
       self->do_close(true);
     }

@@ -7,8 +7,10 @@
 // queued, no write in flight) is first offered to the socket by the enqueuing thread
 // itself (non-blocking, under the ring mutex, so it cannot overlap a strand write or a
 // close: closing marks the session closed, then takes that mutex); only what the socket
-// does not take goes to the strand, ahead of anything queued after it. Owned by shared_ptr (the
-// strand's handlers keep it alive); the transport subclasses implement the socket side.
+// does not take goes to the strand, ahead of anything queued after it. While the enqueuing
+// thread holds a WriteBatch, messages for an idle session wait in its ring instead, and the
+// batch's end offers them to the socket in one write. Owned by shared_ptr (the strand's
+// handlers keep it alive); the transport subclasses implement the socket side.
 #pragma once
 
 #include "asio.hpp"
@@ -73,6 +75,19 @@ class HandlerAllocator {
   HandlerMemory* memory_;
 };
 
+// A backlog's writes, batched: while one lives on a thread, what that thread enqueues for an
+// idle session waits in the session's ring, and when the outermost one ends each such
+// session gets everything at once in one non-blocking write (what the socket does not take
+// goes to the strand as usual). n frames then cost each subscriber one system call, not n.
+// Lives on the stack of the thread that enqueues (Ingest's listeners, for a burst of frames).
+class WriteBatch {
+ public:
+  WriteBatch();
+  ~WriteBatch();
+  WriteBatch(const WriteBatch&) = delete;
+  WriteBatch& operator=(const WriteBatch&) = delete;
+};
+
 class SubscriberSession : public std::enable_shared_from_this<SubscriberSession> {
  public:
   SubscriberSession(Strand strand, Metrics& metrics, Transport transport, SessionLimits limits,
@@ -109,11 +124,15 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   virtual void do_write(const std::vector<Message>& batch) = 0;
   // How many queued messages one do_write may take (TCP: many, one writev).
   virtual std::size_t max_batch() const { return 1; }
-  // Any thread, called with the ring mutex held and only while nothing is queued and no
-  // write is in flight: one non-blocking attempt to write `msg` and its framing at once.
-  // Returns the bytes the socket took (more than msg.size(): all of it), or -1 when it
-  // took none or the transport has no direct write (the strand then writes it as usual).
-  virtual std::ptrdiff_t try_write_now(const std::string& /*msg*/) { return -1; }
+  // Any thread, called with the ring mutex held and only while no write is in flight and
+  // nothing is queued ahead of msgs: one non-blocking attempt to write msgs[0..n) with their
+  // framing at once. Returns the bytes the socket took (message i with its framing is
+  // framed_size(*msgs[i]) of them), or -1 when it took none or the transport has no direct
+  // write (the strand then writes them as usual).
+  virtual std::ptrdiff_t try_write_now(const std::string* const* /*msgs*/, std::size_t /*n*/) {
+    return -1;
+  }
+  virtual std::size_t framed_size(const std::string& msg) const { return msg.size(); }
   // Strand only, for do_write: bytes of batch[0] (with its framing) a direct write already
   // sent; 0 unless a direct write was cut short by a full socket buffer.
   std::size_t first_offset() const { return batch_offset_; }
@@ -131,8 +150,14 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::shared_ptr<Subscription> subscription_;
 
  private:
+  friend class WriteBatch;
   void write_next();
   void on_watchdog();
+  // Any thread, at the end of the WriteBatch that held this session's messages back.
+  void flush_batched();
+  // Ring mutex held: offers the queued messages (partial_ empty) to try_write_now and pops
+  // what it took; a message cut short moves to partial_.
+  void write_queued_now(Clock::time_point now);
 
   struct Kick {  // the "start writing" handler, allocated in kick_memory_
     std::shared_ptr<SubscriberSession> self;
@@ -158,6 +183,7 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::size_t partial_offset_ = 0;  // bytes of partial_ already sent
   std::size_t head_ = 0, size_ = 0;
   bool writing_ = false;
+  bool batched_ = false;  // held back by a WriteBatch (registered with it), not writing
   bool closing_ = false;
   std::uint64_t pending_dropped_ = 0, dropped_total_ = 0;
   Clock::time_point last_progress_{};

@@ -9,6 +9,9 @@ pigstream_warnings(pigstream_server_harness)
 # Units inside server/src (line splitting, options) linked from the server library.
 pigstream_test(server_unit_test SOURCES server_unit_test.cpp LIBS pigstream::server)
 target_include_directories(server_unit_test PRIVATE ${CMAKE_SOURCE_DIR}/server/src)
+# SubscriberSession's queue, direct writes and WriteBatch with a transport double.
+pigstream_test(session_test SOURCES session_test.cpp LIBS pigstream::server)
+target_include_directories(session_test PRIVATE ${CMAKE_SOURCE_DIR}/server/src)
 
 # Loopback integration tests against the real binary.
 pigstream_test(server_test SOURCES server_test.cpp

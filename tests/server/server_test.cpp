@@ -12,6 +12,7 @@
 #include "pigstream/protocol/vsk.hpp"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -19,10 +20,13 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <mutex>
+#include <sstream>
 #include <thread>
 
 namespace {
@@ -1437,6 +1441,55 @@ TEST(ServerShutdown, ConfigFileSetsPortsAndABadFlagExitsNonZeroWithOneLine) {
   EXPECT_FALSE(bad);
   EXPECT_NE(error.find("--up-axis"), std::string::npos) << error;
   std::filesystem::remove_all(dir);
+}
+
+// Each thread's nice value, from /proc (field 19 of stat, after the parenthesised name).
+std::map<int, int> thread_nice(int pid) {
+  std::map<int, int> out;
+  for (const auto& t :
+       std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task")) {
+    std::ifstream in(t.path() / "stat");
+    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::istringstream rest(stat.substr(stat.rfind(')') + 2));
+    std::string field;
+    for (int i = 3; i <= 19 && rest >> field; ++i) {
+    }
+    out[std::stoi(t.path().filename().string())] = std::stoi(field);
+  }
+  return out;
+}
+
+TEST(ServerThreads, FrameThreadsTakeTheirNiceAndSubscriberThreadsKeepTheOneTheyStartedWith) {
+  auto server = start_server({"--frame-nice", "-3", "--threads", "2", "--subscriber-threads", "2"});
+  ASSERT_TRUE(server);
+  // Main (which runs the frame context), one more frame thread, two subscriber threads.
+  ASSERT_TRUE(eventually([&] {
+    return server->log().find("frame threads: nice") != std::string::npos &&
+           thread_nice(server->pid()).size() >= 4;
+  }));
+  const auto nice = thread_nice(server->pid());
+  const bool allowed = server->log().find("cannot set") == std::string::npos;
+  if (::geteuid() == 0) {
+    EXPECT_TRUE(allowed) << server->log();
+  }
+  int at_wanted = 0, at_zero = 0;
+  for (const auto& [tid, n] : nice) {
+    at_wanted += n == -3;
+    at_zero += n == 0;
+  }
+  if (allowed) {
+    EXPECT_EQ(nice.at(server->pid()), -3);  // the main thread runs the frame context
+    EXPECT_EQ(at_wanted, 2);                // it and the second frame thread
+    EXPECT_EQ(at_zero, static_cast<int>(nice.size()) - 2);
+  } else {
+    EXPECT_EQ(at_zero, static_cast<int>(nice.size())) << "refused, so left as started";
+  }
+  EXPECT_EQ(server->stop(SIGTERM), 0);
+
+  auto plain = start_server({"--frame-nice", "0"});
+  ASSERT_TRUE(plain);
+  for (const auto& [tid, n] : thread_nice(plain->pid())) EXPECT_EQ(n, 0) << tid;
+  EXPECT_EQ(plain->log().find("frame threads"), std::string::npos) << plain->log();
 }
 
 }  // namespace

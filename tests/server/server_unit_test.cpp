@@ -77,6 +77,7 @@ TEST(Options, DefaultsAreThoseOfInterfaces) {
   EXPECT_EQ(o->max_subjects, 64u);
   EXPECT_EQ(o->input.up, pigstream::core::UpAxis::Z);
   EXPECT_EQ(o->input.units, pigstream::core::Units::Millimetres);
+  EXPECT_EQ(o->frame_nice, -5);
 }
 
 TEST(Options, ConfigFileUsesUnderscoreKeysAndCommandLineWins) {
@@ -131,6 +132,13 @@ TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
             std::string::npos);
   EXPECT_FALSE(parse({"9870"}).ok());  // a stray positional argument is refused
   EXPECT_FALSE(parse({"--threads", "-3"}).ok());
+  EXPECT_EQ(parse({"--frame-nice", "-20"})->frame_nice, -20);  // a negative value is a value
+  EXPECT_EQ(parse({"--frame-nice", "0"})->frame_nice, 0);
+  for (const char* bad : {"1", "-21", "-5.5", "low"}) {
+    EXPECT_NE(parse({"--frame-nice", bad}).status().message().find("--frame-nice"),
+              std::string::npos)
+        << bad;
+  }
   const auto path = std::filesystem::temp_directory_path() / "pigstream-options-bad.json";
   {
     std::ofstream out(path);

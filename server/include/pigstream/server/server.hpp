@@ -33,6 +33,7 @@ struct Options {
   int subscriber_sndbuf = 0;              // SO_SNDBUF of subscriber sockets; 0: OS default
   int threads = 1;                        // ingest, pipelines and HTTP (one io_context)
   int subscriber_threads = 1;             // subscriber sessions' writes (a second io_context)
+  int frame_nice = -5;  // nice value the frame threads ask for (0: left as started; docs/server.md)
   std::string log_level = "info";
   core::CalibrationLimits calibration_limits;  // --lock-min-frames, --lock-max-*-motion
   struct Nats {                                // --nats* (docs/scaling.md)
