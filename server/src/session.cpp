@@ -251,7 +251,11 @@ void SubscriberSession::start_watchdog() {
       std::chrono::milliseconds(20),
       std::min<std::chrono::milliseconds>(limits_.stall_timeout / 4,
                                           std::chrono::milliseconds(250)));
-  watchdog_.expires_after(period);
+  // On a grid of the period, the same for every session with this stall timeout: their
+  // watchdogs fall due together and wake the subscriber context once per period, not once
+  // per session (64 subscribers: 4 wake-ups a second instead of 256).
+  const auto since_epoch = Clock::now().time_since_epoch();
+  watchdog_.expires_at(Clock::time_point((since_epoch / period + 1) * period));
   watchdog_.async_wait([self = shared_from_this()](const boost::system::error_code& ec) {
     if (!ec) self->on_watchdog();
   });

@@ -27,7 +27,7 @@ class RecordingSession final : public SubscriberSession {
   RecordingSession(asio::io_context& ioc, Metrics& metrics, SessionLimits limits = {})
       : SubscriberSession(asio::make_strand(ioc), metrics, Transport::Tcp, limits, "test") {}
 
-  std::string wire;                      // every byte "sent", in order
+  std::string wire;                       // every byte "sent", in order
   std::vector<std::size_t> direct_calls;  // messages offered by each direct write
   int strand_writes = 0;
   std::ptrdiff_t take = -1;  // bytes a direct write takes (-1: all; 0: none)
