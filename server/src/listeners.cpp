@@ -282,8 +282,8 @@ class TcpSubscriber final : public SubscriberSession {
             const boost::system::error_code& ec, std::size_t) { self->write_done(ec); });
   }
   std::ptrdiff_t try_write_now(const std::string* const* msgs, std::size_t n) override {
-    // One sendmsg of the lines and their newlines, never blocking (MSG_DONTWAIT); an error
-    // is left for the strand's write to meet and report.
+    // One sendmsg of the lines and their newlines (the first kMaxBatch of them), never
+    // blocking (MSG_DONTWAIT); an error is left for the strand's write to meet and report.
     std::array<iovec, 2 * kMaxBatch> iov;
     n = std::min(n, kMaxBatch);
     for (std::size_t i = 0; i < n; ++i) {
@@ -297,6 +297,7 @@ class TcpSubscriber final : public SubscriberSession {
     return sent > 0 ? static_cast<std::ptrdiff_t>(sent) : -1;
   }
   std::size_t framed_size(const std::string& msg) const override { return msg.size() + 1; }
+  bool direct_writes() const override { return true; }
   void do_close(bool graceful) override {
     boost::system::error_code ec;
     if (graceful) socket_.shutdown(tcp::socket::shutdown_send, ec);

@@ -32,30 +32,42 @@ namespace pigstream::server {
 namespace {
 
 // --frame-nice for the calling thread (on Linux nice is per thread: setpriority on
-// PRIO_PROCESS 0 changes the caller only). A frame thread woken by a marker datagram wakes
-// every subscriber it writes to; at the same weight as they have, the scheduler lets the
-// first one woken run in its place before the other writes (docs/benchmarks.md). Never
-// lowers a priority the process was started with. Returns the nice value now in force.
-int apply_frame_nice(int wanted, bool log) {
+// PRIO_PROCESS 0 changes the caller only; threads it starts afterwards inherit it). A frame
+// thread woken by a marker datagram wakes every subscriber it writes to; at the same weight
+// as they have, the scheduler lets the first one woken run in its place before the other
+// writes (docs/benchmarks.md). Never lowers a priority the process was started with; with
+// an RLIMIT_NICE that allows part of the way, goes as far as it allows. Logs one line.
+void apply_frame_nice(int wanted) {
+  if (wanted == 0) return;
   errno = 0;
   const int before = ::getpriority(PRIO_PROCESS, 0);
-  if (wanted == 0 || (errno == 0 && before <= wanted)) {
-    if (log && wanted != 0)
-      spdlog::info("frame threads: nice {} kept (--frame-nice {})", before, wanted);
-    return before;
+  if (errno != 0) {
+    spdlog::info("frame threads: nice left as started: getpriority: {}", std::strerror(errno));
+    return;
   }
-  if (::setpriority(PRIO_PROCESS, 0, wanted) != 0) {
-    const int err = errno;
-    if (log) {
-      spdlog::info(
-          "frame threads: nice {} kept: cannot set {} ({}; needs CAP_SYS_NICE or RLIMIT_NICE, "
-          "--frame-nice 0 asks for nothing)",
-          before, wanted, std::strerror(err));
-    }
-    return before;
+  if (before <= wanted) {
+    spdlog::info("frame threads: nice {} kept (--frame-nice {})", before, wanted);
+    return;
   }
-  if (log) spdlog::info("frame threads: nice {} (--frame-nice)", wanted);
-  return wanted;
+  if (::setpriority(PRIO_PROCESS, 0, wanted) == 0) {
+    spdlog::info("frame threads: nice {} (--frame-nice)", wanted);
+    return;
+  }
+  const int err = errno;
+  // Unprivileged, RLIMIT_NICE allows nice values down to 20 - its soft limit.
+  rlimit lim{};
+  int floor = before;
+  if (::getrlimit(RLIMIT_NICE, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY && lim.rlim_cur <= 40)
+    floor = std::max(wanted, 20 - static_cast<int>(lim.rlim_cur));
+  if (floor < before && ::setpriority(PRIO_PROCESS, 0, floor) == 0) {
+    spdlog::info("frame threads: nice {} (--frame-nice {}; RLIMIT_NICE allows no lower)", floor,
+                 wanted);
+    return;
+  }
+  spdlog::info(
+      "frame threads: nice {} kept: cannot set {} ({}; needs CAP_SYS_NICE or RLIMIT_NICE, "
+      "--frame-nice 0 asks for nothing)",
+      before, wanted, std::strerror(err));
 }
 
 }  // namespace
@@ -286,7 +298,7 @@ void Server::run() {
   }
   // After the subscriber threads started (they keep the nice they were started with); the
   // other frame threads inherit this thread's.
-  apply_frame_nice(m.options.frame_nice, true);
+  apply_frame_nice(m.options.frame_nice);
   for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&m] { m.ioc.run(); });
   m.ioc.run();
   for (auto& t : threads) t.join();

@@ -86,6 +86,18 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
         part_written = true;
       }
     }
+    const bool batching = t_batch.depth > 0 && direct_writes();
+    if (batching && !writing_ && pending_dropped_ == 0 && !closed() &&
+        (size_ >= kMaxDirect || size_ == ring_.size())) {
+      // A batch as long as one write takes, or as the ring: written now, not held longer
+      // (nor dropped for a subscriber that keeps up); a full socket hands it to the strand.
+      write_queued_now();
+      if (size_ > 0 || partial_.msg) {
+        writing_ = true;
+        last_progress_ = Clock::now();
+        kick = true;
+      }
+    }
     if (!part_written) {
       if (size_ == ring_.size()) {
         // Full: drop the oldest, never the newest.
@@ -100,7 +112,7 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
       ++size_;
     }
     if (!writing_) {
-      if (t_batch.depth > 0 && pending_dropped_ == 0 && !part_written) {
+      if (batching && pending_dropped_ == 0 && !part_written) {
         // Held back for the batch's end (a drop notice goes through the strand at once).
         hold = !batched_;
         batched_ = true;
@@ -121,28 +133,26 @@ void SubscriberSession::flush_batched() {
     std::lock_guard lock(mu_);
     batched_ = false;
     // Another thread's enqueue may have handed the ring to the strand meanwhile.
-    if (writing_ || closed()) return;
-    const auto now = Clock::now();
-    if (pending_dropped_ == 0 && !closing_) write_queued_now(now);
-    if (size_ == 0 && !partial_.msg) {
-      last_progress_ = now;
-      return;
-    }
+    if (writing_ || closed() || (size_ == 0 && !partial_.msg)) return;
+    if (pending_dropped_ == 0 && !closing_) write_queued_now();
+    last_progress_ = Clock::now();
+    if (size_ == 0 && !partial_.msg) return;
     writing_ = true;
-    last_progress_ = now;
     kick = true;
   }
   if (kick) asio::post(strand_, Kick{shared_from_this()});
 }
 
-void SubscriberSession::write_queued_now(Clock::time_point now) {
+void SubscriberSession::write_queued_now() {
   std::array<const std::string*, kMaxDirect> msgs{};
   const std::size_t n = std::min(size_, kMaxDirect);
+  if (n == 0 || partial_.msg) return;
   for (std::size_t i = 0; i < n; ++i) msgs[i] = ring_[(head_ + i) % ring_.size()].msg.get();
   const std::ptrdiff_t sent = try_write_now(msgs.data(), n);
   if (sent <= 0) return;
+  const auto now = Clock::now();
   auto left = static_cast<std::size_t>(sent);
-  while (size_ > 0 && left > 0) {
+  for (std::size_t i = 0; i < n && left > 0; ++i) {
     Slot& slot = ring_[head_];
     const std::size_t framed = framed_size(*slot.msg);
     if (left < framed) {  // cut short by a full socket buffer: the strand writes the rest

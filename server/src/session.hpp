@@ -76,10 +76,13 @@ class HandlerAllocator {
 };
 
 // A backlog's writes, batched: while one lives on a thread, what that thread enqueues for an
-// idle session waits in the session's ring, and when the outermost one ends each such
-// session gets everything at once in one non-blocking write (what the socket does not take
-// goes to the strand as usual). n frames then cost each subscriber one system call, not n.
-// Lives on the stack of the thread that enqueues (Ingest's listeners, for a burst of frames).
+// idle session with direct writes (TCP) waits in the session's ring, and when the outermost
+// one ends each such session gets everything at once in one non-blocking write (what the
+// socket does not take goes to the strand as usual). n frames then cost each subscriber one
+// system call, not n. Held messages never wait for more than one write's worth (32) nor
+// fill the ring: then they are written at once. Lives on the stack of the thread that
+// enqueues (Ingest's listeners, for a burst of frames), is destroyed on it, and runs no
+// I/O handler in between; the destructor makes the writes (system calls, posts).
 class WriteBatch {
  public:
   WriteBatch();
@@ -126,13 +129,15 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   virtual std::size_t max_batch() const { return 1; }
   // Any thread, called with the ring mutex held and only while no write is in flight and
   // nothing is queued ahead of msgs: one non-blocking attempt to write msgs[0..n) with their
-  // framing at once. Returns the bytes the socket took (message i with its framing is
-  // framed_size(*msgs[i]) of them), or -1 when it took none or the transport has no direct
-  // write (the strand then writes them as usual).
+  // framing at once. Returns the bytes the socket took, a prefix of those messages (message
+  // i with its framing is framed_size(*msgs[i]) bytes), or -1 when it took none or the
+  // transport has no direct write (the strand then writes them as usual).
   virtual std::ptrdiff_t try_write_now(const std::string* const* /*msgs*/, std::size_t /*n*/) {
     return -1;
   }
   virtual std::size_t framed_size(const std::string& msg) const { return msg.size(); }
+  // Whether try_write_now can write at all (WriteBatch holds only such sessions back).
+  virtual bool direct_writes() const { return false; }
   // Strand only, for do_write: bytes of batch[0] (with its framing) a direct write already
   // sent; 0 unless a direct write was cut short by a full socket buffer.
   std::size_t first_offset() const { return batch_offset_; }
@@ -155,9 +160,10 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   void on_watchdog();
   // Any thread, at the end of the WriteBatch that held this session's messages back.
   void flush_batched();
-  // Ring mutex held: offers the queued messages (partial_ empty) to try_write_now and pops
-  // what it took; a message cut short moves to partial_.
-  void write_queued_now(Clock::time_point now);
+  // Ring mutex held, no write in flight: offers the first queued messages (up to 32; none
+  // when partial_ holds one) to try_write_now and pops what it took; a message cut short
+  // moves to partial_.
+  void write_queued_now();
 
   struct Kick {  // the "start writing" handler, allocated in kick_memory_
     std::shared_ptr<SubscriberSession> self;
@@ -183,7 +189,7 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   std::size_t partial_offset_ = 0;  // bytes of partial_ already sent
   std::size_t head_ = 0, size_ = 0;
   bool writing_ = false;
-  bool batched_ = false;  // held back by a WriteBatch (registered with it), not writing
+  bool batched_ = false;  // registered with a WriteBatch (its end flushes unless writing_)
   bool closing_ = false;
   std::uint64_t pending_dropped_ = 0, dropped_total_ = 0;
   Clock::time_point last_progress_{};

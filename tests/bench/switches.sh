@@ -8,6 +8,7 @@
 # probe's latency. A measurement, not a test: the numbers depend on the machine.
 set -euo pipefail
 kind=${1:?server|relay} subs=${2:?subscribers} secs=${3:-6}
+(( secs >= 6 )) || { echo "switches.sh: SECONDS must be >= 6 (1.5 s warm-up + 3 s read + margin)" >&2; exit 2; }
 here=$(cd "$(dirname "$0")" && pwd)
 latency=$(cd "$here/../../../shared/tools/latency" && pwd)
 bin=${BIN_DIR:-$here/../../build/bin}

@@ -12,6 +12,7 @@
 #include "pigstream/protocol/vsk.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <unistd.h>
 #include <nlohmann/json.hpp>
 
@@ -1459,7 +1460,18 @@ std::map<int, int> thread_nice(int pid) {
   return out;
 }
 
+// Whether this process may lower a thread's nice to `nice` (tried on a thread of its own:
+// on Linux nice is per thread, so the test's other threads keep theirs).
+bool may_set_nice(int nice) {
+  bool ok = false;
+  std::thread([&] { ok = ::setpriority(PRIO_PROCESS, 0, nice) == 0; }).join();
+  return ok;
+}
+
 TEST(ServerThreads, FrameThreadsTakeTheirNiceAndSubscriberThreadsKeepTheOneTheyStartedWith) {
+  const int base = ::getpriority(PRIO_PROCESS, 0);  // what the server starts with
+  if (base <= -3) GTEST_SKIP() << "the test runs at nice " << base << ", already <= -3";
+  const bool allowed = may_set_nice(-3);
   auto server = start_server({"--frame-nice", "-3", "--threads", "2", "--subscriber-threads", "2"});
   ASSERT_TRUE(server);
   // Main (which runs the frame context), one more frame thread, two subscriber threads.
@@ -1468,27 +1480,24 @@ TEST(ServerThreads, FrameThreadsTakeTheirNiceAndSubscriberThreadsKeepTheOneTheyS
            thread_nice(server->pid()).size() >= 4;
   }));
   const auto nice = thread_nice(server->pid());
-  const bool allowed = server->log().find("cannot set") == std::string::npos;
-  if (::geteuid() == 0) {
-    EXPECT_TRUE(allowed) << server->log();
-  }
-  int at_wanted = 0, at_zero = 0;
+  int at_wanted = 0, at_base = 0;
   for (const auto& [tid, n] : nice) {
     at_wanted += n == -3;
-    at_zero += n == 0;
+    at_base += n == base;
   }
   if (allowed) {
     EXPECT_EQ(nice.at(server->pid()), -3);  // the main thread runs the frame context
     EXPECT_EQ(at_wanted, 2);                // it and the second frame thread
-    EXPECT_EQ(at_zero, static_cast<int>(nice.size()) - 2);
+    EXPECT_EQ(at_base, static_cast<int>(nice.size()) - 2);
   } else {
-    EXPECT_EQ(at_zero, static_cast<int>(nice.size())) << "refused, so left as started";
+    EXPECT_NE(server->log().find("cannot set -3"), std::string::npos) << server->log();
+    EXPECT_EQ(at_base, static_cast<int>(nice.size())) << "refused, so left as started";
   }
   EXPECT_EQ(server->stop(SIGTERM), 0);
 
   auto plain = start_server({"--frame-nice", "0"});
   ASSERT_TRUE(plain);
-  for (const auto& [tid, n] : thread_nice(plain->pid())) EXPECT_EQ(n, 0) << tid;
+  for (const auto& [tid, n] : thread_nice(plain->pid())) EXPECT_EQ(n, base) << tid;
   EXPECT_EQ(plain->log().find("frame threads"), std::string::npos) << plain->log();
 }
 

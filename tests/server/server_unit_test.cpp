@@ -132,8 +132,11 @@ TEST(Options, BadValuesAndUnknownKeysAreOneLineErrors) {
             std::string::npos);
   EXPECT_FALSE(parse({"9870"}).ok());  // a stray positional argument is refused
   EXPECT_FALSE(parse({"--threads", "-3"}).ok());
-  EXPECT_EQ(parse({"--frame-nice", "-20"})->frame_nice, -20);  // a negative value is a value
-  EXPECT_EQ(parse({"--frame-nice", "0"})->frame_nice, 0);
+  for (const auto& [text, value] : {std::pair{"-20", -20}, std::pair{"0", 0}}) {
+    const auto o = parse({"--frame-nice", text});  // a negative number is a value, not a flag
+    ASSERT_TRUE(o.ok()) << o.status().message();
+    EXPECT_EQ(o->frame_nice, value);
+  }
   for (const char* bad : {"1", "-21", "-5.5", "low"}) {
     EXPECT_NE(parse({"--frame-nice", bad}).status().message().find("--frame-nice"),
               std::string::npos)

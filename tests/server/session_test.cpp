@@ -31,11 +31,14 @@ class RecordingSession final : public SubscriberSession {
   std::vector<std::size_t> direct_calls;  // messages offered by each direct write
   int strand_writes = 0;
   std::ptrdiff_t take = -1;  // bytes a direct write takes (-1: all; 0: none)
+  bool direct = true;        // false: a transport without direct writes (WebSocket, NATS)
 
  protected:
   std::size_t max_batch() const override { return 32; }
   std::size_t framed_size(const std::string& m) const override { return m.size() + 1; }
+  bool direct_writes() const override { return direct; }
   std::ptrdiff_t try_write_now(const std::string* const* msgs, std::size_t n) override {
+    if (!direct) return -1;
     direct_calls.push_back(n);
     std::string all;
     for (std::size_t i = 0; i < n; ++i) all += *msgs[i] + "\n";
@@ -116,24 +119,40 @@ TEST_F(SubscriberSessionQueue, ABatchCutShortByAFullSocketIsFinishedByTheStrandI
 
 TEST_F(SubscriberSessionQueue, MessagesFromAnotherThreadDuringABatchKeepTheirOrder) {
   // A session held back by one thread's batch and written to by a thread without one:
-  // the second hands everything to the strand, the batch's end then finds it writing.
+  // the second hands everything to the strand; here the strand has written it all before
+  // the batch ends, which then finds nothing to write.
   auto s = make();
   {
     WriteBatch batch;
     s->enqueue(msg("held"));
     std::thread other([&] { s->enqueue(msg("other")); });
     other.join();
+    ioc.run();
   }
-  ioc.run();
   EXPECT_EQ(s->wire, "held\nother\n");
   EXPECT_TRUE(s->direct_calls.empty());
   EXPECT_EQ(s->strand_writes, 1);
 }
 
-TEST_F(SubscriberSessionQueue, AFullRingDuringABatchDropsTheOldestAndTellsTheSubscriber) {
+TEST_F(SubscriberSessionQueue, ABatchLongerThanTheRingIsWrittenAsItGrowsNotDropped) {
   SessionLimits limits;
   limits.queue_length = 2;
   auto s = make(limits);
+  {
+    WriteBatch batch;
+    for (const char* m : {"m1", "m2", "m3", "m4", "m5"}) s->enqueue(msg(m));
+  }
+  ioc.run();
+  EXPECT_EQ(s->wire, "m1\nm2\nm3\nm4\nm5\n");
+  EXPECT_EQ(s->dropped_total(), 0u);
+  EXPECT_EQ(s->direct_calls, (std::vector<std::size_t>{2, 2, 1}));
+}
+
+TEST_F(SubscriberSessionQueue, ABatchOverAFullSocketDropsTheOldestAndTellsTheSubscriber) {
+  SessionLimits limits;
+  limits.queue_length = 2;
+  auto s = make(limits);
+  s->take = 0;  // the socket takes nothing: the ring fills, the strand writes
   {
     WriteBatch batch;
     for (const char* m : {"m1", "m2", "m3"}) s->enqueue(msg(m));
@@ -144,6 +163,18 @@ TEST_F(SubscriberSessionQueue, AFullRingDuringABatchDropsTheOldestAndTellsTheSub
   EXPECT_EQ(s->wire.find("m1"), std::string::npos) << s->wire;
   EXPECT_LT(s->wire.find("dropped"), s->wire.find("m2")) << s->wire;
   EXPECT_LT(s->wire.find("m2"), s->wire.find("m3")) << s->wire;
+}
+
+TEST_F(SubscriberSessionQueue, ASessionWithoutDirectWritesIsNotHeldByABatch) {
+  auto s = make();
+  s->direct = false;
+  {
+    WriteBatch batch;
+    s->enqueue(msg("ws"));
+    ioc.run();  // its strand was told at once, not at the batch's end
+    EXPECT_EQ(s->wire, "ws\n");
+  }
+  EXPECT_EQ(s->strand_writes, 1);
 }
 
 TEST_F(SubscriberSessionQueue, ShutdownWritesWhatABatchHeldBackBeforeClosing) {
