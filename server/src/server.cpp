@@ -35,8 +35,8 @@ namespace {
 // PRIO_PROCESS 0 changes the caller only; threads it starts afterwards inherit it). A frame
 // thread woken by a marker datagram wakes every subscriber it writes to; at the same weight
 // as they have, the scheduler lets the first one woken run in its place before the other
-// writes (docs/benchmarks.md). Never lowers a priority the process was started with; with
-// an RLIMIT_NICE that allows part of the way, goes as far as it allows. Logs one line.
+// writes (docs/benchmarks.md). Never lowers a priority the process was started with. Logs
+// one line.
 void apply_frame_nice(int wanted) {
   if (wanted == 0) return;
   errno = 0;
@@ -54,16 +54,6 @@ void apply_frame_nice(int wanted) {
     return;
   }
   const int err = errno;
-  // Unprivileged, RLIMIT_NICE allows nice values down to 20 - its soft limit.
-  rlimit lim{};
-  int floor = before;
-  if (::getrlimit(RLIMIT_NICE, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY && lim.rlim_cur <= 40)
-    floor = std::max(wanted, 20 - static_cast<int>(lim.rlim_cur));
-  if (floor < before && ::setpriority(PRIO_PROCESS, 0, floor) == 0) {
-    spdlog::info("frame threads: nice {} (--frame-nice {}; RLIMIT_NICE allows no lower)", floor,
-                 wanted);
-    return;
-  }
   spdlog::info(
       "frame threads: nice {} kept: cannot set {} ({}; needs CAP_SYS_NICE or RLIMIT_NICE, "
       "--frame-nice 0 asks for nothing)",

@@ -69,58 +69,42 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
   {
     std::lock_guard lock(mu_);
     if (closing_) return;
-    bool part_written = false;  // partial_ holds it
-    if (t_batch.depth == 0 && size_ == 0 && !writing_ && pending_dropped_ == 0 && !closed()) {
-      const std::string* one = msg.get();
-      const std::ptrdiff_t sent = try_write_now(&one, 1);
-      if (sent >= 0 && static_cast<std::size_t>(sent) >= framed_size(*msg)) {
-        // All of it: written by this thread, no hand-over to the strand.
-        const auto now = Clock::now();
-        if (received != Clock::time_point{}) metrics_.delivery_latency.observe(now - received);
-        last_progress_ = now;
-        return;
-      }
-      if (sent > 0) {  // the socket buffer filled: the strand writes the rest first
-        partial_ = Slot{std::move(msg), received};
-        partial_offset_ = static_cast<std::size_t>(sent);
-        part_written = true;
-      }
+    // This thread offers the queue to the socket itself when no write is in flight, no drop
+    // is to be told first (the strand does that), and nothing is held by another thread's
+    // batch (that thread, or the strand, writes it).
+    bool batching =
+        t_batch.depth > 0 && direct_writes() && !writing_ && pending_dropped_ == 0 && !closed();
+    bool direct = batching || (direct_writes() && !writing_ && pending_dropped_ == 0 && !closed() &&
+                               size_ == 0 && !partial_.msg);
+    // A batch as long as the ring goes out before it would drop: a subscriber that keeps up
+    // loses nothing to a batch. A full socket hands the rest to the strand.
+    if (batching && size_ == ring_.size() && !write_queued_now()) direct = batching = false;
+    if (size_ == ring_.size()) {
+      // Full: drop the oldest, never the newest.
+      ring_[head_].msg.reset();
+      head_ = (head_ + 1) % ring_.size();
+      --size_;
+      ++pending_dropped_;
+      ++dropped_total_;
+      metrics_.subscriber_dropped.fetch_add(1, std::memory_order_relaxed);
     }
-    const bool batching = t_batch.depth > 0 && direct_writes();
-    if (batching && !writing_ && pending_dropped_ == 0 && !closed() &&
-        (size_ >= kMaxDirect || size_ == ring_.size())) {
-      // A batch as long as one write takes, or as the ring: written now, not held longer
-      // (nor dropped for a subscriber that keeps up); a full socket hands it to the strand.
-      write_queued_now();
-      if (size_ > 0 || partial_.msg) {
-        writing_ = true;
-        last_progress_ = Clock::now();
-        kick = true;
-      }
+    ring_[(head_ + size_) % ring_.size()] = Slot{std::move(msg), received};
+    ++size_;
+    if (writing_) return;  // the write in flight takes it next
+    // Not in a batch: written now. In one: held until its end, or written once it is as long
+    // as one write takes.
+    if (direct && (!batching || size_ >= kMaxDirect) && !write_queued_now()) batching = false;
+    if (size_ == 0 && !partial_.msg) {  // all of it written by this thread
+      last_progress_ = Clock::now();
+      return;
     }
-    if (!part_written) {
-      if (size_ == ring_.size()) {
-        // Full: drop the oldest, never the newest.
-        ring_[head_].msg.reset();
-        head_ = (head_ + 1) % ring_.size();
-        --size_;
-        ++pending_dropped_;
-        ++dropped_total_;
-        metrics_.subscriber_dropped.fetch_add(1, std::memory_order_relaxed);
-      }
-      ring_[(head_ + size_) % ring_.size()] = Slot{std::move(msg), received};
-      ++size_;
-    }
-    if (!writing_) {
-      if (batching && pending_dropped_ == 0 && !part_written) {
-        // Held back for the batch's end (a drop notice goes through the strand at once).
-        hold = !batched_;
-        batched_ = true;
-      } else {
-        writing_ = true;
-        last_progress_ = Clock::now();
-        kick = true;
-      }
+    if (batching) {
+      hold = !batched_;
+      batched_ = true;
+    } else {
+      writing_ = true;
+      last_progress_ = Clock::now();
+      kick = true;
     }
   }
   if (hold) t_batch.sessions.push_back(shared_from_this());
@@ -128,28 +112,25 @@ void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
 }
 
 void SubscriberSession::flush_batched() {
-  bool kick = false;
   {
     std::lock_guard lock(mu_);
     batched_ = false;
     // Another thread's enqueue may have handed the ring to the strand meanwhile.
     if (writing_ || closed() || (size_ == 0 && !partial_.msg)) return;
-    if (pending_dropped_ == 0 && !closing_) write_queued_now();
     last_progress_ = Clock::now();
-    if (size_ == 0 && !partial_.msg) return;
+    if (pending_dropped_ == 0 && !closing_ && write_queued_now()) return;
     writing_ = true;
-    kick = true;
   }
-  if (kick) asio::post(strand_, Kick{shared_from_this()});
+  asio::post(strand_, Kick{shared_from_this()});
 }
 
-void SubscriberSession::write_queued_now() {
-  std::array<const std::string*, kMaxDirect> msgs{};
+bool SubscriberSession::write_queued_now() {
   const std::size_t n = std::min(size_, kMaxDirect);
-  if (n == 0 || partial_.msg) return;
+  if (n == 0 || partial_.msg) return n == 0 && !partial_.msg;
+  std::array<const std::string*, kMaxDirect> msgs;
   for (std::size_t i = 0; i < n; ++i) msgs[i] = ring_[(head_ + i) % ring_.size()].msg.get();
   const std::ptrdiff_t sent = try_write_now(msgs.data(), n);
-  if (sent <= 0) return;
+  if (sent <= 0) return false;
   const auto now = Clock::now();
   auto left = static_cast<std::size_t>(sent);
   for (std::size_t i = 0; i < n && left > 0; ++i) {
@@ -166,6 +147,7 @@ void SubscriberSession::write_queued_now() {
     --size_;
     left -= std::min(left, framed);
   }
+  return size_ == 0 && !partial_.msg;
 }
 
 void SubscriberSession::write_next() {
@@ -263,7 +245,7 @@ void SubscriberSession::start_watchdog() {
                                           std::chrono::milliseconds(250)));
   // On a grid of the period, the same for every session with this stall timeout: their
   // watchdogs fall due together and wake the subscriber context once per period, not once
-  // per session (64 subscribers: 4 wake-ups a second instead of 256).
+  // per session.
   const auto since_epoch = Clock::now().time_since_epoch();
   watchdog_.expires_at(Clock::time_point((since_epoch / period + 1) * period));
   watchdog_.async_wait([self = shared_from_this()](const boost::system::error_code& ec) {

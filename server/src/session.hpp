@@ -162,8 +162,8 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   void flush_batched();
   // Ring mutex held, no write in flight: offers the first queued messages (up to 32; none
   // when partial_ holds one) to try_write_now and pops what it took; a message cut short
-  // moves to partial_.
-  void write_queued_now();
+  // moves to partial_. True when nothing is left (ring empty, no partial_).
+  bool write_queued_now();
 
   struct Kick {  // the "start writing" handler, allocated in kick_memory_
     std::shared_ptr<SubscriberSession> self;
