@@ -209,10 +209,14 @@ void Hub::subscriber_message(const std::shared_ptr<SubscriberSession>& session,
     return;
   }
   protocol::encode_subscribed(req, *reply);
-  // The old subscription ends before the answer is queued, so that nothing it still had
-  // to send (a calibration message of a subject attached just now) follows the answer.
-  if (current) current->cancelled.store(true);
-  session->enqueue(std::move(reply));
+  // The old subscription ends as the answer is queued, under the session's ring mutex, so
+  // that nothing it still had to send (a calibration message of a subject attached just
+  // now, on another thread) follows the answer.
+  if (current) {
+    session->cancel_then_enqueue(current->cancelled, std::move(reply));
+  } else {
+    session->enqueue(std::move(reply));
+  }
   std::string subjects;
   for (const auto& s : req.subjects) subjects += (subjects.empty() ? "" : ",") + s;
   spdlog::info("{} subscriber {} #{}: subscribed (subjects: {}, markers: {}, max rate: {} Hz)",

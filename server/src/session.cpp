@@ -62,13 +62,26 @@ SubscriberSession::~SubscriberSession() {
     metrics_.subscribers[static_cast<std::size_t>(transport_)].fetch_sub(1);
 }
 
-void SubscriberSession::enqueue(Message msg, Clock::time_point received) {
+void SubscriberSession::enqueue(Message msg, Clock::time_point received,
+                                const std::atomic<bool>* unless) {
+  queue(std::move(msg), received, unless, nullptr);
+}
+
+void SubscriberSession::cancel_then_enqueue(std::atomic<bool>& cancelled, Message msg) {
+  queue(std::move(msg), {}, nullptr, &cancelled);
+}
+
+void SubscriberSession::queue(Message msg, Clock::time_point received,
+                              const std::atomic<bool>* unless, std::atomic<bool>* cancel) {
   if (closed()) return;
   bool kick = false;
   bool hold = false;  // register with this thread's WriteBatch
   {
     std::lock_guard lock(mu_);
-    if (closing_) return;
+    // Under the ring mutex, so that every message queued `unless` a flag is either ahead of
+    // the message that sets it, or not queued at all.
+    if (cancel) cancel->store(true, std::memory_order_relaxed);
+    if (closing_ || (unless && unless->load(std::memory_order_relaxed))) return;
     // This thread offers the queue to the socket itself when no write is in flight, no drop
     // is to be told first (the strand does that), and nothing is held by another thread's
     // batch (that thread, or the strand, writes it).

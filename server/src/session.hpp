@@ -102,7 +102,14 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
   // Thread-safe. Queues one message (a complete JSON object, no newline). `received`:
   // when the marker frame behind it arrived (for pigstream_delivery_latency_seconds);
   // default for messages that do not come from a frame.
-  void enqueue(Message msg, Clock::time_point received = {});
+  // `unless` (a subscription's `cancelled`): the message is dropped when it is set, as read
+  // under the ring mutex (see cancel_then_enqueue).
+  void enqueue(Message msg, Clock::time_point received = {},
+               const std::atomic<bool>* unless = nullptr);
+  // Thread-safe. Sets `cancelled` and queues `msg`, both under the ring mutex: a message
+  // enqueued `unless` that flag is ahead of `msg` or never queued (a subscribe answer is
+  // followed by nothing of the subscription it replaces).
+  void cancel_then_enqueue(std::atomic<bool>& cancelled, Message msg);
   // Thread-safe. Flushes what is queued, then closes (WebSocket: a close frame).
   void shutdown();
   bool closed() const { return closed_.load(std::memory_order_acquire); }
@@ -156,6 +163,8 @@ class SubscriberSession : public std::enable_shared_from_this<SubscriberSession>
 
  private:
   friend class WriteBatch;
+  void queue(Message msg, Clock::time_point received, const std::atomic<bool>* unless,
+             std::atomic<bool>* cancel);
   void write_next();
   void on_watchdog();
   // Any thread, at the end of the WriteBatch that held this session's messages back.

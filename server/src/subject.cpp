@@ -74,7 +74,7 @@ void Subject::ingest(core::MarkerFrame& frame, Clock::time_point received, const
   }
   if (raw) {
     for (auto& e : entries_) {
-      if (e.sub->req.markers) e.sub->session->enqueue(raw, received);
+      if (e.sub->req.markers) e.sub->send(raw, received);
     }
   }
   if (!outcome.processed) return;
@@ -112,7 +112,7 @@ void Subject::fan_out(Clock::time_point received) {
         last_encoded_size_ = encoded.size();
         main_msg[raw] = encoded_[raw];
       }
-      sub.session->enqueue(main_msg[raw], received);
+      sub.send(main_msg[raw], received);
       continue;
     }
     Message* variant = nullptr;
@@ -128,7 +128,7 @@ void Subject::fan_out(Clock::time_point received) {
       variants_.push_back({&sub.req.parts, raw, std::move(v)});
       variant = &variants_.back().message;
     }
-    sub.session->enqueue(*variant, received);
+    sub.send(*variant, received);
   }
   variants_.clear();
   frames_out_.fetch_add(1, std::memory_order_relaxed);
@@ -235,8 +235,8 @@ void Subject::attach(const std::shared_ptr<Subscription>& sub) {
     return;
   }
   entries_.push_back({sub, {}});
-  if (sub->req.calibrations) sub->session->enqueue(calibration_message());
-  if (sub->req.calibrations && !evaluator_.empty()) sub->session->enqueue(targets_message());
+  if (sub->req.calibrations) sub->send(calibration_message());
+  if (sub->req.calibrations && !evaluator_.empty()) sub->send(targets_message());
 }
 
 void Subject::detach(const Subscription* sub) {
@@ -282,7 +282,7 @@ void Subject::announce() {
   if (*m == announced_) return;
   announced_ = *m;
   for (auto& e : entries_) {
-    if (e.sub->active() && e.sub->req.calibrations) e.sub->session->enqueue(m);
+    if (e.sub->active() && e.sub->req.calibrations) e.sub->send(m);
   }
 }
 

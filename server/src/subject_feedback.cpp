@@ -137,7 +137,7 @@ core::Status Subject::save_biofeedback() {
 void Subject::announce_targets() {
   Message m = targets_message();
   for (auto& e : entries_) {
-    if (e.sub->active() && e.sub->req.calibrations) e.sub->session->enqueue(m);
+    if (e.sub->active() && e.sub->req.calibrations) e.sub->send(m);
   }
 }
 

@@ -21,6 +21,11 @@ struct Subscription {
   std::atomic<bool> cancelled{false};  // replaced by a later subscribe message
 
   bool active() const { return !cancelled.load(std::memory_order_relaxed) && !session->closed(); }
+  // Queues `msg` on the session unless this subscription has been cancelled by then
+  // (SubscriberSession::cancel_then_enqueue orders the two). Thread-safe.
+  void send(Message msg, Clock::time_point received = {}) const {
+    session->enqueue(std::move(msg), received, &cancelled);
+  }
   bool wants(std::string_view subject) const;
 };
 

@@ -177,6 +177,19 @@ TEST_F(SubscriberSessionQueue, ASessionWithoutDirectWritesIsNotHeldByABatch) {
   EXPECT_EQ(s->strand_writes, 1);
 }
 
+TEST_F(SubscriberSessionQueue, NothingQueuedUnlessAFlagFollowsTheMessageThatSetsIt) {
+  auto s = make();
+  std::atomic<bool> cancelled{false};
+  s->enqueue(msg("old"), {}, &cancelled);
+  s->cancel_then_enqueue(cancelled, msg("answer"));
+  EXPECT_TRUE(cancelled.load());
+  s->enqueue(msg("late"), {}, &cancelled);  // checked under the same mutex: dropped
+  s->enqueue(msg("other"));
+  ioc.run();
+  EXPECT_EQ(s->wire, "old\nanswer\nother\n");
+  EXPECT_EQ(s->dropped_total(), 0u);  // not a drop of the ring: never queued
+}
+
 TEST_F(SubscriberSessionQueue, ShutdownWritesWhatABatchHeldBackBeforeClosing) {
   auto s = make();
   {
